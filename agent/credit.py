@@ -1,0 +1,270 @@
+"""Credit assignment of key presses to steps over the trainer's reaction delay.
+
+All times are on the *participant's* timeline: when the browser drew a step, when a key went
+down (``performance.now()`` in seconds). Step k is on screen during ``[t_k, t_{k+1})``. A press
+at τ gives step k the probability that the trainer's delay fell in ``(τ − t_{k+1}, τ − t_k]``,
+i.e. ``G(τ − t_k) − G(τ − t_{k+1})`` where G is the delay's cumulative distribution. With the
+default Uniform(0.15 s, 0.40 s) delay this is ``|[τ−0.40, τ−0.15] ∩ [t_k, t_{k+1})| / 0.25``
+(the authors' code: creditDelay 0.15, windowSize 0.25), so one press's credits sum to 1.
+
+A step is *finished* once no press can still credit it: its successor has been shown and the
+participant's clock has passed ``t_{k+1} + max_delay``. Its label is the credit-weighted sum
+of presses and it becomes one training sample, label 0 included (001, footnote 10).
+
+Presses may arrive before the "shown" report of the step they credit, and out of order; they
+are kept until every step they can credit is finished. A press arriving after a step it would
+have credited was finished loses that share (the learner has already learned from the step);
+the credits it did give are reported, so the loss is visible in the log.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+from scipy.special import gammainc
+
+
+class DelayDistribution(Protocol):
+    """Distribution of the delay between the event a trainer reacts to and the key press."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def max_delay(self) -> float: ...
+
+    def cdf(self, delay: float) -> float: ...
+
+    def to_dict(self) -> dict[str, float | str]: ...
+
+
+@dataclass(frozen=True)
+class UniformDelay:
+    """Uniform(low, high): the papers' and the authors' code's model (default 0.15–0.40 s)."""
+
+    low: float = 0.15
+    high: float = 0.40
+    name: str = "uniform"
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.low < self.high:
+            raise ValueError("uniform delay needs 0 <= low < high")
+
+    @property
+    def max_delay(self) -> float:
+        return self.high
+
+    def cdf(self, delay: float) -> float:
+        return min(max((delay - self.low) / (self.high - self.low), 0.0), 1.0)
+
+    def to_dict(self) -> dict[str, float | str]:
+        return {"name": self.name, "low": self.low, "high": self.high}
+
+
+@dataclass(frozen=True)
+class GammaDelay:
+    """Gamma(shape, scale) truncated at ``max_delay`` and renormalised (002 proposes 2.0, 0.28).
+
+    The Gamma density has no upper bound; truncating it lets steps finish (by default 1.2 s
+    after the next step is shown, keeping 96.6% of the untruncated mass).
+    """
+
+    shape: float = 2.0
+    scale: float = 0.28
+    truncate_at: float = 1.2
+    name: str = "gamma"
+
+    def __post_init__(self) -> None:
+        if self.shape <= 0 or self.scale <= 0 or self.truncate_at <= 0:
+            raise ValueError("gamma delay needs positive shape, scale and truncation")
+
+    @property
+    def max_delay(self) -> float:
+        return self.truncate_at
+
+    def cdf(self, delay: float) -> float:
+        if delay <= 0:
+            return 0.0
+        d = min(delay, self.truncate_at)
+        total = float(gammainc(self.shape, self.truncate_at / self.scale))
+        return float(gammainc(self.shape, d / self.scale)) / total
+
+    def to_dict(self) -> dict[str, float | str]:
+        return {
+            "name": self.name,
+            "shape": self.shape,
+            "scale": self.scale,
+            "truncate_at": self.truncate_at,
+        }
+
+
+DelayName = Literal["uniform", "gamma"]
+
+
+def delay_from_dict(data: dict[str, float | str]) -> DelayDistribution:
+    name = data.get("name", "uniform")
+    params = {k: float(v) for k, v in data.items() if k != "name"}
+    if name == "uniform":
+        return UniformDelay(low=params["low"], high=params["high"])
+    if name == "gamma":
+        return GammaDelay(
+            shape=params["shape"], scale=params["scale"], truncate_at=params["truncate_at"]
+        )
+    raise ValueError(f"unknown delay distribution {name!r}; use 'uniform' or 'gamma'")
+
+
+def interval_credit(delay: DelayDistribution, press_time: float, start: float, end: float) -> float:
+    """Share of a press at ``press_time`` that falls on a step on screen during [start, end)."""
+    if end <= start:
+        return 0.0
+    return delay.cdf(press_time - start) - delay.cdf(press_time - end)
+
+
+@dataclass
+class Press:
+    seq: int
+    value: float
+    time: float
+    step_on_screen: int
+
+
+@dataclass
+class PendingStep:
+    step: int
+    state: int
+    action: int
+    shown_at: float | None = None
+
+
+@dataclass(frozen=True)
+class FinishedStep:
+    """A training sample: the step's (state, action), its label and who contributed."""
+
+    step: int
+    state: int
+    action: int
+    label: float
+    start: float | None
+    end: float | None
+    credits: tuple[tuple[int, float], ...]  # (press seq, credit share), non-zero only
+
+
+@dataclass
+class CreditAssigner:
+    """Holds unfinished steps and unspent presses; turns them into finished samples."""
+
+    delay: DelayDistribution = field(default_factory=UniformDelay)
+    steps: list[PendingStep] = field(default_factory=list)
+    presses: list[Press] = field(default_factory=list)
+    clock: float = -math.inf
+    last_finished_step: int = -1
+    finished_until: float = -math.inf
+
+    def add_step(self, step: int, state: int, action: int) -> None:
+        if step != self.last_finished_step + 1 + len(self.steps):
+            raise ValueError(f"step {step} registered out of order")
+        self.steps.append(PendingStep(step, state, action))
+
+    def step_shown(self, step: int, time: float) -> None:
+        for pending in self.steps:
+            if pending.step == step:
+                if pending.shown_at is None:
+                    pending.shown_at = time
+                    self.advance_clock(time)
+                return
+        if step > self.last_finished_step:
+            raise ValueError(f"step {step} has not been taken")
+        # A report for a finished step (e.g. a resent message) changes nothing.
+
+    def add_press(self, press: Press) -> None:
+        self.presses.append(press)
+        self.advance_clock(press.time)
+
+    def advance_clock(self, time: float | None) -> None:
+        if time is not None and time > self.clock:
+            self.clock = time
+
+    def _interval(self, i: int) -> tuple[float | None, float | None]:
+        """[start, end) of ``self.steps[i]``; a step never reported shown has zero length."""
+        later = [s.shown_at for s in self.steps[i + 1 :] if s.shown_at is not None]
+        end = later[0] if later else None
+        start = self.steps[i].shown_at
+        if start is None:
+            start = end
+        return start, end
+
+    def finish_ready(self) -> list[FinishedStep]:
+        """Finish every leading step that no press can still credit."""
+        done: list[FinishedStep] = []
+        while self.steps:
+            start, end = self._interval(0)
+            if end is None or self.clock < end + self.delay.max_delay:
+                break
+            done.append(self._finish_first(start, end))
+        self._drop_spent_presses()
+        return done
+
+    def finish_all(self, end_time: float | None) -> list[FinishedStep]:
+        """At the end of a run: the last step stays on screen until ``end_time``."""
+        done: list[FinishedStep] = []
+        while self.steps:
+            start, end = self._interval(0)
+            if end is None:
+                end = end_time if end_time is not None else start
+            done.append(self._finish_first(start, end))
+        self.presses.clear()
+        return done
+
+    def _finish_first(self, start: float | None, end: float | None) -> FinishedStep:
+        pending = self.steps.pop(0)
+        credits: list[tuple[int, float]] = []
+        label = 0.0
+        if start is not None and end is not None:
+            for press in self.presses:
+                share = interval_credit(self.delay, press.time, start, end)
+                if share > 0.0:
+                    credits.append((press.seq, share))
+                    label += share * press.value
+            self.finished_until = end
+        self.last_finished_step = pending.step
+        return FinishedStep(
+            pending.step, pending.state, pending.action, label, start, end, tuple(credits)
+        )
+
+    def _drop_spent_presses(self) -> None:
+        """A press whose whole delay window lies in finished time can credit nothing more."""
+        horizon = self.finished_until
+        self.presses = [p for p in self.presses if p.time > horizon]
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "delay": self.delay.to_dict(),
+            "steps": [[s.step, s.state, s.action, s.shown_at] for s in self.steps],
+            "presses": [[p.seq, p.value, p.time, p.step_on_screen] for p in self.presses],
+            "clock": None if self.clock == -math.inf else self.clock,
+            "last_finished_step": self.last_finished_step,
+            "finished_until": None if self.finished_until == -math.inf else self.finished_until,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, object]) -> CreditAssigner:
+        delay_data = data["delay"]
+        steps = data["steps"]
+        presses = data["presses"]
+        assert (
+            isinstance(delay_data, dict) and isinstance(steps, list) and isinstance(presses, list)
+        )
+        clock = data["clock"]
+        until = data["finished_until"]
+        last = data["last_finished_step"]
+        assert isinstance(last, int)
+        return cls(
+            delay=delay_from_dict(delay_data),
+            steps=[PendingStep(int(s[0]), int(s[1]), int(s[2]), s[3]) for s in steps],
+            presses=[Press(int(p[0]), float(p[1]), float(p[2]), int(p[3])) for p in presses],
+            clock=-math.inf if clock is None else float(clock),  # type: ignore[arg-type]
+            last_finished_step=last,
+            finished_until=-math.inf if until is None else float(until),  # type: ignore[arg-type]
+        )

@@ -1,0 +1,175 @@
+"""The TAMER learner as a pure, replayable object driven by explicit events.
+
+Events carry their own participant times; the learner reads no clock, does no I/O and draws
+randomness only from its own seeded generator. The order of work at a step boundary follows
+the authors' loop: finish credit → update Ĥ → tabulate Ĥ → choose the action; then the
+planning that, live, runs during the step (VI sweeps, UCT trajectories) is done at once
+from the state the agent will act in next, so it is part of the same event.
+
+Same configuration + seed + event sequence ⇒ bit-identical actions, weights, values and
+update counts. ``snapshot()`` returns plain JSON-serialisable data; ``Learner.restore``
+continues exactly as if never stopped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from agent.config import LearnerConfig
+from agent.credit import CreditAssigner, FinishedStep, Press
+from agent.features import FloatArray, state_features
+from agent.gridworld import Task, TaskSpec, make_task
+from agent.planners import Planner, RelativeValueIteration, UctValueIteration, ValueIteration
+from agent.planners.base import planner_from_dict
+from agent.reward_model import RewardModel
+
+SNAPSHOT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What one step boundary produced."""
+
+    step: int
+    state: int
+    action: int
+    finished: tuple[FinishedStep, ...]
+    td_updates: int
+
+
+def build_planner(task: Task, config: LearnerConfig) -> Planner:
+    if config.algorithm == "vi":
+        return ValueIteration(task, config.gamma, config.vi_sweeps_per_step)
+    if config.algorithm == "avi":
+        return UctValueIteration(
+            task, config.gamma, config.avi_updates_per_step, config.avi_depth, config.ucb_constant
+        )
+    return RelativeValueIteration(task, config.vi_sweeps_per_step, config.rvi_step_size)
+
+
+class Learner:
+    def __init__(self, task: Task, config: LearnerConfig, seed: int) -> None:
+        self.task = task
+        self.config = config
+        self.seed = seed
+        self.rng = np.random.Generator(np.random.PCG64(seed))
+        self.features = state_features(task, config.rbf_width, config.bias_feature)
+        self.model = RewardModel(self.features, config.learning_rate)
+        self.credit = CreditAssigner(config.delay.build())
+        self.planner = build_planner(task, config)
+        self.H: FloatArray = self.model.table()
+        self.steps_taken = 0
+        self.td_updates_total = 0
+
+    # --- events -------------------------------------------------------------------------
+    def step_shown(self, step: int, participant_time: float) -> None:
+        """The browser drew step ``step`` at ``participant_time`` (seconds)."""
+        self.credit.step_shown(step, participant_time)
+
+    def key_press(
+        self, seq: int, value: float, participant_time: float, step_on_screen: int
+    ) -> None:
+        """A credited key went down at ``participant_time`` (seconds) with reward ``value``."""
+        self.credit.add_press(Press(seq, value, participant_time, step_on_screen))
+
+    def act(self, state: int, participant_now: float | None = None) -> Decision:
+        """The next action is due at ``state``; ``participant_now`` is the driver's best
+        knowledge of the participant's clock (it lets steps finish without waiting for the
+        next message). Returns the action and the samples learned from."""
+        self.credit.advance_clock(participant_now)
+        finished = self._learn(self.credit.finish_ready())
+        action = self._greedy_action(state)
+        step = self.steps_taken
+        self.credit.add_step(step, state, action)
+        self.steps_taken += 1
+        td_updates = self._plan(self.task.position_after(state, action))
+        return Decision(step, state, action, tuple(finished), td_updates)
+
+    def finish(self, participant_end: float | None = None) -> tuple[FinishedStep, ...]:
+        """The run ended: the last step stayed on screen until ``participant_end``."""
+        self.credit.advance_clock(participant_end)
+        return tuple(self._learn(self.credit.finish_all(participant_end)))
+
+    # --- internals ----------------------------------------------------------------------
+    def _learn(self, finished: list[FinishedStep]) -> list[FinishedStep]:
+        for sample in finished:
+            self.model.update(sample.state, sample.action, sample.label)
+        if finished:
+            self.H = self.model.table()
+        return finished
+
+    def _greedy_action(self, state: int) -> int:
+        tied = self.greedy_actions(state)
+        if len(tied) == 1:
+            return tied[0]
+        return tied[int(self.rng.integers(len(tied)))]
+
+    def _plan(self, state: int) -> int:
+        priority: FloatArray
+        if isinstance(self.planner, UctValueIteration):
+            priority = self.rng.random(self.H.shape)
+        else:
+            priority = self.H  # unused by full sweeps
+        updates = self.planner.plan(self.H, state, priority)
+        self.td_updates_total += updates
+        return updates
+
+    # --- read access for analysis --------------------------------------------------------
+    def greedy_actions(self, state: int) -> list[int]:
+        """All actions whose value is within the tie tolerance of the best."""
+        values = self.planner.action_values(self.H, state)
+        best = float(values.max())
+        tolerance = self.config.tie_tolerance * max(1.0, abs(best))
+        return [int(a) for a in np.flatnonzero(values >= best - tolerance)]
+
+    def reward_table(self) -> FloatArray:
+        return self.H.copy()
+
+    def state_values(self) -> FloatArray:
+        return self.planner.state_values(self.H)
+
+    def action_value_table(self) -> FloatArray:
+        return np.array([self.planner.action_values(self.H, s) for s in range(self.task.n_states)])
+
+    def greedy_policy(self) -> list[int]:
+        """One greedy action per state (the lowest-numbered among ties, for reproducibility)."""
+        return [self.greedy_actions(s)[0] for s in range(self.task.n_states)]
+
+    @property
+    def reward_updates(self) -> int:
+        return self.model.updates
+
+    # --- snapshots ----------------------------------------------------------------------
+    def snapshot(self) -> dict[str, Any]:
+        return {
+            "version": SNAPSHOT_VERSION,
+            "task": self.task.spec.to_dict(),
+            "config": self.config.to_dict(),
+            "seed": self.seed,
+            "rng": self.rng.bit_generator.state,
+            "weights": self.model.weights.tolist(),
+            "reward_updates": self.model.updates,
+            "credit": self.credit.to_dict(),
+            "planner": self.planner.to_dict(),
+            "steps_taken": self.steps_taken,
+            "td_updates_total": self.td_updates_total,
+        }
+
+    @classmethod
+    def restore(cls, data: dict[str, Any]) -> Learner:
+        if data.get("version") != SNAPSHOT_VERSION:
+            raise ValueError(f"unsupported snapshot version {data.get('version')!r}")
+        task = make_task(TaskSpec.from_dict(data["task"]))
+        learner = cls(task, LearnerConfig.from_dict(data["config"]), int(data["seed"]))
+        learner.rng.bit_generator.state = data["rng"]
+        learner.model.weights = np.asarray(data["weights"], dtype=np.float64)
+        learner.model.updates = int(data["reward_updates"])
+        learner.credit = CreditAssigner.from_dict(data["credit"])
+        learner.planner = planner_from_dict(task, data["planner"])
+        learner.H = learner.model.table()
+        learner.steps_taken = int(data["steps_taken"])
+        learner.td_updates_total = int(data["td_updates_total"])
+        return learner

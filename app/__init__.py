@@ -1,0 +1,1 @@
+"""Kermitbot's study server."""

@@ -1,0 +1,51 @@
+"""The ``kermitbot`` command."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+
+from agent.config import LearnerConfig
+from agent.gridworld import ACTIONS, TaskSpec, make_task, optimal_actions
+from agent.learner import Learner
+
+
+def demo(args: argparse.Namespace) -> int:
+    """Train VI-TAMER on Loop-Maze with a scripted trainer on a virtual clock."""
+    task = make_task(TaskSpec(episodic=args.episodic))
+    learner = Learner(task, LearnerConfig(algorithm=args.algorithm, gamma=args.gamma), args.seed)
+    good = optimal_actions(task)
+    state, now, goals = task.start, 0.0, 0
+    for step in range(args.steps):
+        decision = learner.act(state, now)
+        learner.step_shown(step, now)
+        value = 1.0 if decision.action in good[state] else -1.0
+        learner.key_press(step, value, now + 0.3, step)  # reacts 0.3 s after seeing the move
+        reached = int(task.env_next[state, decision.action]) == task.goal
+        goals += reached
+        if reached or step % 50 == 0:
+            print(f"step {step:3}  {ACTIONS[decision.action]:5}  goals {goals}")
+        state = task.position_after(state, decision.action)
+        now += 0.8
+    learner.finish(now)
+    print(f"{goals} goals in {args.steps} steps; Ĥ updates {learner.reward_updates}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="kermitbot", description=__doc__)
+    commands = parser.add_subparsers(dest="command", required=True)
+    p = commands.add_parser("demo", help=demo.__doc__)
+    p.add_argument("--algorithm", choices=["vi", "avi", "rvi"], default="vi")
+    p.add_argument("--gamma", type=float, default=0.99)
+    p.add_argument("--episodic", action="store_true")
+    p.add_argument("--steps", type=int, default=300)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(run=demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    result: int = args.run(args)
+    return result

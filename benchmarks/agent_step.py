@@ -1,0 +1,63 @@
+"""Microseconds per agent step (credit + Ĥ update + planning + action) on Loop-Maze.
+
+Run: ``python benchmarks/agent_step.py [--steps N]``. Prints median and p99 per planner at
+its default budget, and aVI-TAMER at 1,000 and 4,800 TD updates per step. Each step feeds
+the learner what a live session would: the action due, the "shown" report, and a key press
+on about half the steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from agent.config import LearnerConfig
+from agent.gridworld import TaskSpec, make_task
+from agent.learner import Learner
+
+CASES: list[tuple[str, LearnerConfig]] = [
+    ("VI-TAMER (40 sweeps = 4,800 backups)", LearnerConfig(algorithm="vi", gamma=0.99)),
+    ("TAMER (VI, gamma 0)", LearnerConfig(algorithm="vi", gamma=0.0)),
+    ("RVI-TAMER (40 sweeps)", LearnerConfig(algorithm="rvi")),
+    ("aVI-TAMER (1,000 TD updates)", LearnerConfig(algorithm="avi", avi_updates_per_step=1000)),
+    ("aVI-TAMER (4,800 TD updates)", LearnerConfig(algorithm="avi", avi_updates_per_step=4800)),
+]
+
+
+def measure(config: LearnerConfig, steps: int, seed: int = 0) -> np.ndarray:
+    task = make_task(TaskSpec())
+    learner = Learner(task, config, seed)
+    rng = np.random.default_rng(seed)
+    state, now, seq = task.start, 0.0, 0
+    timings = np.empty(steps)
+    for k in range(steps + 50):  # the first 50 warm the JIT and caches
+        began = time.perf_counter()
+        decision = learner.act(state, now)
+        learner.step_shown(k, now + 0.01)
+        if rng.random() < 0.5:
+            seq += 1
+            learner.key_press(
+                seq, 1.0 if rng.random() < 0.7 else -1.0, now + rng.uniform(0, 0.8), k
+            )
+        elapsed = time.perf_counter() - began
+        if k >= 50:
+            timings[k - 50] = elapsed * 1e6
+        state = task.position_after(state, decision.action)
+        now += 0.8
+    return timings
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=3000)
+    args = parser.parse_args()
+    print(f"{'planner':40} {'median µs':>10} {'p99 µs':>10}   ({args.steps} steps each)")
+    for name, config in CASES:
+        t = measure(config, args.steps)
+        print(f"{name:40} {np.median(t):10.1f} {np.percentile(t, 99):10.1f}")
+
+
+if __name__ == "__main__":
+    main()

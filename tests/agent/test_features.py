@@ -1,0 +1,45 @@
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from agent.features import BIAS_FEATURE, rbf_centres, state_features
+from agent.gridworld import Task
+
+
+def column(cell: tuple[int, int]) -> int:
+    return rbf_centres(6, 6).index(cell)
+
+
+@pytest.mark.parametrize(
+    ("width", "adjacent", "diagonal", "two_away"),
+    [
+        ("code", math.exp(-2), math.exp(-4), math.exp(-8)),
+        ("paper", math.exp(-10), math.exp(-20), math.exp(-40)),
+    ],
+)
+def test_rbf_activations_match_closed_form(
+    loop_maze: Task, width: str, adjacent: float, diagonal: float, two_away: float
+) -> None:
+    phi = state_features(loop_maze, width)  # type: ignore[arg-type]
+    row = phi[loop_maze.state_of((2, 3))]
+    assert row[column((2, 3))] == pytest.approx(1.0)
+    assert row[column((3, 3))] == pytest.approx(adjacent, rel=1e-12)
+    assert row[column((2, 2))] == pytest.approx(adjacent, rel=1e-12)
+    assert row[column((3, 4))] == pytest.approx(diagonal, rel=1e-12)
+    assert row[column((4, 3))] == pytest.approx(two_away, rel=1e-12)
+    assert row[column((1, 3))] == pytest.approx(adjacent, rel=1e-12)  # '#' cells have centres too
+
+
+def test_one_rbf_per_cell_of_the_grid_plus_bias(loop_maze: Task) -> None:
+    phi = state_features(loop_maze)
+    assert phi.shape == (30, 37)
+    assert (phi[:, -1] == BIAS_FEATURE).all()
+
+
+def test_bad_width_is_refused(loop_maze: Task) -> None:
+    with pytest.raises(ValueError):
+        state_features(loop_maze, "wide")  # type: ignore[arg-type]
+    with pytest.raises(ValueError):
+        state_features(loop_maze, -1.0)
