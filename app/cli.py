@@ -32,6 +32,31 @@ def demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def serve(args: argparse.Namespace) -> int:
+    """Run the study server (SQLite by default, with a ready demo study)."""
+    import uvicorn
+
+    from app.main import create_app, prepare_database
+    from app.settings import Settings
+
+    overrides = {
+        k: v
+        for k, v in {"host": args.host, "port": args.port, "database_url": args.db}.items()
+        if v
+    }
+    settings = Settings(**overrides)
+    prepare_database(settings).dispose()
+    print(f"Kermitbot study server on {settings.base_url}")
+    print(
+        f"Demo study participant link: {settings.base_url}/study/demo?PROLIFIC_PID=demo-participant"
+    )
+    print(f"(or without a platform id: {settings.base_url}/study/demo)")
+    uvicorn.run(
+        create_app(settings), host=settings.host, port=settings.port, log_level=args.log_level
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="kermitbot", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -42,6 +67,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=demo)
+    p = commands.add_parser("serve", help=serve.__doc__)
+    p.add_argument("--host", help="address to listen on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, help="port (default 8000)")
+    p.add_argument("--db", help="SQLAlchemy database URL (default sqlite:///kermitbot.db)")
+    p.add_argument("--log-level", default="info")
+    p.set_defaults(run=serve)
     return parser
 
 

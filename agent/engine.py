@@ -1,0 +1,250 @@
+"""The session engine: one participant's run as a pure object that turns events into events.
+
+It holds the task, the learner, the stop rule and the step counter. It reads no clock and
+touches no socket or database: the live driver (wall clock + websocket), the simulation
+driver (virtual clock + simulated trainer) and the replay driver (a logged run) all feed it
+the same events and record what it returns through the same recorder.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+from agent.config import LearnerConfig
+from agent.credit import FinishedStep
+from agent.gridworld import Cell, Task, TaskSpec, make_task
+from agent.learner import Learner
+from agent.replay import KeyPress, RunEnded, Shown
+
+END_GOALS = "goals"
+END_STEPS = "steps"
+
+
+@dataclass(frozen=True)
+class StopRule:
+    """A run ends after ``max_steps`` steps or, if set, once the water was reached
+    ``max_goals`` times (``None``: goals keep counting until the last step)."""
+
+    max_steps: int = 450
+    max_goals: int | None = 10
+
+    def reason(self, steps: int, goals: int) -> str | None:
+        if self.max_goals is not None and goals >= self.max_goals:
+            return END_GOALS
+        if steps >= self.max_steps:
+            return END_STEPS
+        return None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"max_steps": self.max_steps, "max_goals": self.max_goals}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> StopRule:
+        goals = data.get("max_goals")
+        return cls(int(data["max_steps"]), None if goals is None else int(goals))
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything that defines a run: task variant, learner and stop rule."""
+
+    task: TaskSpec = field(default_factory=TaskSpec)
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    stop: StopRule = field(default_factory=StopRule)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "task": self.task.to_dict(),
+            "learner": self.learner.to_dict(),
+            "stop": self.stop.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RunSpec:
+        return cls(
+            TaskSpec.from_dict(data["task"]),
+            LearnerConfig.from_dict(data["learner"]),
+            StopRule.from_dict(data["stop"]),
+        )
+
+
+@dataclass(frozen=True)
+class StepTaken:
+    """One move, as shown to the trainer and as logged."""
+
+    step: int
+    episode: int
+    cell: Cell
+    action: int
+    next_cell: Cell
+    goal: bool
+    pit: bool
+    goals: int
+    steps_left: int
+    td_updates: int
+    participant_now: float | None
+    finished: tuple[FinishedStep, ...]
+    end_reason: str | None  # set on the last step of the run
+
+
+@dataclass(frozen=True)
+class RunFinished:
+    reason: str
+    steps: int
+    goals: int
+    finished: tuple[FinishedStep, ...]
+
+
+@dataclass(frozen=True)
+class StepDue:
+    """The wall (or virtual) clock says the next step is due."""
+
+    now: float | None = None
+    kind: str = "due"
+
+
+EngineEvent = StepDue | Shown | KeyPress | RunEnded
+
+
+class SessionEngine:
+    """A learner acting in a task under a stop rule, driven by explicit events."""
+
+    def __init__(self, spec: RunSpec, seed: int) -> None:
+        self.spec = spec
+        self.seed = seed
+        self.task: Task = make_task(spec.task)
+        self.learner = Learner(self.task, spec.learner, seed)
+        self.position = self.task.start
+        self.steps = 0
+        self.episode = 0
+        self.goals = 0
+        self.pits = 0
+        self.end_reason: str | None = None
+        self.ended = False
+
+    @property
+    def steps_left(self) -> int:
+        return self.spec.stop.max_steps - self.steps
+
+    def step_due(self, participant_now: float | None = None) -> StepTaken:
+        if self.end_reason is not None:
+            raise RuntimeError("the run is over")
+        state = self.position
+        decision = self.learner.act(state, participant_now)
+        landed = int(self.task.env_next[state, decision.action])
+        goal = landed == self.task.goal
+        pit = self.task.pit is not None and landed == self.task.pit
+        step = StepTaken(
+            step=decision.step,
+            episode=self.episode,
+            cell=self.task.cells[state],
+            action=decision.action,
+            next_cell=self.task.cells[landed],
+            goal=goal,
+            pit=pit,
+            goals=self.goals + goal,
+            steps_left=self.steps_left - 1,
+            td_updates=decision.td_updates,
+            participant_now=participant_now,
+            finished=decision.finished,
+            end_reason=None,
+        )
+        self.steps += 1
+        self.goals += goal
+        self.pits += pit
+        if goal or pit:
+            self.episode += 1
+        self.position = self.task.position_after(state, decision.action)
+        self.end_reason = self.spec.stop.reason(self.steps, self.goals)
+        if self.end_reason is not None:
+            step = StepTaken(**{**step.__dict__, "end_reason": self.end_reason})
+        return step
+
+    def shown(self, step: int, participant_time: float) -> None:
+        self.learner.step_shown(step, participant_time)
+
+    def feedback(
+        self, seq: int, value: float, participant_time: float, step_on_screen: int
+    ) -> None:
+        self.learner.key_press(seq, value, participant_time, step_on_screen)
+
+    def end(self, participant_end: float | None = None, reason: str | None = None) -> RunFinished:
+        """Finish the run (the stop rule's reason, or ``reason`` when it is cut short)."""
+        if self.ended:
+            raise RuntimeError("the run has already ended")
+        self.ended = True
+        final_reason = reason or self.end_reason or "stopped"
+        self.end_reason = final_reason
+        finished = self.learner.finish(participant_end)
+        return RunFinished(final_reason, self.steps, self.goals, finished)
+
+    def apply(self, event: EngineEvent) -> StepTaken | RunFinished | None:
+        if isinstance(event, StepDue):
+            return self.step_due(event.now)
+        if isinstance(event, Shown):
+            self.shown(event.step, event.time)
+            return None
+        if isinstance(event, KeyPress):
+            self.feedback(event.seq, event.value, event.time, event.step_on_screen)
+            return None
+        return self.end(event.time)
+
+
+def replay_run(
+    spec: RunSpec, seed: int, events: Iterable[EngineEvent]
+) -> tuple[SessionEngine, list[StepTaken | RunFinished]]:
+    """The replay driver: feed a logged run's events back, in order."""
+    engine = SessionEngine(spec, seed)
+    outputs = [out for event in events if (out := engine.apply(event)) is not None]
+    return engine, outputs
+
+
+class ControlEngine:
+    """The control period: the participant drives the robot with the arrow keys until it
+    has reached the water ``goals_needed`` times. No learner; the same step records."""
+
+    def __init__(self, spec: TaskSpec, goals_needed: int = 2, max_steps: int = 500) -> None:
+        self.task = make_task(spec)
+        self.goals_needed = goals_needed
+        self.max_steps = max_steps
+        self.position = self.task.start
+        self.steps = 0
+        self.episode = 0
+        self.goals = 0
+
+    @property
+    def done(self) -> bool:
+        return self.goals >= self.goals_needed or self.steps >= self.max_steps
+
+    def move(self, action: int) -> StepTaken:
+        if self.done:
+            raise RuntimeError("the control period is over")
+        state = self.position
+        landed = int(self.task.env_next[state, action])
+        goal = landed == self.task.goal
+        pit = self.task.pit is not None and landed == self.task.pit
+        self.steps += 1
+        self.goals += goal
+        step = StepTaken(
+            step=self.steps - 1,
+            episode=self.episode,
+            cell=self.task.cells[state],
+            action=action,
+            next_cell=self.task.cells[landed],
+            goal=goal,
+            pit=pit,
+            goals=self.goals,
+            steps_left=self.max_steps - self.steps,
+            td_updates=0,
+            participant_now=None,
+            finished=(),
+            end_reason=None
+            if not self.done
+            else (END_GOALS if self.goals >= self.goals_needed else END_STEPS),
+        )
+        if goal or pit:
+            self.episode += 1
+        self.position = self.task.position_after(state, action)
+        return step

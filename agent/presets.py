@@ -1,0 +1,110 @@
+"""The papers' experiments as data (reference.md, "The experiments").
+
+Each preset names its conditions; a condition is a complete ``RunSpec`` plus the instruction
+variant its trainers read. All conditions use the baseline agent unless stated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from agent.config import LearnerConfig
+from agent.engine import RunSpec, StopRule
+from agent.gridworld import TaskSpec
+
+GAMMAS = (0.0, 0.7, 0.9, 0.99, 1.0)
+
+
+@dataclass(frozen=True)
+class ConditionSpec:
+    name: str
+    run: RunSpec
+    instruction_variant: str = "standard"  # "pit" adds: avoid the black pit
+
+    @property
+    def algorithm(self) -> str:
+        return self.run.learner.algorithm
+
+
+@dataclass(frozen=True)
+class Preset:
+    name: str
+    title: str
+    source: str
+    conditions: tuple[ConditionSpec, ...]
+
+
+def gamma_label(gamma: float) -> str:
+    return f"gamma-{gamma:g}"
+
+
+def _condition(
+    name: str, algorithm: str, gamma: float, episodic: bool, stop: StopRule, pit: bool = False
+) -> ConditionSpec:
+    return ConditionSpec(
+        name=name,
+        run=RunSpec(
+            TaskSpec(episodic=episodic, pit=pit),
+            LearnerConfig(algorithm=algorithm, gamma=gamma),  # type: ignore[arg-type]
+            stop,
+        ),
+        instruction_variant="pit" if pit else "standard",
+    )
+
+
+FIVE_GOALS_300 = StopRule(max_steps=300, max_goals=5)
+TEN_GOALS_450 = StopRule(max_steps=450, max_goals=10)
+ALWAYS_450 = StopRule(max_steps=450, max_goals=None)
+
+PRESETS: dict[str, Preset] = {
+    p.name: p
+    for p in (
+        Preset(
+            "episodic-discount",
+            "Discounting in the episodic task",
+            "001 §V-B",
+            tuple(_condition(gamma_label(g), "vi", g, True, FIVE_GOALS_300) for g in GAMMAS),
+        ),
+        Preset(
+            "continuing-task",
+            "Discounting in the continuing task",
+            "000 experiment 1",
+            tuple(_condition(gamma_label(g), "vi", g, False, TEN_GOALS_450) for g in GAMMAS),
+        ),
+        Preset(
+            "local-bias",
+            "Locally biased (UCT) updates vs full sweeps",
+            "000 experiment 2",
+            (
+                _condition("VI-cont", "vi", 0.99, False, TEN_GOALS_450),
+                _condition("aVI-cont", "avi", 0.99, False, TEN_GOALS_450),
+                _condition("aVI-epis", "avi", 0.99, True, TEN_GOALS_450),
+            ),
+        ),
+        Preset(
+            "failure-state",
+            "A failure pit",
+            "000 experiment 3",
+            (
+                _condition("VI-cont", "vi", 0.99, False, ALWAYS_450, pit=True),
+                _condition("VI-epis", "vi", 0.99, True, ALWAYS_450, pit=True),
+                _condition("aVI-cont", "avi", 0.99, False, ALWAYS_450, pit=True),
+                _condition("aVI-epis", "avi", 0.99, True, ALWAYS_450, pit=True),
+            ),
+        ),
+    )
+}
+
+PRACTICE_RUN = RunSpec(
+    TaskSpec(map_name="practice", episodic=False),
+    LearnerConfig(algorithm="vi", gamma=0.99),
+    StopRule(max_steps=60, max_goals=None),
+)
+"""The practice session: the same for every condition, on the small practice map, so that
+practice teaches the keys and the timing without hinting at the condition."""
+
+
+def get_preset(name: str) -> Preset:
+    if name not in PRESETS:
+        raise KeyError(f"unknown preset {name!r}; presets: {', '.join(PRESETS)}")
+    return PRESETS[name]

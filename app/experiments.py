@@ -1,0 +1,85 @@
+"""Creating experiments and their conditions from the papers' presets."""
+
+from __future__ import annotations
+
+import secrets
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from agent.presets import PRACTICE_RUN, ConditionSpec, get_preset
+from app.db.models import Condition, Experiment
+
+DEMO_SLUG = "demo"
+
+
+def condition_row(spec: ConditionSpec, target: int) -> Condition:
+    run = spec.run
+    return Condition(
+        name=spec.name,
+        algorithm=run.learner.algorithm,
+        gamma=run.learner.gamma,
+        episodic=run.task.episodic,
+        map_name=run.task.map_name,
+        pit=run.task.pit,
+        max_steps=run.stop.max_steps,
+        max_goals=run.stop.max_goals,
+        instruction_variant=spec.instruction_variant,
+        target_participants=target,
+        run_spec=run.to_dict(),
+    )
+
+
+def create_experiment(
+    session: Session,
+    slug: str,
+    conditions: list[ConditionSpec],
+    *,
+    name: str,
+    preset: str | None = None,
+    study: str | None = None,
+    target_per_condition: int = 25,
+    completion_code: str | None = None,
+    completion_url: str | None = None,
+) -> Experiment:
+    variants = {c.instruction_variant for c in conditions}
+    if len(variants) != 1:
+        # Instructions come before assignment (a slot is reserved when training starts).
+        raise ValueError("all conditions of an experiment must share one instruction variant")
+    if not conditions:
+        raise ValueError("an experiment needs at least one condition")
+    experiment = Experiment(
+        slug=slug,
+        name=name,
+        study=study or slug,
+        preset=preset,
+        status="open",
+        completion_code=completion_code or secrets.token_hex(4).upper(),
+        completion_url=completion_url,
+        settings={"instruction_variant": variants.pop(), "practice_run": PRACTICE_RUN.to_dict()},
+        conditions=[condition_row(c, target_per_condition) for c in conditions],
+    )
+    session.add(experiment)
+    session.flush()
+    return experiment
+
+
+def create_from_preset(
+    session: Session, preset_name: str, slug: str, **options: object
+) -> Experiment:
+    preset = get_preset(preset_name)
+    return create_experiment(
+        session,
+        slug,
+        list(preset.conditions),
+        name=str(options.pop("name", preset.title)),
+        preset=preset.name,
+        **options,  # type: ignore[arg-type]
+    )
+
+
+def ensure_demo_study(session: Session) -> Experiment | None:
+    """On first start with an empty database, the ``continuing-task`` preset as ``demo``."""
+    if session.scalar(select(func.count()).select_from(Experiment)):
+        return session.scalar(select(Experiment).where(Experiment.slug == DEMO_SLUG))
+    return create_from_preset(session, "continuing-task", DEMO_SLUG, name="Demo: continuing task")

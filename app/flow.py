@@ -1,0 +1,274 @@
+"""A participant's journey: entry from a recruitment link, stages, balanced assignment.
+
+Stages: consent → instructions → control → practice → training → survey → complete, or
+abandoned. Every decision (admission, refusal, assignment) is recorded.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import random
+import secrets
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from app.db.models import (
+    Assignment,
+    Condition,
+    Experiment,
+    Participant,
+    Refusal,
+    ServerKey,
+    SessionEvent,
+    utcnow,
+)
+
+STAGES = ("consent", "instructions", "control", "practice", "training", "survey", "complete")
+LIVE_STAGES = ("control", "practice", "training")
+PROLIFIC_KEYS = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID")
+MTURK_KEYS = ("workerId", "assignmentId", "hitId", "turkSubmitTo")
+MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"
+MAX_PARAM_LENGTH = 128
+
+
+def new_token() -> str:
+    """A participant's capability: 192 random bits, URL-safe."""
+    return secrets.token_urlsafe(24)
+
+
+def hash_key(session: Session, configured: str) -> str:
+    if configured:
+        return configured
+    key = session.get(ServerKey, "worker_hash")
+    if key is None:
+        key = ServerKey(name="worker_hash", value=secrets.token_hex(32))
+        session.add(key)
+        session.flush()
+    return key.value
+
+
+def worker_hash(key: str, platform: str, worker_id: str) -> str:
+    message = f"{platform}:{worker_id}".encode()
+    return hmac.new(key.encode(), message, hashlib.sha256).hexdigest()
+
+
+@dataclass(frozen=True)
+class Identity:
+    platform: str
+    worker_id: str | None
+    fields: dict[str, str | None]
+    preview: bool = False
+
+
+def identify(params: dict[str, str]) -> Identity:
+    """Which platform sent this participant, from the URL parameters as received."""
+    if params.get("PROLIFIC_PID"):
+        return Identity(
+            "prolific",
+            params["PROLIFIC_PID"],
+            {
+                "prolific_pid": params["PROLIFIC_PID"],
+                "study_id": params.get("STUDY_ID"),
+                "session_id": params.get("SESSION_ID"),
+            },
+        )
+    if params.get("assignmentId") == MTURK_PREVIEW:
+        return Identity("mturk", None, {}, preview=True)
+    if params.get("workerId"):
+        return Identity(
+            "mturk",
+            params["workerId"],
+            {
+                "worker_id": params["workerId"],
+                "assignment_id": params.get("assignmentId"),
+                "hit_id": params.get("hitId"),
+                "turk_submit_to": params.get("turkSubmitTo"),
+            },
+        )
+    return Identity("direct", None, {})
+
+
+@dataclass(frozen=True)
+class Entry:
+    """What the entry link leads to: a participant's page, or a polite refusal."""
+
+    participant: Participant | None
+    refusal: str | None = None  # unknown, paused, closed, preview, repeat, other-experiment
+
+
+def refuse(
+    session: Session,
+    experiment: Experiment | None,
+    reason: str,
+    params: dict[str, str],
+    user_agent: str | None,
+    hashed: str | None = None,
+    participant: Participant | None = None,
+) -> Entry:
+    session.add(
+        Refusal(
+            experiment_id=experiment.id if experiment else None,
+            participant_id=participant.id if participant else None,
+            reason=reason,
+            worker_hash=hashed,
+            url_params=params,
+            user_agent=user_agent,
+        )
+    )
+    return Entry(None, reason)
+
+
+def enter_study(
+    session: Session,
+    experiment: Experiment,
+    params: dict[str, str],
+    user_agent: str | None,
+    secret_key: str,
+    resume_token: str | None = None,
+) -> Entry:
+    """Admit, resume or refuse someone arriving by ``experiment``'s recruitment link."""
+    params = {k[:MAX_PARAM_LENGTH]: v[:MAX_PARAM_LENGTH] for k, v in params.items()}
+    identity = identify(params)
+    if identity.preview:
+        return Entry(None, "preview")
+    hashed = None
+    if identity.worker_id:
+        hashed = worker_hash(hash_key(session, secret_key), identity.platform, identity.worker_id)
+        earlier = session.scalars(
+            select(Participant).where(Participant.worker_hash == hashed).order_by(Participant.id)
+        ).all()
+        same = [p for p in earlier if p.experiment_id == experiment.id]
+        others = [
+            p
+            for p in earlier
+            if p.experiment_id != experiment.id
+            and session.get(Experiment, p.experiment_id).study == experiment.study  # type: ignore[union-attr]
+        ]
+        if others:
+            return refuse(
+                session, experiment, "other-experiment", params, user_agent, hashed, others[0]
+            )
+        if same:
+            return resume(session, experiment, same[0], params, user_agent, hashed)
+    elif resume_token:
+        existing = session.scalar(select(Participant).where(Participant.token == resume_token))
+        if existing is not None and existing.experiment_id == experiment.id:
+            return resume(session, experiment, existing, params, user_agent, None)
+    if experiment.status != "open":
+        return refuse(session, experiment, experiment.status, params, user_agent, hashed)
+    participant = Participant(
+        token=new_token(),
+        experiment_id=experiment.id,
+        platform=identity.platform,
+        worker_hash=hashed,
+        url_params=params,
+        user_agent=user_agent,
+        stage="consent",
+        last_seen_at=utcnow(),
+        **identity.fields,
+    )
+    session.add(participant)
+    session.flush()
+    record_event(session, participant, "entered", detail={"params": params})
+    return Entry(participant)
+
+
+def resume(
+    session: Session,
+    experiment: Experiment,
+    participant: Participant,
+    params: dict[str, str],
+    user_agent: str | None,
+    hashed: str | None,
+) -> Entry:
+    if participant.stage in ("complete", "abandoned"):
+        return refuse(session, experiment, "repeat", params, user_agent, hashed, participant)
+    record_event(session, participant, "returned", detail={"params": params})
+    participant.last_seen_at = utcnow()
+    return Entry(participant)
+
+
+def record_event(
+    session: Session,
+    participant: Participant,
+    kind: str,
+    *,
+    run_id: int | None = None,
+    participant_time: float | None = None,
+    detail: dict[str, Any] | None = None,
+) -> None:
+    session.add(
+        SessionEvent(
+            participant_id=participant.id,
+            run_id=run_id,
+            kind=kind,
+            server_time=time.time(),
+            participant_time=participant_time,
+            detail=detail or {},
+        )
+    )
+
+
+def advance(session: Session, participant: Participant, to: str) -> None:
+    """Move to stage ``to``; only forward, one stage at a time."""
+    current = STAGES.index(participant.stage) if participant.stage in STAGES else -1
+    if to not in STAGES or STAGES.index(to) != current + 1:
+        raise ValueError(f"cannot go from {participant.stage} to {to}")
+    participant.stage = to
+    if to == "complete":
+        participant.completed_at = utcnow()
+    record_event(session, participant, "stage", detail={"stage": to})
+
+
+def assign_condition(session: Session, participant: Participant) -> Condition:
+    """Balanced assignment: the condition with fewest active + completed participants,
+    at random among ties; the decision and its inputs are recorded."""
+    if participant.condition_id is not None:
+        condition = session.get(Condition, participant.condition_id)
+        assert condition is not None
+        return condition
+    conditions = session.scalars(
+        select(Condition)
+        .where(Condition.experiment_id == participant.experiment_id)
+        .order_by(Condition.id)
+    ).all()
+    taken = dict(
+        session.execute(
+            select(Assignment.condition_id, func.count())
+            .where(Assignment.experiment_id == participant.experiment_id)
+            .where(Assignment.released_at.is_(None))
+            .group_by(Assignment.condition_id)
+        ).all()
+    )
+    counts = {c.name: int(taken.get(c.id, 0)) for c in conditions}
+    fewest = min(counts.values())
+    candidates = [c for c in conditions if counts[c.name] == fewest]
+    seed = secrets.randbits(31)
+    chosen = random.Random(seed).choice(candidates)
+    session.add(
+        Assignment(
+            participant_id=participant.id,
+            experiment_id=participant.experiment_id,
+            condition_id=chosen.id,
+            counts=counts,
+            candidates=[c.name for c in candidates],
+            seed=seed,
+        )
+    )
+    participant.condition_id = chosen.id
+    record_event(session, participant, "assigned", detail={"condition": chosen.name})
+    return chosen
+
+
+def release_assignment(session: Session, participant: Participant) -> None:
+    for assignment in session.scalars(
+        select(Assignment)
+        .where(Assignment.participant_id == participant.id)
+        .where(Assignment.released_at.is_(None))
+    ):
+        assignment.released_at = utcnow()

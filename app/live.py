@@ -1,0 +1,503 @@
+"""The live driver: the wall clock and the participant's websocket drive the session engine.
+
+One ``ParticipantSession`` per participant in a live stage (control, practice, training),
+kept by the ``SessionManager`` across reconnects. Practice and training step on a drift-free
+schedule (step k due at start + k·step), paused while the socket is gone or the page hidden,
+and resumed at the same step with the same agent. A step is committed before it is sent, a
+press before it is acknowledged.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from collections.abc import Awaitable, Callable
+from functools import partial
+from typing import Any
+
+from fastapi import WebSocket
+from sqlalchemy.orm import Session
+
+from agent.engine import ControlEngine, SessionEngine, StepTaken
+from agent.gridworld import ACTIONS, GridMap
+from app.db.models import Participant
+from app.flow import LIVE_STAGES, record_event, release_assignment
+from app.protocol import (
+    FeedbackMsg,
+    MoveMsg,
+    PingMsg,
+    ProtocolError,
+    Ready,
+    ShownMsg,
+    VisibilityMsg,
+    server_message,
+)
+from app.recorder import Recorder
+from app.runs import OpenedRun, close_run, insert_feedback, insert_step, open_run, record_shown
+from app.settings import Settings
+
+log = logging.getLogger(__name__)
+
+NOT_STARTED, DISCONNECTED, HIDDEN = "not-started", "disconnected", "hidden"
+
+
+def grid_description(grid: GridMap, pit: bool) -> dict[str, Any]:
+    return {
+        "name": grid.name,
+        "width": grid.width,
+        "height": grid.height,
+        "open": sorted([list(c) for c in grid.open_cells]),
+        "walls": sorted(sorted([list(a), list(b)]) for a, b in (tuple(w) for w in grid.walls)),
+        "start": list(grid.start),
+        "goal": list(grid.goal),
+        "pit": list(grid.pit) if pit and grid.pit else None,
+    }
+
+
+def step_message(step: StepTaken, phase: str) -> dict[str, Any]:
+    return server_message(
+        "step",
+        phase=phase,
+        step=step.step,
+        prev=list(step.cell),
+        cell=list(step.next_cell),
+        action=ACTIONS[step.action],
+        episode=step.episode,
+        goal=step.goal,
+        pit=step.pit,
+        goals=step.goals,
+        steps_left=step.steps_left,
+    )
+
+
+class ParticipantSession:
+    def __init__(self, manager: SessionManager, participant_id: int, token: str) -> None:
+        self.manager = manager
+        self.participant_id = participant_id
+        self.token = token
+        self.ws: WebSocket | None = None
+        self.run: OpenedRun | None = None
+        self.pause_reasons: set[str] = {NOT_STARTED, DISCONNECTED}
+        self.changed = asyncio.Event()
+        self.loop_task: asyncio.Task[None] | None = None
+        self.abandon_task: asyncio.Task[None] | None = None
+        self.last_shown: tuple[float, float] | None = None  # (participant t, monotonic)
+        self.lock = asyncio.Lock()
+        self.closed = False
+
+    @property
+    def settings(self) -> Settings:
+        return self.manager.settings
+
+    @property
+    def recorder(self) -> Recorder:
+        return self.manager.recorder
+
+    @property
+    def phase(self) -> str:
+        return self.run.phase if self.run else "none"
+
+    def _ordinal(self) -> int:
+        assert self.run is not None
+        value = self.run.next_ordinal
+        self.run.next_ordinal += 1
+        return value
+
+    async def event(self, kind: str, t: float | None = None, **detail: Any) -> None:
+        run_id = self.run.run_id if self.run else None
+
+        def op(session: Session) -> None:
+            participant = session.get(Participant, self.participant_id)
+            assert participant is not None
+            record_event(
+                session, participant, kind, run_id=run_id, participant_time=t, detail=detail
+            )
+
+        await self.recorder.write(op)
+
+    # --- opening phases -------------------------------------------------------------------
+    async def open_current_run(self) -> str:
+        """Open (or rebuild) the run of the participant's stage; returns the stage."""
+
+        def op(session: Session) -> tuple[str, OpenedRun | None]:
+            participant = session.get(Participant, self.participant_id)
+            assert participant is not None
+            if participant.stage not in LIVE_STAGES:
+                return participant.stage, None
+            return participant.stage, open_run(
+                session, participant, self.settings.control_goals, self.settings.practice_steps
+            )
+
+        stage, run = await self.recorder.write(op)
+        self.run = run
+        self.last_shown = None
+        self.pause_reasons.add(NOT_STARTED)
+        return str(stage)
+
+    def hello(self) -> dict[str, Any]:
+        assert self.run is not None
+        engine = self.run.engine
+        last = self.run.last_step
+        position = engine.task.cells[engine.position]
+        if isinstance(engine, SessionEngine):
+            goals, steps_left = engine.goals, engine.steps_left
+        else:
+            goals, steps_left = engine.goals, None
+        return server_message(
+            "hello",
+            phase=self.phase,
+            map=grid_description(engine.task.grid, engine.task.pit is not None),
+            position=list(position),
+            last_step=step_message(last, self.phase) if last else None,
+            goals=goals,
+            goals_needed=engine.goals_needed if isinstance(engine, ControlEngine) else None,
+            steps_left=steps_left,
+            step_ms=self.settings.step_ms,
+            started=NOT_STARTED not in self.pause_reasons,
+            next_seq=max(self.run.feedback_seqs, default=0) + 1,
+        )
+
+    # --- connection -----------------------------------------------------------------------
+    async def attach(self, ws: WebSocket) -> None:
+        old, self.ws = self.ws, ws
+        if old is not None:
+            with contextlib.suppress(Exception):
+                await old.send_json(
+                    server_message("error", code="replaced", message="opened elsewhere")
+                )
+                await old.close(code=4000)
+        await self.event("connect" if old is None else "reconnect")
+        await self.send(self.hello())
+        self.resume(DISCONNECTED)
+
+    async def detach(self, ws: WebSocket) -> None:
+        if self.ws is not ws:
+            return
+        self.ws = None
+        await self.event("disconnect")
+        self.pause(DISCONNECTED)
+
+    async def send(self, message: dict[str, Any]) -> None:
+        ws = self.ws
+        if ws is None:
+            return
+        try:
+            await ws.send_json(message)
+        except Exception:  # the socket died under us: the receive loop will see it too
+            log.debug("send failed for participant %s", self.participant_id)
+
+    # --- pause and resume -------------------------------------------------------------------
+    def pause(self, reason: str) -> None:
+        was_running = not self.pause_reasons
+        self.pause_reasons.add(reason)
+        self.changed.set()
+        if was_running:
+            self.manager.spawn(self.event("pause", reason=reason))
+        if reason in (DISCONNECTED, HIDDEN) and self.abandon_task is None:
+            self.abandon_task = self.manager.spawn(self._abandon_later())
+
+    def resume(self, reason: str) -> None:
+        if reason not in self.pause_reasons:
+            return
+        self.pause_reasons.discard(reason)
+        self.changed.set()
+        if not self.pause_reasons:
+            self.manager.spawn(self.event("resume", reason=reason))
+        if not self.pause_reasons & {DISCONNECTED, HIDDEN} and self.abandon_task is not None:
+            self.abandon_task.cancel()
+            self.abandon_task = None
+
+    async def _abandon_later(self) -> None:
+        await asyncio.sleep(self.settings.abandon_after_s)
+        self.abandon_task = None
+        if self.pause_reasons & {DISCONNECTED, HIDDEN} and not self.closed:
+            await self.abandon()
+
+    async def abandon(self) -> None:
+        async with self.lock:
+            if self.closed:
+                return
+            self.closed = True
+            if self.loop_task is not None:
+                self.loop_task.cancel()
+            run = self.run
+            engine = run.engine if run else None
+
+            def op(session: Session) -> None:
+                participant = session.get(Participant, self.participant_id)
+                assert participant is not None
+                if run is not None and engine is not None:
+                    finished = (
+                        engine.end(reason="abandoned")
+                        if isinstance(engine, SessionEngine) and not engine.ended
+                        else None
+                    )
+                    close_run(
+                        session,
+                        self.participant_id,
+                        run.run_id,
+                        reason="abandoned",
+                        steps=engine.steps,
+                        goals=engine.goals,
+                        finished=finished.finished if finished else (),
+                        snapshot=engine.learner.snapshot()
+                        if isinstance(engine, SessionEngine)
+                        else None,
+                        end_time=None,
+                        advance_stage=False,
+                    )
+                participant.stage = "abandoned"
+                release_assignment(session, participant)
+                record_event(session, participant, "abandoned")
+
+            await self.recorder.write(op)
+        self.manager.forget(self)
+        if self.ws is not None:
+            await self.send(
+                server_message("error", code="abandoned", message="this session has ended")
+            )
+            with contextlib.suppress(Exception):
+                await self.ws.close(code=4001)
+
+    # --- messages ---------------------------------------------------------------------------
+    async def handle(self, message: object) -> None:
+        handlers: dict[type, Callable[[Any], Awaitable[None]]] = {
+            Ready: self.on_ready,
+            ShownMsg: self.on_shown,
+            FeedbackMsg: self.on_feedback,
+            MoveMsg: self.on_move,
+            PingMsg: self.on_ping,
+            VisibilityMsg: self.on_visibility,
+        }
+        await handlers[type(message)](message)
+
+    async def reject(self, code: str, message: str, raw: str | None = None) -> None:
+        await self.event("protocol-error", code=code, message=message, raw=(raw or "")[:300])
+        await self.send(server_message("error", code=code, message=message))
+
+    async def on_ready(self, _: Ready) -> None:
+        if self.run is None:
+            raise ProtocolError("out-of-phase", "no live stage")
+        self.resume(NOT_STARTED)
+        if self.phase != "control" and self.loop_task is None:
+            self.loop_task = self.manager.spawn(self._step_loop())
+
+    async def on_ping(self, message: PingMsg) -> None:
+        await self.send(server_message("pong", id=message.id, t=message.t, server_time=time.time()))
+
+    async def on_visibility(self, message: VisibilityMsg) -> None:
+        await self.event("hidden" if message.hidden else "visible", message.t)
+        if message.hidden:
+            self.pause(HIDDEN)
+        else:
+            self.resume(HIDDEN)
+
+    async def on_move(self, message: MoveMsg) -> None:
+        run = self.run
+        if run is None or not isinstance(run.engine, ControlEngine) or run.engine.done:
+            raise ProtocolError(
+                "out-of-phase", "arrow keys drive the robot only in the control period"
+            )
+        if self.pause_reasons:
+            raise ProtocolError("paused", "press Start first")
+        step = run.engine.move(ACTIONS.index(message.action))
+        await self.recorder.write(
+            partial(insert_step, run_id=run.run_id, step=step, ordinal=self._ordinal())
+        )
+        run.last_step = step
+        await self.send(step_message(step, "control"))
+        if run.engine.done:
+            await self._finish_phase(step.end_reason or "goals", None)
+
+    async def on_shown(self, message: ShownMsg) -> None:
+        run = self.run
+        if run is None:
+            raise ProtocolError("out-of-phase", "nothing is being shown")
+        if message.step >= run.engine.steps:
+            raise ProtocolError("unknown-step", f"step {message.step} has not been sent")
+        if message.step not in run.shown_steps:
+            run.shown_steps.add(message.step)
+            ordinal = self._ordinal()
+            if isinstance(run.engine, SessionEngine):
+                run.engine.shown(message.step, message.t)
+                self.last_shown = (message.t, time.monotonic())
+            await self.recorder.write(
+                partial(
+                    record_shown,
+                    run_id=run.run_id,
+                    step=message.step,
+                    time_shown=message.t,
+                    ordinal=ordinal,
+                )
+            )
+        await self.send(server_message("ack", shown=message.step))
+
+    async def on_feedback(self, message: FeedbackMsg) -> None:
+        run = self.run
+        if run is None or not isinstance(run.engine, SessionEngine):
+            raise ProtocolError(
+                "out-of-phase", "reward and punishment count only while the robot learns"
+            )
+        if message.step >= run.engine.steps:
+            raise ProtocolError("unknown-step", f"step {message.step} has not been sent")
+        if message.seq not in run.feedback_seqs:
+            run.feedback_seqs.add(message.seq)
+            credited = not message.repeat and not run.engine.ended
+            ordinal = self._ordinal() if credited else None
+            if credited:
+                run.engine.feedback(message.seq, float(message.value), message.t, message.step)
+            await self.recorder.write(
+                partial(
+                    insert_feedback,
+                    run_id=run.run_id,
+                    seq=message.seq,
+                    value=float(message.value),
+                    key=message.key,
+                    participant_time=message.t,
+                    step_on_screen=message.step,
+                    auto_repeat=message.repeat,
+                    ordinal=ordinal,
+                )
+            )
+        await self.send(server_message("ack", seq=message.seq))
+
+    # --- the step loop ----------------------------------------------------------------------
+    def participant_now(self) -> float | None:
+        """The participant's clock now, extrapolated from the last "shown" report."""
+        if self.last_shown is None:
+            return None
+        t, received = self.last_shown
+        return t + (time.monotonic() - received)
+
+    async def _wait_until(self, deadline: float, ignore_pause: bool = False) -> bool:
+        """Sleep until ``deadline`` (monotonic); False as soon as the session is paused."""
+        while True:
+            if self.pause_reasons and not ignore_pause:
+                return False
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return True
+            self.changed.clear()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self.changed.wait(), remaining)
+
+    async def _wait_unpaused(self) -> None:
+        while self.pause_reasons:
+            self.changed.clear()
+            await self.changed.wait()
+
+    async def _step_loop(self) -> None:
+        run = self.run
+        assert run is not None and isinstance(run.engine, SessionEngine)
+        engine = run.engine
+        step_s = self.settings.step_ms / 1000
+        next_due = time.monotonic()
+        try:
+            while engine.end_reason is None:
+                if not await self._wait_until(next_due):
+                    await self._wait_unpaused()
+                    next_due = time.monotonic() + step_s  # the step on screen gets a fresh interval
+                    continue
+                step = engine.step_due(self.participant_now())
+                await self.recorder.write(
+                    partial(insert_step, run_id=run.run_id, step=step, ordinal=self._ordinal())
+                )
+                run.last_step = step
+                await self.send(step_message(step, run.phase))
+                next_due += step_s
+                if time.monotonic() - next_due > step_s:  # fell a whole step behind: no burst
+                    next_due = time.monotonic()
+            await self._wait_until(next_due, ignore_pause=True)  # the last step's interval
+            await self._finish_phase(engine.end_reason, self.participant_now())
+        except asyncio.CancelledError:
+            raise
+        except Exception:
+            log.exception("step loop of participant %s failed", self.participant_id)
+            await self.send(
+                server_message("error", code="server", message="a server error occurred")
+            )
+
+    async def _finish_phase(self, reason: str, end_time: float | None) -> None:
+        async with self.lock:
+            run = self.run
+            assert run is not None
+            engine = run.engine
+            finished = (
+                engine.end(end_time)
+                if isinstance(engine, SessionEngine) and not engine.ended
+                else None
+            )
+            stage = await self.recorder.write(
+                partial(
+                    close_run,
+                    participant_id=self.participant_id,
+                    run_id=run.run_id,
+                    reason=reason,
+                    steps=engine.steps,
+                    goals=engine.goals,
+                    finished=finished.finished if finished else (),
+                    snapshot=engine.learner.snapshot()
+                    if isinstance(engine, SessionEngine)
+                    else None,
+                    end_time=end_time,
+                    advance_stage=True,
+                )
+            )
+            self.loop_task = None
+            ended = server_message(
+                "run_end",
+                phase=run.phase,
+                reason=reason,
+                goals=engine.goals,
+                steps=engine.steps,
+                next=stage,
+            )
+            if stage in LIVE_STAGES:
+                await self.open_current_run()
+                await self.send(ended)
+                await self.send(self.hello())
+            else:
+                self.closed = True
+                self.manager.forget(self)
+                await self.send({**ended, "url": f"/p/{self.token}"})
+
+
+class SessionManager:
+    """All live participant sessions of this server process."""
+
+    def __init__(self, settings: Settings, recorder: Recorder) -> None:
+        self.settings = settings
+        self.recorder = recorder
+        self.sessions: dict[int, ParticipantSession] = {}
+        self.tasks: set[asyncio.Task[Any]] = set()
+
+    def spawn(self, coro: Awaitable[Any]) -> asyncio.Task[Any]:
+        task = asyncio.ensure_future(coro)
+        self.tasks.add(task)
+        task.add_done_callback(self.tasks.discard)
+        return task
+
+    async def session_for(self, participant_id: int, token: str) -> ParticipantSession | None:
+        """The participant's live session, opened or rebuilt; None outside live stages."""
+        session = self.sessions.get(participant_id)
+        if session is not None and not session.closed:
+            return session
+        session = ParticipantSession(self, participant_id, token)
+        stage = await session.open_current_run()
+        if stage not in LIVE_STAGES:
+            return None
+        self.sessions[participant_id] = session
+        return session
+
+    def forget(self, session: ParticipantSession) -> None:
+        if self.sessions.get(session.participant_id) is session:
+            del self.sessions[session.participant_id]
+
+    async def shutdown(self) -> None:
+        for task in list(self.tasks):
+            task.cancel()
+        for task in list(self.tasks):
+            with contextlib.suppress(BaseException):
+                await task

@@ -1,0 +1,115 @@
+"""The websocket protocol, version 1: JSON messages validated with pydantic.
+
+Documented in ``docs/protocol.md``. Client → server messages are parsed here; anything
+malformed, oversized or out of phase gets an ``error`` reply and is recorded, and never ends
+the run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
+
+PROTOCOL_VERSION = 1
+
+
+class _Message(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+def _finite(value: float) -> float:
+    if not math.isfinite(value):
+        raise ValueError("must be a finite number")
+    return value
+
+
+class Ready(_Message):
+    """The page is drawn and the participant pressed Start (or came back)."""
+
+    type: Literal["ready"]
+
+
+class ShownMsg(_Message):
+    """The frame that drew step ``step`` was shown at participant time ``t`` (seconds)."""
+
+    type: Literal["shown"]
+    step: int = Field(ge=0)
+    t: float
+
+    _t = field_validator("t")(_finite)
+
+
+class FeedbackMsg(_Message):
+    """A key went down: ``value`` +1 ('/') or −1 ('z'), at participant time ``t``."""
+
+    type: Literal["feedback"]
+    seq: int = Field(ge=0, le=10_000_000)
+    value: Literal[1, -1]
+    key: str = Field(max_length=16)
+    t: float
+    step: int = Field(ge=-1)
+    repeat: bool = False
+
+    _t = field_validator("t")(_finite)
+
+
+class MoveMsg(_Message):
+    """Control period: the participant pressed an arrow key."""
+
+    type: Literal["move"]
+    action: Literal["up", "down", "left", "right"]
+
+
+class PingMsg(_Message):
+    type: Literal["ping"]
+    id: int
+    t: float
+
+    _t = field_validator("t")(_finite)
+
+
+class VisibilityMsg(_Message):
+    type: Literal["visibility"]
+    hidden: bool
+    t: float
+
+    _t = field_validator("t")(_finite)
+
+
+ClientMessage = Annotated[
+    Ready | ShownMsg | FeedbackMsg | MoveMsg | PingMsg | VisibilityMsg, Field(discriminator="type")
+]
+_client_adapter: TypeAdapter[ClientMessage] = TypeAdapter(ClientMessage)
+
+
+class ProtocolError(Exception):
+    def __init__(self, code: str, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message = message
+
+
+def parse_client_message(raw: str | bytes, max_bytes: int) -> ClientMessage:
+    if len(raw) > max_bytes:
+        raise ProtocolError("too-large", f"messages are limited to {max_bytes} bytes")
+    try:
+        data = json.loads(raw)
+    except (ValueError, UnicodeDecodeError) as error:
+        raise ProtocolError("bad-json", f"not JSON: {error}") from error
+    if not isinstance(data, dict):
+        raise ProtocolError("bad-message", "a message is a JSON object with a 'type'")
+    data.pop("v", None)
+    try:
+        return _client_adapter.validate_python(data)
+    except ValidationError as error:
+        details = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in error.errors()[:3]
+        )
+        raise ProtocolError("invalid", details) from error
+
+
+def server_message(kind: str, **fields: Any) -> dict[str, Any]:
+    return {"v": PROTOCOL_VERSION, "type": kind, **fields}

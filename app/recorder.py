@@ -1,0 +1,104 @@
+"""The recorder: every write of every live session, committed in groups.
+
+A session awaits ``write(op)``; the op runs inside the next group's transaction, and the
+await returns once that transaction has committed. This is what lets the live driver commit
+a step before sending it and a key press before acknowledging it, while a server with many
+sessions pays for one commit per few milliseconds rather than one per row. If a group fails,
+its ops are retried one by one, so one bad row never loses the others' data.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import Callable
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from app.db.session import Database
+
+log = logging.getLogger(__name__)
+
+Op = Callable[[Session], Any]
+
+
+class Recorder:
+    def __init__(self, db: Database, group_window_s: float = 0.002) -> None:
+        self.db = db
+        self.group_window_s = group_window_s
+        self._pending: list[tuple[Op, asyncio.Future[Any]]] = []
+        self._wake: asyncio.Event | None = None
+        self._task: asyncio.Task[None] | None = None
+        self.commits = 0
+        self.ops_written = 0
+
+    async def start(self) -> None:
+        self._wake = asyncio.Event()
+        self._task = asyncio.create_task(self._loop(), name="recorder")
+
+    async def stop(self) -> None:
+        """Write everything still pending, then stop."""
+        if self._task is None:
+            return
+        self._task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await self._task
+        self._task = None
+        await self._flush()
+
+    async def write(self, op: Op) -> Any:
+        """Run ``op(session)`` in the next group commit; returns its result once committed."""
+        if self._task is None or self._wake is None:
+            return await asyncio.to_thread(self._run_alone, op)
+        future: asyncio.Future[Any] = asyncio.get_running_loop().create_future()
+        self._pending.append((op, future))
+        self._wake.set()
+        return await future
+
+    async def _loop(self) -> None:
+        assert self._wake is not None
+        while True:
+            await self._wake.wait()
+            if self.group_window_s:
+                await asyncio.sleep(self.group_window_s)
+            self._wake.clear()
+            await self._flush()
+
+    async def _flush(self) -> None:
+        batch, self._pending = self._pending, []
+        if not batch:
+            return
+        results = await asyncio.to_thread(self._commit_group, [op for op, _ in batch])
+        for (_, future), (ok, value) in zip(batch, results, strict=True):
+            if future.done():
+                continue
+            if ok:
+                future.set_result(value)
+            else:
+                future.set_exception(value)
+
+    def _commit_group(self, ops: list[Op]) -> list[tuple[bool, Any]]:
+        try:
+            with self.db.transaction() as session:
+                values = [op(session) for op in ops]
+            self.commits += 1
+            self.ops_written += len(ops)
+            return [(True, v) for v in values]
+        except Exception:
+            log.exception("group commit of %d ops failed; retrying one by one", len(ops))
+        results: list[tuple[bool, Any]] = []
+        for op in ops:
+            try:
+                results.append((True, self._run_alone(op)))
+            except Exception as error:  # reported to the op's own writer
+                results.append((False, error))
+        return results
+
+    def _run_alone(self, op: Op) -> Any:
+        with self.db.transaction() as session:
+            value = op(session)
+        self.commits += 1
+        self.ops_written += 1
+        return value

@@ -1,0 +1,230 @@
+"""The participant's pages: entry link, consent, instructions, task, survey, completion."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+from urllib.parse import quote
+
+from fastapi import APIRouter, Form, HTTPException, Request
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from fastapi.templating import Jinja2Templates
+from sqlalchemy import select, text
+from sqlalchemy.orm import Session
+
+from app.db.models import Experiment, Participant, SurveyAnswer, utcnow
+from app.flow import advance, enter_study, record_event
+from app.services import ServicesDep, SessionDep
+from app.settings import ROOT
+
+router = APIRouter()
+templates = Jinja2Templates(directory=str(ROOT / "templates"))
+
+INSTRUCTION_PAGES = 4
+PROLIFIC_COMPLETE = "https://app.prolific.com/submissions/complete"
+SURVEY_QUESTIONS = {
+    "strategy": "How did you decide when to reward and when to punish Kermitbot?",
+    "learning": "How well did Kermitbot learn from you? (1 = not at all, 5 = very well)",
+    "problems": "Did anything go wrong (for example, the page froze or keys did not work)?",
+}
+REFUSALS = {
+    "unknown": (
+        "Study not found",
+        "This link does not lead to a study. Please check the link you were given.",
+    ),
+    "paused": (
+        "Not accepting participants now",
+        "This study is not accepting participants at the moment. Please try again later.",
+    ),
+    "closed": (
+        "Study closed",
+        "This study has finished and is no longer accepting participants. "
+        "Thank you for your interest.",
+    ),
+    "preview": (
+        "Kermitbot study",
+        "Accept the task to begin. You will teach a small robot to find water by rewarding "
+        "and punishing it; it takes about 15 minutes.",
+    ),
+    "repeat": (
+        "Thank you",
+        "Our records show that you have already taken part in this study, so you cannot take "
+        "part again. Thank you for your interest.",
+    ),
+    "other-experiment": (
+        "Thank you",
+        "Our records show that you have already taken part in a related study, so you cannot "
+        "take part in this one. Thank you for your interest.",
+    ),
+    "abandoned": (
+        "Session ended",
+        "This session ended because the page was away for too long. Thank you for your time.",
+    ),
+}
+
+
+def message_page(request: Request, reason: str, status: int = 200) -> HTMLResponse:
+    title, body = REFUSALS[reason]
+    return templates.TemplateResponse(
+        request, "message.html", {"title": title, "body": body}, status_code=status
+    )
+
+
+def participant_or_404(db: Session, token: str) -> Participant:
+    participant = db.scalar(select(Participant).where(Participant.token == token))
+    if participant is None:
+        raise HTTPException(status_code=404, detail="unknown participant link")
+    return participant
+
+
+def experiment_of(db: Session, participant: Participant) -> Experiment:
+    experiment = db.get(Experiment, participant.experiment_id)
+    assert experiment is not None
+    return experiment
+
+
+def to_stage(token: str) -> RedirectResponse:
+    return RedirectResponse(f"/p/{token}", status_code=303)
+
+
+@router.get("/healthz")
+def healthz(db: SessionDep) -> dict[str, str]:
+    db.execute(text("SELECT 1"))
+    return {"status": "ok"}
+
+
+@router.get("/", response_class=HTMLResponse)
+def home(request: Request) -> HTMLResponse:
+    return templates.TemplateResponse(
+        request,
+        "message.html",
+        {
+            "title": "Kermitbot",
+            "body": "Kermitbot study server. Participants arrive by their study's link.",
+        },
+    )
+
+
+@router.get("/study/{slug}", response_class=HTMLResponse)
+def enter(request: Request, slug: str, db: SessionDep, services: ServicesDep) -> Response:
+    experiment = db.scalar(select(Experiment).where(Experiment.slug == slug))
+    if experiment is None:
+        return message_page(request, "unknown", 404)
+    params = dict(request.query_params)
+    cookie = f"kb_{experiment.id}"
+    entry = enter_study(
+        db,
+        experiment,
+        params,
+        request.headers.get("user-agent"),
+        services.settings.secret_key,
+        resume_token=request.cookies.get(cookie),
+    )
+    db.commit()
+    if entry.participant is None:
+        return message_page(request, entry.refusal or "unknown", 200)
+    response = to_stage(entry.participant.token)
+    response.set_cookie(
+        cookie, entry.participant.token, httponly=True, samesite="lax", max_age=7 * 86400
+    )
+    return response
+
+
+@router.get("/p/{token}", response_class=HTMLResponse)
+def stage_page(request: Request, token: str, db: SessionDep) -> Response:
+    participant = participant_or_404(db, token)
+    experiment = experiment_of(db, participant)
+    participant.last_seen_at = utcnow()
+    db.commit()
+    context: dict[str, Any] = {"token": token, "experiment": experiment, "participant": participant}
+    stage = participant.stage
+    if stage == "consent":
+        return templates.TemplateResponse(request, "consent.html", context)
+    if stage == "instructions":
+        return RedirectResponse(f"/p/{token}/instructions/1", status_code=303)
+    if stage in ("control", "practice", "training"):
+        context["pit"] = experiment.settings.get("instruction_variant") == "pit"
+        return templates.TemplateResponse(request, "task.html", context)
+    if stage == "survey":
+        return templates.TemplateResponse(
+            request, "survey.html", {**context, "questions": SURVEY_QUESTIONS}
+        )
+    if stage == "complete":
+        return templates.TemplateResponse(
+            request, "complete.html", {**context, **completion(participant, experiment)}
+        )
+    return message_page(request, "abandoned")
+
+
+@router.post("/p/{token}/consent")
+def give_consent(token: str, db: SessionDep, agree: Annotated[str, Form()] = "") -> Response:
+    participant = participant_or_404(db, token)
+    if participant.stage == "consent":
+        if agree != "yes":
+            raise HTTPException(status_code=400, detail="please tick the box to agree")
+        participant.consented_at = utcnow()
+        record_event(db, participant, "consent")
+        advance(db, participant, "instructions")
+        db.commit()
+    return to_stage(token)
+
+
+@router.get("/p/{token}/instructions/{page}", response_class=HTMLResponse)
+def instructions(request: Request, token: str, page: int, db: SessionDep) -> Response:
+    participant = participant_or_404(db, token)
+    if participant.stage != "instructions":
+        return to_stage(token)
+    if not 1 <= page <= INSTRUCTION_PAGES:
+        raise HTTPException(status_code=404, detail="no such instruction page")
+    experiment = experiment_of(db, participant)
+    record_event(db, participant, "instruction-page", detail={"page": page})
+    db.commit()
+    return templates.TemplateResponse(
+        request,
+        "instructions.html",
+        {
+            "token": token,
+            "page": page,
+            "pages": INSTRUCTION_PAGES,
+            "pit": experiment.settings.get("instruction_variant") == "pit",
+        },
+    )
+
+
+@router.post("/p/{token}/instructions")
+def finish_instructions(token: str, db: SessionDep) -> Response:
+    participant = participant_or_404(db, token)
+    if participant.stage == "instructions":
+        advance(db, participant, "control")
+        db.commit()
+    return to_stage(token)
+
+
+@router.post("/p/{token}/survey")
+async def submit_survey(request: Request, token: str, db: SessionDep) -> Response:
+    participant = participant_or_404(db, token)
+    if participant.stage == "survey":
+        form = await request.form()
+        for key in SURVEY_QUESTIONS:
+            answer = str(form.get(key, ""))[:4000]
+            db.add(SurveyAnswer(participant_id=participant.id, question=key, answer=answer))
+        advance(db, participant, "complete")
+        db.commit()
+    return to_stage(token)
+
+
+def completion(participant: Participant, experiment: Experiment) -> dict[str, Any]:
+    code = experiment.completion_code
+    if participant.platform == "prolific":
+        url = (
+            experiment.completion_url
+            or f"https://app.prolific.com/submissions/complete?cc={quote(code)}"
+        )
+        return {"code": code, "redirect_url": url}
+    if participant.platform == "mturk":
+        base = (participant.turk_submit_to or "https://www.mturk.com").rstrip("/")
+        return {
+            "code": code,
+            "mturk_action": f"{base}/mturk/externalSubmit",
+            "assignment_id": participant.assignment_id,
+        }
+    return {"code": code}

@@ -1,0 +1,229 @@
+"""Database side of runs: opening a phase's run, recording steps and presses, rebuilding an
+engine from the log (the replay driver), closing a run. All functions take a Session and
+are called inside the recorder's group commits or a request's transaction."""
+
+from __future__ import annotations
+
+import secrets
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import select, update
+from sqlalchemy.orm import Session
+
+from agent.credit import FinishedStep
+from agent.engine import (
+    ControlEngine,
+    EngineEvent,
+    RunFinished,
+    RunSpec,
+    SessionEngine,
+    StepDue,
+    StepTaken,
+    replay_run,
+)
+from agent.gridworld import TaskSpec
+from agent.replay import KeyPress, Shown
+from app.db.models import Condition, Credit, Experiment, Feedback, Participant, Run, Step, utcnow
+from app.flow import advance, assign_condition, record_event
+
+NEXT_STAGE = {"control": "practice", "practice": "training", "training": "survey"}
+
+
+@dataclass
+class OpenedRun:
+    run_id: int
+    phase: str
+    spec: dict[str, Any]
+    seed: int
+    engine: SessionEngine | ControlEngine
+    next_ordinal: int
+    shown_steps: set[int]
+    feedback_seqs: set[int]
+    last_step: StepTaken | None
+
+
+def control_task(experiment: Experiment) -> TaskSpec:
+    """The control period is on Loop-Maze as trained, with the pit when the study has one."""
+    return TaskSpec(pit=experiment.settings.get("instruction_variant") == "pit")
+
+
+def phase_spec(
+    session: Session, participant: Participant, phase: str
+) -> tuple[dict[str, Any], int | None]:
+    experiment = session.get(Experiment, participant.experiment_id)
+    assert experiment is not None
+    if phase == "control":
+        return {"control": True, "task": control_task(experiment).to_dict()}, None
+    if phase == "practice":
+        return dict(experiment.settings["practice_run"]), None
+    condition: Condition = assign_condition(session, participant)
+    return dict(condition.run_spec), condition.id
+
+
+def open_run(
+    session: Session, participant: Participant, control_goals: int, practice_steps: int
+) -> OpenedRun:
+    """The run of the participant's current stage: resumed from the log if it exists."""
+    phase = participant.stage
+    run = session.scalar(
+        select(Run).where(Run.participant_id == participant.id, Run.phase == phase)
+    )
+    if run is None:
+        spec, condition_id = phase_spec(session, participant, phase)
+        if phase == "practice":
+            spec["stop"] = {**spec["stop"], "max_steps": practice_steps}
+        if phase == "control":
+            spec["goals_needed"] = control_goals
+        run = Run(
+            participant_id=participant.id,
+            condition_id=condition_id,
+            phase=phase,
+            seed=secrets.randbits(31),
+            run_spec=spec,
+        )
+        session.add(run)
+        session.flush()
+        record_event(session, participant, "run-opened", run_id=run.id, detail={"phase": phase})
+    return rebuild(session, run)
+
+
+def rebuild(session: Session, run: Run) -> OpenedRun:
+    """The replay driver: the logged events of ``run``, in their original order."""
+    steps = session.scalars(select(Step).where(Step.run_id == run.id).order_by(Step.index)).all()
+    presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id)).all()
+    engine: SessionEngine | ControlEngine
+    outputs: list[StepTaken | RunFinished] = []
+    if run.run_spec.get("control"):
+        engine = ControlEngine(
+            TaskSpec.from_dict(run.run_spec["task"]), run.run_spec["goals_needed"]
+        )
+        outputs = [engine.move(s.action) for s in steps]
+    else:
+        events: list[tuple[int, EngineEvent]] = []
+        for s in steps:
+            events.append((s.ordinal, StepDue(s.participant_now)))
+            if s.shown_ordinal is not None and s.shown_time is not None:
+                events.append((s.shown_ordinal, Shown(s.index, s.shown_time)))
+        for f in presses:
+            if f.ordinal is not None:
+                events.append(
+                    (f.ordinal, KeyPress(f.seq, f.value, f.participant_time, f.step_on_screen))
+                )
+        events.sort(key=lambda e: e[0])
+        engine, outputs = replay_run(
+            RunSpec.from_dict(run.run_spec), run.seed, [e for _, e in events]
+        )
+    ordinals = [s.ordinal for s in steps] + [s.shown_ordinal or 0 for s in steps]
+    ordinals += [f.ordinal or 0 for f in presses]
+    taken = [o for o in outputs if isinstance(o, StepTaken)]
+    return OpenedRun(
+        run_id=run.id,
+        phase=run.phase,
+        spec=run.run_spec,
+        seed=run.seed,
+        engine=engine,
+        next_ordinal=max(ordinals, default=-1) + 1,
+        shown_steps={s.index for s in steps if s.shown_time is not None},
+        feedback_seqs={f.seq for f in presses},
+        last_step=taken[-1] if taken else None,
+    )
+
+
+def credit_rows(run_id: int, finished: tuple[FinishedStep, ...]) -> list[Credit]:
+    return [
+        Credit(run_id=run_id, feedback_seq=seq, step_index=f.step, share=share)
+        for f in finished
+        for seq, share in f.credits
+    ]
+
+
+def insert_step(session: Session, run_id: int, step: StepTaken, ordinal: int) -> None:
+    session.add(
+        Step(
+            run_id=run_id,
+            index=step.step,
+            episode=step.episode,
+            x=step.cell[0],
+            y=step.cell[1],
+            action=step.action,
+            next_x=step.next_cell[0],
+            next_y=step.next_cell[1],
+            goal=step.goal,
+            pit=step.pit,
+            td_updates=step.td_updates,
+            ordinal=ordinal,
+            server_time=time.time(),
+            participant_now=step.participant_now,
+        )
+    )
+    session.add_all(credit_rows(run_id, step.finished))
+    session.execute(
+        update(Run).where(Run.id == run_id).values(steps=step.step + 1, goals=step.goals)
+    )
+
+
+def record_shown(session: Session, run_id: int, step: int, time_shown: float, ordinal: int) -> None:
+    session.execute(
+        update(Step)
+        .where(Step.run_id == run_id, Step.index == step, Step.shown_time.is_(None))
+        .values(shown_time=time_shown, shown_server_time=time.time(), shown_ordinal=ordinal)
+    )
+
+
+def insert_feedback(
+    session: Session,
+    run_id: int,
+    *,
+    seq: int,
+    value: float,
+    key: str,
+    participant_time: float,
+    step_on_screen: int,
+    auto_repeat: bool,
+    ordinal: int | None,
+) -> None:
+    session.add(
+        Feedback(
+            run_id=run_id,
+            seq=seq,
+            value=value,
+            key=key,
+            participant_time=participant_time,
+            server_time=time.time(),
+            step_on_screen=step_on_screen,
+            auto_repeat=auto_repeat,
+            ordinal=ordinal,
+        )
+    )
+
+
+def close_run(
+    session: Session,
+    participant_id: int,
+    run_id: int,
+    *,
+    reason: str,
+    steps: int,
+    goals: int,
+    finished: tuple[FinishedStep, ...],
+    snapshot: dict[str, Any] | None,
+    end_time: float | None,
+    advance_stage: bool,
+) -> str:
+    """End the run; move the participant on (or mark them abandoned). Returns the stage."""
+    session.add_all(credit_rows(run_id, finished))
+    run = session.get(Run, run_id)
+    participant = session.get(Participant, participant_id)
+    assert run is not None and participant is not None
+    run.ended_at = utcnow()
+    run.end_reason = reason
+    run.steps = steps
+    run.goals = goals
+    run.final_snapshot = snapshot
+    run.end_participant_time = end_time
+    record_event(session, participant, "run-ended", run_id=run_id, detail={"reason": reason})
+    if advance_stage:
+        advance(session, participant, NEXT_STAGE[run.phase])
+    return participant.stage

@@ -1,0 +1,39 @@
+"""What a running server holds, and the dependencies routes use to reach it."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Annotated
+
+from fastapi import Depends, Request
+from sqlalchemy.orm import Session
+
+from app.db.session import Database
+from app.live import SessionManager
+from app.recorder import Recorder
+from app.settings import Settings
+
+
+@dataclass
+class Services:
+    settings: Settings
+    db: Database
+    recorder: Recorder
+    sessions: SessionManager
+
+
+def get_services(request: Request) -> Services:
+    services: Services = request.app.state.services
+    return services
+
+
+def get_db_session(services: Annotated[Services, Depends(get_services)]) -> Iterator[Session]:
+    """A session per request; handlers that change data commit before they answer, so the
+    next request (often the redirect's target) sees the change."""
+    with services.db.session() as session:
+        yield session
+
+
+ServicesDep = Annotated[Services, Depends(get_services)]
+SessionDep = Annotated[Session, Depends(get_db_session)]

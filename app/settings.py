@@ -1,0 +1,45 @@
+"""The server's one configuration class: environment variables (``KERMITBOT_*``) and ``.env``."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="KERMITBOT_", env_file=".env", extra="ignore")
+
+    database_url: str = "sqlite:///kermitbot.db"
+    """SQLAlchemy URL; SQLite file by default, ``postgresql+psycopg://…`` for PostgreSQL."""
+    host: str = "127.0.0.1"
+    port: int = 8000
+    public_url: str = ""
+    """Base URL participants reach (for printed and copied links); default http://host:port."""
+    secret_key: str = ""
+    """Keys the worker-id hash. Empty: a random key is made once and kept in the database."""
+    step_ms: int = Field(default=800, ge=1)
+    """The agent takes one step every ``step_ms`` milliseconds (the papers: 800)."""
+    abandon_after_s: float = Field(default=300.0, gt=0)
+    """A run paused this long (socket gone or page hidden) is abandoned, its slot released."""
+    practice_steps: int = Field(default=60, ge=1)
+    control_goals: int = Field(default=2, ge=1)
+    max_message_bytes: int = Field(default=4096, ge=256)
+    """Websocket messages larger than this are refused (and recorded)."""
+    group_commit_ms: float = Field(default=2.0, ge=0)
+    """The recorder waits this long to gather rows from many sessions into one commit."""
+    demo_study: bool = True
+    """On first start with an empty database, create the ``demo`` study."""
+
+    @property
+    def base_url(self) -> str:
+        return self.public_url.rstrip("/") or f"http://{self.host}:{self.port}"
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

@@ -1,0 +1,63 @@
+// A reconnecting websocket: derives ws/wss from the page's location, retries with backoff,
+// reports its state for the page to show, and keeps an outbox of messages the server must
+// acknowledge (feedback by seq, "shown" by step), resent after every reconnect.
+export class Connection {
+  constructor(path, { onMessage, onState }) {
+    this.url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}${path}`;
+    this.onMessage = onMessage;
+    this.onState = onState;
+    this.outbox = new Map();
+    this.retryMs = 500;
+    this.stopped = false;
+    this.open();
+  }
+
+  open() {
+    this.onState("connecting");
+    const socket = new WebSocket(this.url);
+    this.socket = socket;
+    socket.addEventListener("open", () => {
+      this.retryMs = 500;
+      this.onState("open");
+    });
+    socket.addEventListener("message", (event) => {
+      let message;
+      try { message = JSON.parse(event.data); } catch { return; }
+      if (message.type === "ack") this.acknowledge(message);
+      this.onMessage(message);
+    });
+    socket.addEventListener("close", (event) => {
+      if (this.socket !== socket) return;
+      if (this.stopped || event.code === 4000 || event.code === 4001 || event.code === 4100 || event.code === 4404) {
+        this.onState(this.stopped ? "done" : "closed");
+        return;
+      }
+      this.onState("closed");
+      setTimeout(() => this.open(), this.retryMs);
+      this.retryMs = Math.min(this.retryMs * 2, 5000);
+    });
+  }
+
+  resendOutbox() {
+    for (const message of this.outbox.values()) this.sendNow(message);
+  }
+
+  acknowledge(ack) {
+    if (ack.seq !== undefined) this.outbox.delete(`feedback:${ack.seq}`);
+    if (ack.shown !== undefined) this.outbox.delete(`shown:${ack.shown}`);
+  }
+
+  send(message) { this.sendNow({ v: 1, ...message }); }
+
+  sendReliably(key, message) {
+    const full = { v: 1, ...message };
+    this.outbox.set(key, full);
+    this.sendNow(full);
+  }
+
+  sendNow(message) {
+    if (this.socket && this.socket.readyState === WebSocket.OPEN) this.socket.send(JSON.stringify(message));
+  }
+
+  stop() { this.stopped = true; if (this.socket) this.socket.close(1000); }
+}

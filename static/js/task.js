@@ -1,0 +1,167 @@
+// The task page: control period, practice and training, over one reconnecting socket.
+import { participantTime } from "./clock.js";
+import { Connection } from "./connection.js";
+import { GridView } from "./grid.js";
+
+const root = document.getElementById("task");
+const token = root.dataset.token;
+const pit = root.dataset.pit === "yes";
+const grid = new GridView(document.getElementById("grid"));
+const overlay = document.getElementById("overlay");
+const overlayTitle = document.getElementById("overlay-title");
+const overlayText = document.getElementById("overlay-text");
+const startButton = document.getElementById("start");
+const phaseName = document.getElementById("phase-name");
+const counts = document.getElementById("counts");
+const connectionBadge = document.getElementById("connection");
+const flash = document.getElementById("flash");
+const controlHelp = document.getElementById("control-help");
+
+const PHASES = {
+  control: {
+    name: "Driving practice",
+    title: "Driving practice",
+    text: "Use the arrow keys to drive Kermitbot to the water. Do it twice to learn the maze.",
+  },
+  practice: {
+    name: "Practice training",
+    title: "Practice training",
+    text: "Now Kermitbot moves by itself on a small practice map, one step about every second. Press / to reward and z to punish. This practice does not count.",
+  },
+  training: {
+    name: "Training",
+    title: "Training",
+    text: "Teach Kermitbot to find the water as fast as possible" + (pit ? ", and to avoid the black pit that takes it back to the start." : ".") + " Press / to reward and z to punish.",
+  },
+};
+
+const state = { phase: null, started: false, step: -1, seq: 0, goalsNeeded: null, ended: false, lastMove: 0 };
+
+function showOverlay(title, text, withStart) {
+  overlayTitle.textContent = title;
+  overlayText.textContent = text;
+  startButton.hidden = !withStart;
+  overlay.hidden = false;
+  if (withStart) startButton.focus();
+}
+
+function showCounts(goals, stepsLeft) {
+  if (state.phase === "control") counts.textContent = `Water reached: ${goals} of ${state.goalsNeeded}`;
+  else counts.textContent = `Water reached: ${goals}` + (stepsLeft != null ? ` · Steps left: ${stepsLeft}` : "");
+}
+
+function drawStep(message) {
+  // Draw in the next animation frame and report that frame's time as when it was shown.
+  requestAnimationFrame((frameTime) => {
+    grid.show(message.cell, message.prev, message.action);
+    state.step = message.step;
+    showCounts(message.goals, message.steps_left);
+    if (message.phase !== "control") {
+      connection.sendReliably(`shown:${message.step}`, { type: "shown", step: message.step, t: participantTime(frameTime) });
+    }
+  });
+}
+
+function onHello(message) {
+  state.phase = message.phase;
+  state.goalsNeeded = message.goals_needed;
+  state.ended = false;
+  state.seq = Math.max(state.seq, message.next_seq || 0);
+  grid.setMap(message.map);
+  const last = message.last_step;
+  if (last) {
+    grid.show(last.cell, last.prev, last.action);
+    state.step = last.step;
+  } else {
+    grid.show(message.position, null, null);
+    state.step = -1;
+  }
+  const phase = PHASES[message.phase];
+  phaseName.textContent = phase.name;
+  controlHelp.hidden = message.phase !== "control";
+  showCounts(message.goals, message.steps_left);
+  if (message.started) {
+    overlay.hidden = true;
+    connection.send({ type: "ready" });
+  } else {
+    showOverlay(phase.title, phase.text, true);
+  }
+  connection.resendOutbox();
+}
+
+function onRunEnd(message) {
+  state.ended = true;
+  if (message.url) {
+    showOverlay("Well done!", "Training is over. One moment…", false);
+    connection.stop();
+    setTimeout(() => location.assign(message.url), 1200);
+  } else {
+    showOverlay("Well done!", "Get ready for the next part…", false);
+  }
+}
+
+function onMessage(message) {
+  switch (message.type) {
+    case "hello": onHello(message); break;
+    case "step": drawStep(message); break;
+    case "run_end": onRunEnd(message); break;
+    case "redirect": connection.stop(); location.assign(message.url); break;
+    case "error":
+      if (message.code === "abandoned" || message.code === "replaced") {
+        showOverlay("Session ended", message.code === "replaced" ? "This study is open in another tab or window." : "This session has ended.", false);
+      }
+      break;
+    default: break;
+  }
+}
+
+function onState(s) {
+  connectionBadge.dataset.state = s;
+  connectionBadge.textContent = { open: "connected", connecting: "connecting…", closed: "reconnecting…", done: "done" }[s] || s;
+  if (s === "closed" && !state.ended) showOverlay("Connection lost", "Reconnecting… Kermitbot waits for you.", false);
+}
+
+const connection = new Connection(`/ws/${token}`, { onMessage, onState });
+
+startButton.addEventListener("click", () => {
+  overlay.hidden = true;
+  state.started = true;
+  connection.send({ type: "ready" });
+  startButton.blur();
+});
+
+function showFlash(kind) {
+  flash.className = `flash ${kind}`;
+  requestAnimationFrame(() => requestAnimationFrame(() => { flash.className = "flash"; }));
+}
+
+const ARROWS = { ArrowUp: "up", ArrowDown: "down", ArrowLeft: "left", ArrowRight: "right" };
+
+document.addEventListener("keydown", (event) => {
+  const t = participantTime(event.timeStamp || performance.now());
+  if (state.phase === "control" && ARROWS[event.key]) {
+    event.preventDefault();
+    if (!overlay.hidden || performance.now() - state.lastMove < 120) return;
+    state.lastMove = performance.now();
+    connection.send({ type: "move", action: ARROWS[event.key] });
+    return;
+  }
+  let value = 0;
+  if (event.key === "/") value = 1;
+  else if (event.key === "z" || event.key === "Z") value = -1;
+  if (!value) return;
+  event.preventDefault(); // "/" opens quick find in Firefox
+  if (state.phase === "control" || !overlay.hidden || state.step < 0) return;
+  state.seq += 1;
+  const seq = state.seq;
+  connection.sendReliably(`feedback:${seq}`, {
+    type: "feedback", seq, value, key: event.key, t, step: state.step, repeat: event.repeat,
+  });
+  if (!event.repeat) showFlash(value > 0 ? "reward" : "punish");
+});
+
+document.addEventListener("visibilitychange", () => {
+  connection.send({ type: "visibility", hidden: document.hidden, t: participantTime() });
+});
+
+setInterval(() => connection.send({ type: "ping", id: Date.now(), t: participantTime() }), 5000);

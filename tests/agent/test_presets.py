@@ -1,0 +1,30 @@
+from __future__ import annotations
+
+from agent.presets import PRESETS, get_preset
+
+
+def test_presets_match_reference_table() -> None:
+    epis = get_preset("episodic-discount")
+    assert [c.run.learner.gamma for c in epis.conditions] == [0.0, 0.7, 0.9, 0.99, 1.0]
+    assert all(c.run.task.episodic and c.run.learner.algorithm == "vi" for c in epis.conditions)
+    assert {(c.run.stop.max_goals, c.run.stop.max_steps) for c in epis.conditions} == {(5, 300)}
+
+    cont = get_preset("continuing-task")
+    assert all(not c.run.task.episodic for c in cont.conditions)
+    assert {(c.run.stop.max_goals, c.run.stop.max_steps) for c in cont.conditions} == {(10, 450)}
+
+    local = get_preset("local-bias")
+    assert [(c.name, c.algorithm, c.run.task.episodic) for c in local.conditions] == [
+        ("VI-cont", "vi", False),
+        ("aVI-cont", "avi", False),
+        ("aVI-epis", "avi", True),
+    ]
+    fail = get_preset("failure-state")
+    assert len(fail.conditions) == 4
+    assert all(c.run.task.pit and c.instruction_variant == "pit" for c in fail.conditions)
+    assert {(c.run.stop.max_goals, c.run.stop.max_steps) for c in fail.conditions} == {(None, 450)}
+    assert all(
+        c.run.learner.gamma == 0.99
+        for p in ("local-bias", "failure-state")
+        for c in PRESETS[p].conditions
+    )
