@@ -176,8 +176,8 @@ class ParticipantSession:
         if self.ws is not ws:
             return
         self.ws = None
+        self.pause(DISCONNECTED)  # first: no step may be taken for a page that is gone
         await self.event("disconnect")
-        self.pause(DISCONNECTED)
 
     async def send(self, message: dict[str, Any]) -> None:
         ws = self.ws

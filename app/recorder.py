@@ -10,7 +10,6 @@ its ops are retried one by one, so one bad row never loses the others' data.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 from collections.abc import Callable
 from typing import Any
@@ -31,6 +30,7 @@ class Recorder:
         self._pending: list[tuple[Op, asyncio.Future[Any]]] = []
         self._wake: asyncio.Event | None = None
         self._task: asyncio.Task[None] | None = None
+        self._stopping = False
         self.commits = 0
         self.ops_written = 0
 
@@ -39,12 +39,12 @@ class Recorder:
         self._task = asyncio.create_task(self._loop(), name="recorder")
 
     async def stop(self) -> None:
-        """Write everything still pending, then stop."""
-        if self._task is None:
+        """Write everything still pending, then stop (a commit in flight is never cut off)."""
+        if self._task is None or self._wake is None:
             return
-        self._task.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await self._task
+        self._stopping = True
+        self._wake.set()
+        await self._task
         self._task = None
         await self._flush()
 
@@ -59,7 +59,7 @@ class Recorder:
 
     async def _loop(self) -> None:
         assert self._wake is not None
-        while True:
+        while not self._stopping:
             await self._wake.wait()
             if self.group_window_s:
                 await asyncio.sleep(self.group_window_s)

@@ -79,6 +79,7 @@ function onHello(message) {
   const phase = PHASES[message.phase];
   phaseName.textContent = phase.name;
   controlHelp.hidden = message.phase !== "control";
+  for (const key of document.querySelectorAll("[data-feedback-key]")) key.hidden = message.phase === "control";
   showCounts(message.goals, message.steps_left);
   if (message.started) {
     overlay.hidden = true;

@@ -1,0 +1,304 @@
+"""The live driver over a real websocket: journey, protocol errors, pauses, restarts, replay."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy import func, select
+
+from agent.engine import RunSpec, SessionEngine
+from app.db.models import Assignment, Credit, Feedback, Run, SessionEvent, Step
+from app.main import create_app
+from app.runs import rebuild
+from app.settings import Settings
+
+from .conftest import make_settings
+from .factories import create_short_experiment, enter, participant, services, to_control
+from .ws_driver import Trainer
+
+
+def start(client: TestClient, pid: str = "p1", max_steps: int = 12) -> str:
+    create_short_experiment(client, max_steps=max_steps)
+    token = enter(client, "short", PROLIFIC_PID=pid, STUDY_ID="s", SESSION_ID="x")
+    to_control(client, token)
+    return token
+
+
+def test_whole_journey_is_recorded(client: TestClient) -> None:
+    token = start(client)
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        assert trainer.drive_control()["next"] == "practice"
+        practice = trainer.train()
+        assert practice["phase"] == "practice" and practice["next"] == "training"
+        assert practice["hello"]["map"]["name"] == "practice"
+        training = trainer.train(press_every=2)
+        assert training["phase"] == "training" and training["next"] == "survey"
+        assert training["url"] == f"/p/{token}"
+    with services(client).db.session() as db:
+        p = participant(db, token)
+        assert p.stage == "survey" and p.condition_id is not None
+        runs = {r.phase: r for r in db.scalars(select(Run).where(Run.participant_id == p.id))}
+        assert set(runs) == {"control", "practice", "training"}
+        assert runs["control"].goals == 2 and runs["control"].steps == 38
+        assert runs["practice"].steps == 4
+        train = runs["training"]
+        assert train.end_reason == "steps" and train.steps == 12
+        assert train.final_snapshot is not None and train.condition_id == p.condition_id
+        steps = db.scalars(select(Step).where(Step.run_id == train.id).order_by(Step.index)).all()
+        assert [s.index for s in steps] == list(range(12))
+        assert all(s.shown_time is not None for s in steps)
+        presses = db.scalars(select(Feedback).where(Feedback.run_id == train.id)).all()
+        assert len(presses) == 6 and all(f.participant_time > 1e9 for f in presses)
+        for press in presses:
+            shares = db.scalars(
+                select(Credit.share).where(
+                    Credit.run_id == train.id, Credit.feedback_seq == press.seq
+                )
+            ).all()
+            if press.step_on_screen == 10:
+                # The last press may race the run's end: this fake trainer's clock runs 80 times
+                # faster than the server's 10 ms steps, so the end can come before it (kept,
+                # not credited) or close the last step before its window (partly credited).
+                assert sum(shares) <= 1.0 + 1e-9
+                continue
+            # pressed 0.5 s after the step was shown: its whole delay window [0.1, 0.35] s after
+            # the step appeared lies in that step (epoch-second floats: ~1e-7 s resolution)
+            assert len(shares) == 1 and shares[0] == pytest.approx(1.0, abs=1e-5)
+        kinds = set(
+            db.scalars(select(SessionEvent.kind).where(SessionEvent.participant_id == p.id))
+        )
+        assert {"entered", "consent", "connect", "assigned", "run-opened", "run-ended"} <= kinds
+
+
+def test_steps_are_committed_before_they_are_sent(client: TestClient) -> None:
+    token = start(client, max_steps=30)
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        trainer.drive_control()
+        trainer.until("hello")
+        ws.send_json({"type": "ready"})
+        for _ in range(4):  # the practice run's 4 steps
+            step = trainer.until("step")
+            with services(client).db.session() as db:
+                indexes = db.scalars(
+                    select(Step.index).join(Run).where(Run.phase == "practice")
+                ).all()
+            assert step["step"] in indexes
+
+
+def test_bad_messages_get_error_replies_are_recorded_and_the_run_goes_on(
+    client: TestClient,
+) -> None:
+    token = start(client)
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        trainer.until("hello")
+        ws.send_text("{not json")
+        assert trainer.until("error")["code"] == "bad-json"
+        ws.send_text("x" * 10_000)
+        assert trainer.until("error")["code"] == "too-large"
+        ws.send_bytes(b'{"type": 7}')
+        assert trainer.until("error")["code"] == "invalid"
+        ws.send_json({"type": "feedback", "seq": 1, "value": 1, "key": "/", "t": 1.0, "step": 0})
+        assert trainer.until("error")["code"] == "out-of-phase"  # no learning while driving
+        ws.send_json({"type": "move", "action": "left"})
+        assert trainer.until("error")["code"] == "paused"  # Start not pressed yet
+        ws.send_json({"type": "ping", "id": 5, "t": 2.0})
+        assert trainer.until("pong")["id"] == 5
+        ws.send_json({"type": "ready"})
+        ws.send_json({"type": "move", "action": "left"})
+        assert trainer.until("step")["cell"] == [3, 0]
+    with services(client).db.session() as db:
+        errors = db.scalars(
+            select(SessionEvent.detail).where(SessionEvent.kind == "protocol-error")
+        ).all()
+        assert [e["code"] for e in errors] == [
+            "bad-json",
+            "too-large",
+            "invalid",
+            "out-of-phase",
+            "paused",
+        ]
+
+
+def test_duplicate_and_auto_repeat_presses(client: TestClient) -> None:
+    token = start(client, max_steps=6)
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        trainer.drive_control()
+        trainer.train()  # practice
+        trainer.until("hello")
+        ws.send_json({"type": "ready"})
+        step = trainer.until("step")
+        press = {
+            "type": "feedback",
+            "seq": 900,
+            "value": 1,
+            "key": "/",
+            "t": 5.0,
+            "step": step["step"],
+        }
+        ws.send_json(press)
+        ws.send_json(press)  # resent after a reconnect, say
+        ws.send_json({**press, "seq": 901, "repeat": True})
+        ws.send_json({**press, "seq": 902, "step": 99})
+        acks = [trainer.until("ack")["seq"] for _ in range(3)]
+        assert acks == [900, 900, 901]
+        assert trainer.until("error")["code"] == "unknown-step"
+        trainer.until("run_end")
+    with services(client).db.session() as db:
+        rows = db.scalars(
+            select(Feedback).join(Run).where(Run.phase == "training").order_by(Feedback.seq)
+        ).all()
+        assert [(f.seq, f.auto_repeat, f.ordinal is None) for f in rows] == [
+            (900, False, False),
+            (901, True, True),
+        ]
+        repeat_credit = db.scalar(
+            select(func.count()).select_from(Credit).where(Credit.feedback_seq == 901)
+        )
+        assert repeat_credit == 0
+
+
+def test_disconnect_pauses_and_reconnect_resumes_at_the_same_step(client: TestClient) -> None:
+    token = start(client, max_steps=40)
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        trainer.drive_control()
+        trainer.train()
+        trainer.train(max_steps=5)
+    wait_for_event(client, "disconnect")
+    with services(client).db.session() as db:
+        before = db.scalar(select(func.max(Step.index)).join(Run).where(Run.phase == "training"))
+    assert before is not None
+    time.sleep(0.3)  # 30 steps' worth of time away
+    with services(client).db.session() as db:
+        assert (
+            db.scalar(select(func.max(Step.index)).join(Run).where(Run.phase == "training"))
+            == before
+        )
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        hello = trainer.until("hello")
+        assert hello["phase"] == "training" and hello["started"] is True
+        assert hello["last_step"]["step"] == before
+        ws.send_json({"type": "ready"})
+        assert trainer.until("step")["step"] == before + 1
+    with services(client).db.session() as db:
+        kinds = db.scalars(select(SessionEvent.kind).order_by(SessionEvent.id)).all()
+        assert "disconnect" in kinds and "reconnect" not in kinds and kinds.count("connect") == 2
+        assert "pause" in kinds and "resume" in kinds
+
+
+def test_hidden_page_pauses_stepping(client: TestClient) -> None:
+    token = start(client, max_steps=200)
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        trainer.drive_control()
+        trainer.train()
+        trainer.train(max_steps=3)
+        ws.send_json({"type": "visibility", "hidden": True, "t": 3.0})
+        time.sleep(0.2)
+        ws.send_json({"type": "ping", "id": 1, "t": 3.1})
+        trainer.until("pong")
+        with services(client).db.session() as db:
+            count = db.scalar(
+                select(func.count()).select_from(Step).join(Run).where(Run.phase == "training")
+            )
+        time.sleep(0.2)
+        with services(client).db.session() as db:
+            assert (
+                db.scalar(
+                    select(func.count()).select_from(Step).join(Run).where(Run.phase == "training")
+                )
+                == count
+            )
+        ws.send_json({"type": "visibility", "hidden": False, "t": 3.5})
+        assert trainer.until("step")["step"] == count
+
+
+def test_a_restarted_server_rebuilds_the_run_from_the_log(settings: Settings) -> None:
+    with TestClient(create_app(settings)) as first:
+        token = start(first, max_steps=40)
+        with first.websocket_connect(f"/ws/{token}") as ws:
+            trainer = Trainer(ws)
+            trainer.drive_control()
+            trainer.train()
+            trainer.train(max_steps=8)
+        live = services(first).sessions.sessions[participant_id(first, token)].run
+        assert live is not None and isinstance(live.engine, SessionEngine)
+        weights = live.engine.learner.model.weights.copy()
+        steps_done = live.engine.steps
+    with TestClient(create_app(settings)) as second:
+        with second.websocket_connect(f"/ws/{token}") as ws:
+            hello = Trainer(ws).until("hello")
+            assert hello["phase"] == "training" and hello["last_step"]["step"] == steps_done - 1
+        rebuilt = services(second).sessions.sessions[participant_id(second, token)].run
+        assert rebuilt is not None and isinstance(rebuilt.engine, SessionEngine)
+        np.testing.assert_array_equal(rebuilt.engine.learner.model.weights, weights)
+        assert rebuilt.engine.steps == steps_done
+
+
+def wait_for_event(client: TestClient, kind: str, timeout: float = 5.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with services(client).db.session() as db:
+            if db.scalar(
+                select(func.count()).select_from(SessionEvent).where(SessionEvent.kind == kind)
+            ):
+                return
+        time.sleep(0.02)
+    raise AssertionError(f"no {kind!r} event recorded")
+
+
+def participant_id(client: TestClient, token: str) -> int:
+    with services(client).db.session() as db:
+        return participant(db, token).id
+
+
+def test_a_finished_run_replays_to_its_logged_snapshot(client: TestClient) -> None:
+    token = start(client, max_steps=25)
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        trainer.drive_control()
+        trainer.train()
+        trainer.train(press_every=3, value=-1)
+    with services(client).db.session() as db:
+        run = db.scalar(select(Run).where(Run.phase == "training"))
+        assert run is not None and run.final_snapshot is not None
+        opened = rebuild(db, run)
+        engine = opened.engine
+        assert isinstance(engine, SessionEngine)
+        engine.end(run.end_participant_time)
+        snapshot = engine.learner.snapshot()
+        assert snapshot["weights"] == run.final_snapshot["weights"]
+        assert snapshot["planner"] == run.final_snapshot["planner"]
+        assert RunSpec.from_dict(run.run_spec).stop.max_steps == 25
+
+
+def test_abandoned_session_ends_the_run_and_releases_the_slot(database_url: str) -> None:
+    with TestClient(create_app(make_settings(database_url, abandon_after_s=0.3))) as client:
+        token = start(client, max_steps=100)
+        with client.websocket_connect(f"/ws/{token}") as ws:
+            trainer = Trainer(ws)
+            trainer.drive_control()
+            trainer.train()
+            trainer.train(max_steps=2)
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline:
+            with services(client).db.session() as db:
+                if participant(db, token).stage == "abandoned":
+                    break
+            time.sleep(0.05)
+        with services(client).db.session() as db:
+            assert participant(db, token).stage == "abandoned"
+            run = db.scalar(select(Run).where(Run.phase == "training"))
+            assert run is not None and run.end_reason == "abandoned"
+            assignment = db.scalar(select(Assignment))
+            assert assignment is not None and assignment.released_at is not None
+        page = client.get(f"/p/{token}").text
+        assert "away for too long" in page

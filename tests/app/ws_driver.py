@@ -1,0 +1,78 @@
+"""Drives one participant through the live stages over a TestClient websocket."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from starlette.testclient import WebSocketTestSession
+
+from .factories import SHORTEST_PATH
+
+
+class Trainer:
+    """Reports every step as shown and rewards or punishes it; counts what it saw."""
+
+    def __init__(self, ws: WebSocketTestSession, clock: float = 1_700_000_000.0) -> None:
+        self.ws = ws
+        self.clock = clock
+        self.seq = 0
+        self.steps: list[dict[str, Any]] = []
+        self.acks: list[dict[str, Any]] = []
+        self.errors: list[dict[str, Any]] = []
+
+    def receive(self) -> dict[str, Any]:
+        message: dict[str, Any] = self.ws.receive_json()
+        if message["type"] == "ack":
+            self.acks.append(message)
+        if message["type"] == "error":
+            self.errors.append(message)
+        return message
+
+    def until(self, kind: str) -> dict[str, Any]:
+        while True:
+            message = self.receive()
+            if message["type"] == kind:
+                return message
+
+    def drive_control(self, goals: int = 2) -> dict[str, Any]:
+        hello = self.until("hello")
+        assert hello["phase"] == "control"
+        self.ws.send_json({"type": "ready"})
+        for _ in range(goals):
+            for action in SHORTEST_PATH:
+                self.ws.send_json({"type": "move", "action": action})
+                assert self.until("step")["phase"] == "control"
+        return self.until("run_end")
+
+    def train(
+        self, press_every: int = 1, value: int = 1, max_steps: int | None = None
+    ) -> dict[str, Any]:
+        """Start the phase announced by the next hello and answer every step until run_end."""
+        hello = self.until("hello")
+        self.ws.send_json({"type": "ready"})
+        count = 0
+        while True:
+            message = self.receive()
+            if message["type"] == "run_end":
+                message["hello"] = hello
+                return message
+            if message["type"] != "step":
+                continue
+            self.steps.append(message)
+            count += 1
+            shown = self.clock + 0.8 * message["step"]
+            self.ws.send_json({"type": "shown", "step": message["step"], "t": shown})
+            if message["step"] % press_every == 0:
+                self.seq += 1
+                self.ws.send_json(
+                    {
+                        "type": "feedback",
+                        "seq": self.seq,
+                        "value": value,
+                        "key": "/" if value > 0 else "z",
+                        "t": shown + 0.5,
+                        "step": message["step"],
+                    }
+                )
+            if max_steps is not None and count >= max_steps:
+                return message
