@@ -302,3 +302,24 @@ def test_abandoned_session_ends_the_run_and_releases_the_slot(database_url: str)
             assert assignment is not None and assignment.released_at is not None
         page = client.get(f"/p/{token}").text
         assert "away for too long" in page
+
+
+def test_a_second_tab_replaces_the_first(client: TestClient) -> None:
+    token = start(client)
+    with client.websocket_connect(f"/ws/{token}") as first:
+        Trainer(first).until("hello")
+        with client.websocket_connect(f"/ws/{token}") as second:
+            assert Trainer(second).until("hello")["phase"] == "control"
+            assert Trainer(first).until("error")["code"] == "replaced"
+            second.send_json({"type": "ready"})
+            second.send_json({"type": "move", "action": "left"})
+            assert Trainer(second).until("step")["cell"] == [3, 0]
+
+
+def test_unknown_token_and_finished_participant_sockets(client: TestClient) -> None:
+    with client.websocket_connect("/ws/nobody") as ws:
+        assert ws.receive_json()["code"] == "unknown-participant"
+    create_short_experiment(client)
+    token = enter(client, "short", PROLIFIC_PID="early")
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        assert ws.receive_json() == {"v": 1, "type": "redirect", "url": f"/p/{token}"}

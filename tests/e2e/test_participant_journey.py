@@ -1,0 +1,178 @@
+"""A participant's whole journey in a real headless Chromium against a real server process."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from sqlalchemy import func, select
+
+from agent.config import LearnerConfig
+from agent.engine import RunSpec, StopRule
+from agent.gridworld import TaskSpec
+from agent.presets import ConditionSpec
+from app.db.models import Credit, Feedback, Participant, Run, Step, SurveyAnswer
+from app.db.session import Database
+from app.experiments import create_experiment
+from app.main import prepare_database
+from app.settings import Settings
+
+pytestmark = pytest.mark.browser
+
+CHROMIUM = "/usr/bin/chromium"
+ARROWS = ["ArrowLeft"] * 4 + ["ArrowDown"] * 5 + ["ArrowRight"] * 5 + ["ArrowUp"] * 5
+TRAINING_STEPS = 16
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+@pytest.fixture
+def server(tmp_path: Path) -> Iterator[tuple[str, str]]:
+    url = f"sqlite:///{tmp_path / 'e2e.db'}"
+    db = prepare_database(Settings(database_url=url))
+    with db.transaction() as session:
+        create_experiment(
+            session,
+            "e2e",
+            [
+                ConditionSpec(
+                    "vi-0.99",
+                    RunSpec(TaskSpec(), LearnerConfig(gamma=0.99), StopRule(TRAINING_STEPS, 10)),
+                )
+            ],
+            name="Browser test",
+            completion_code="E2E-OK",
+        )
+    db.dispose()
+    port = free_port()
+    env = {
+        **os.environ,
+        "KERMITBOT_STEP_MS": "250",
+        "KERMITBOT_PRACTICE_STEPS": "6",
+        "KERMITBOT_SECRET_KEY": "e2e",
+    }
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "app",
+            "serve",
+            "--port",
+            str(port),
+            "--db",
+            url,
+            "--log-level",
+            "warning",
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    base = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                break
+        except OSError:
+            time.sleep(0.1)
+    else:
+        process.kill()
+        pytest.fail(f"server did not start: {process.stdout.read() if process.stdout else ''!r}")
+    try:
+        yield base, url
+    finally:
+        process.terminate()
+        process.wait(timeout=10)
+        if process.stdout:
+            process.stdout.close()
+
+
+def test_participant_completes_the_study_in_chromium(server: tuple[str, str]) -> None:
+    from playwright.sync_api import expect, sync_playwright
+
+    base, url = server
+    started = time.time()
+    with sync_playwright() as p:
+        browser = p.chromium.launch(
+            executable_path=CHROMIUM,
+            args=["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"],
+        )
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(f"{base}/study/e2e?PROLIFIC_PID=e2e-worker&STUDY_ID=st-1&SESSION_ID=se-1")
+        expect(page.locator("h1")).to_contain_text("consent")
+        page.check("input[name=agree]")
+        page.click("button[type=submit]")
+        expect(page.locator("h1")).to_have_text("Meet Kermitbot")
+        for _ in range(3):
+            page.click("#next")
+        page.click("#begin")
+
+        expect(page.locator("#overlay-title")).to_have_text("Driving practice")
+        page.click("#start")
+        expect(page.locator("#connection")).to_have_text("connected")
+        for _ in range(2):
+            for key in ARROWS:
+                page.keyboard.press(key)
+                page.wait_for_timeout(140)  # the client ignores moves closer than 120 ms
+        expect(page.locator("#overlay-title")).to_have_text("Practice training", timeout=10_000)
+        page.click("#start")
+        for key in ["/", "z", "/"]:
+            page.wait_for_timeout(300)
+            page.keyboard.press(key)
+        expect(page.locator("#overlay-title")).to_have_text("Training", timeout=10_000)
+        page.click("#start")
+        survey = page.locator("textarea[name=strategy]")
+        presses = 0
+        while not survey.is_visible():
+            page.keyboard.press("/" if presses % 3 else "z")
+            presses += 1
+            page.wait_for_timeout(230)
+            assert presses < 200, "training never ended"
+        survey.fill("I rewarded moves towards the water.")
+        page.check("input[name=learning][value='4']")
+        page.click("#submit-survey")
+        expect(page.locator("#completion-code")).to_have_text("E2E-OK")
+        assert "cc=E2E-OK" in (page.get_attribute("#return", "href") or "")
+        assert errors == []
+        browser.close()
+
+    db = Database(url)
+    with db.session() as session:
+        participant = session.scalar(select(Participant))
+        assert participant is not None and participant.stage == "complete"
+        assert participant.prolific_pid == "e2e-worker" and participant.completed_at is not None
+        runs = {r.phase: r for r in session.scalars(select(Run))}
+        assert runs["control"].goals == 2
+        training = runs["training"]
+        assert training.steps == TRAINING_STEPS and training.end_reason == "steps"
+        steps = session.scalars(select(Step).where(Step.run_id == training.id)).all()
+        assert len(steps) == TRAINING_STEPS
+        shown = [s.shown_time for s in steps if s.shown_time is not None]
+        assert len(shown) == TRAINING_STEPS
+        assert all(started - 5 < t < time.time() + 5 for t in shown)  # the browser's clock
+        logged = session.scalars(select(Feedback).where(Feedback.run_id == training.id)).all()
+        assert len(logged) >= 5 and {f.value for f in logged} == {1.0, -1.0}
+        assert {f.key for f in logged} == {"/", "z"}
+        assert all(started - 5 < f.participant_time < time.time() + 5 for f in logged)
+        credited = session.scalar(
+            select(func.count(func.distinct(Credit.feedback_seq))).where(
+                Credit.run_id == training.id
+            )
+        )
+        assert credited is not None and credited >= len(logged) - 2
+        assert session.scalar(select(func.count()).select_from(SurveyAnswer)) == 3
+    db.dispose()
