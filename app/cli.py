@@ -8,6 +8,8 @@ from collections.abc import Sequence
 from agent.config import LearnerConfig
 from agent.gridworld import ACTIONS, TaskSpec, make_task, optimal_actions
 from agent.learner import Learner
+from agent.presets import PRESETS
+from agent.trainers import POPULATIONS
 
 
 def demo(args: argparse.Namespace) -> int:
@@ -57,6 +59,35 @@ def serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def simulate(args: argparse.Namespace) -> int:
+    """Run a whole experiment from a preset with simulated trainers, into the database."""
+    from app.db.session import Database, upgrade_schema
+    from app.settings import Settings
+    from app.simulate import SimulationError, simulate_experiment
+
+    url = args.db or Settings().database_url
+    upgrade_schema(url)
+    db = Database(url)
+    try:
+        slug, summaries = simulate_experiment(
+            db, args.preset, args.per_condition, args.population, args.seed, args.slug, not args.quiet
+        )
+    except (SimulationError, KeyError) as error:
+        print(f"kermitbot simulate: {error}")
+        return 2
+    finally:
+        db.dispose()
+    threshold, window = summaries[0].threshold, summaries[0].window
+    scope = f"in the first {window} steps" if window else "in the run"
+    print(f"{'condition':12} {'n':>4} {'mean goals':>11} {'success':>8}  (≥{threshold} goals {scope})")
+    for s in summaries:
+        mean = sum(s.goals) / len(s.goals) if s.goals else 0.0
+        rate = s.successes / s.participants if s.participants else 0.0
+        print(f"{s.name:12} {s.participants:4} {mean:11.2f} {rate:8.0%}")
+    print(slug)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="kermitbot", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -73,6 +104,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--db", help="SQLAlchemy database URL (default sqlite:///kermitbot.db)")
     p.add_argument("--log-level", default="info")
     p.set_defaults(run=serve)
+    p = commands.add_parser("simulate", help=simulate.__doc__)
+    p.add_argument("--preset", required=True, choices=sorted(PRESETS))
+    p.add_argument("--per-condition", type=int, default=25)
+    p.add_argument("--population", default="crowd", choices=sorted(POPULATIONS))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--db", help="SQLAlchemy database URL (default: the server's)")
+    p.add_argument("--slug", help="experiment slug (default sim-PRESET-POPULATION-sSEED)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=simulate)
     return parser
 
 

@@ -139,25 +139,52 @@ def credit_rows(run_id: int, finished: tuple[FinishedStep, ...]) -> list[Credit]
     ]
 
 
+def step_row(run_id: int, step: StepTaken, ordinal: int, server_time: float) -> dict[str, Any]:
+    return {
+        "run_id": run_id,
+        "index": step.step,
+        "episode": step.episode,
+        "x": step.cell[0],
+        "y": step.cell[1],
+        "action": step.action,
+        "next_x": step.next_cell[0],
+        "next_y": step.next_cell[1],
+        "goal": step.goal,
+        "pit": step.pit,
+        "td_updates": step.td_updates,
+        "ordinal": ordinal,
+        "server_time": server_time,
+        "participant_now": step.participant_now,
+    }
+
+
+def feedback_row(
+    run_id: int,
+    *,
+    seq: int,
+    value: float,
+    key: str,
+    participant_time: float,
+    step_on_screen: int,
+    auto_repeat: bool,
+    ordinal: int | None,
+    server_time: float,
+) -> dict[str, Any]:
+    return {
+        "run_id": run_id,
+        "seq": seq,
+        "value": value,
+        "key": key,
+        "participant_time": participant_time,
+        "server_time": server_time,
+        "step_on_screen": step_on_screen,
+        "auto_repeat": auto_repeat,
+        "ordinal": ordinal,
+    }
+
+
 def insert_step(session: Session, run_id: int, step: StepTaken, ordinal: int) -> None:
-    session.add(
-        Step(
-            run_id=run_id,
-            index=step.step,
-            episode=step.episode,
-            x=step.cell[0],
-            y=step.cell[1],
-            action=step.action,
-            next_x=step.next_cell[0],
-            next_y=step.next_cell[1],
-            goal=step.goal,
-            pit=step.pit,
-            td_updates=step.td_updates,
-            ordinal=ordinal,
-            server_time=time.time(),
-            participant_now=step.participant_now,
-        )
-    )
+    session.add(Step(**step_row(run_id, step, ordinal, time.time())))
     session.add_all(credit_rows(run_id, step.finished))
     session.execute(
         update(Run).where(Run.id == run_id).values(steps=step.step + 1, goals=step.goals)
@@ -172,31 +199,8 @@ def record_shown(session: Session, run_id: int, step: int, time_shown: float, or
     )
 
 
-def insert_feedback(
-    session: Session,
-    run_id: int,
-    *,
-    seq: int,
-    value: float,
-    key: str,
-    participant_time: float,
-    step_on_screen: int,
-    auto_repeat: bool,
-    ordinal: int | None,
-) -> None:
-    session.add(
-        Feedback(
-            run_id=run_id,
-            seq=seq,
-            value=value,
-            key=key,
-            participant_time=participant_time,
-            server_time=time.time(),
-            step_on_screen=step_on_screen,
-            auto_repeat=auto_repeat,
-            ordinal=ordinal,
-        )
-    )
+def insert_feedback(session: Session, run_id: int, **fields: Any) -> None:
+    session.add(Feedback(**feedback_row(run_id, server_time=time.time(), **fields)))
 
 
 def close_run(

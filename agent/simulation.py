@@ -1,0 +1,81 @@
+"""The simulation driver: the session engine on a virtual clock with a simulated trainer.
+
+The trainer sees exactly what a participant would: each step drawn a few milliseconds after
+it is due, then presses at simulated times. Events reach the engine in the order a live
+server would apply them: presses made before a step is due are delivered before that step.
+A 450-step session costs milliseconds; nothing sleeps.
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agent.engine import EngineEvent, RunFinished, RunSpec, SessionEngine, StepDue, StepTaken
+from agent.replay import KeyPress, RunEnded, Shown
+from agent.trainers import SeenStep, SimulatedTrainer, TrainerProfile
+
+DISPLAY_LATENCY = (0.004, 0.030)
+"""Seconds from a step being due to the frame that shows it (network + one frame)."""
+
+
+@dataclass
+class SimulatedSession:
+    """A finished simulated run: the engine, its events in applied order, its outputs."""
+
+    engine: SessionEngine
+    profile: TrainerProfile
+    events: list[EngineEvent] = field(default_factory=list)
+    steps: list[StepTaken] = field(default_factory=list)
+    finished: RunFinished | None = None
+    start_time: float = 0.0
+    end_time: float = 0.0
+
+
+def simulate_session(
+    spec: RunSpec,
+    engine_seed: int,
+    profile: TrainerProfile,
+    trainer_rng: np.random.Generator,
+    *,
+    step_s: float = 0.8,
+    start_time: float = 0.0,
+) -> SimulatedSession:
+    engine = SessionEngine(spec, engine_seed)
+    trainer = SimulatedTrainer(engine.task, profile, trainer_rng)
+    session = SimulatedSession(engine, profile, start_time=start_time)
+    pending: list[tuple[float, int, float]] = []  # (time, seq, value)
+    shown_times: list[float] = []
+    seq = 0
+
+    def apply(event: EngineEvent) -> None:
+        session.events.append(event)
+        engine.apply(event)
+
+    def deliver_until(time: float) -> None:
+        while pending and pending[0][0] < time:
+            t, number, value = heapq.heappop(pending)
+            on_screen = int(np.searchsorted(shown_times, t, side="right")) - 1
+            apply(KeyPress(number, value, t, on_screen))
+
+    now = start_time
+    while engine.end_reason is None:
+        deliver_until(now)
+        session.events.append(StepDue(now))
+        step = engine.step_due(now)
+        session.steps.append(step)
+        shown = now + float(trainer_rng.uniform(*DISPLAY_LATENCY))
+        shown_times.append(shown)
+        apply(Shown(step.step, shown))
+        seen = SeenStep(step.step, step.cell, step.next_cell, step.action, step.goal, step.pit)
+        for t, value in trainer.react(seen, shown):
+            seq += 1
+            heapq.heappush(pending, (t, seq, value))
+        now += step_s
+    deliver_until(now)  # the last step stays on screen for its interval
+    session.events.append(RunEnded(now))
+    session.finished = engine.end(now)
+    session.end_time = now
+    return session

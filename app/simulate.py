@@ -1,0 +1,270 @@
+"""``kermitbot simulate``: pilot a whole experiment with simulated trainers, into the database.
+
+Each simulated participant is assigned as live ones are (fewest active + completed, ties
+broken by the simulation's seeded generator), trained by a trainer drawn from the named
+population, and written with the same row builders as live sessions, marked ``simulated``.
+Only the training run is simulated: the control period and the practice session do not touch
+the condition's learner, so they change nothing the analysis reads.
+
+Reproducible: all randomness comes from ``--seed`` and all times are virtual (simulated
+participant *i* starts at 2026-01-01 00:00 UTC + *i* hours, on a shared virtual clock that
+is both the "server" and the "participant" timeline), so the same arguments write identical
+rows into a fresh database.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+from collections.abc import Iterable
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+from typing import Any
+
+import numpy as np
+from sqlalchemy import insert, select
+from sqlalchemy.orm import Session
+
+from agent.engine import RunSpec, StepDue
+from agent.presets import get_preset
+from agent.replay import KeyPress, RunEnded, Shown
+from agent.simulation import SimulatedSession, simulate_session
+from agent.trainers import Population, get_population
+from app.db.models import (
+    Assignment,
+    Condition,
+    Credit,
+    Experiment,
+    Feedback,
+    Participant,
+    Run,
+    SessionEvent,
+    Step,
+)
+from app.db.session import Database
+from app.experiments import create_from_preset
+from app.runs import feedback_row, step_row
+
+SIMULATION_EPOCH = datetime(2026, 1, 1, tzinfo=UTC)
+NETWORK_DELAY = 0.02  # virtual seconds from a press to the server, for server_time columns
+
+
+class SimulationError(ValueError):
+    pass
+
+
+@dataclass
+class ConditionSummary:
+    name: str
+    participants: int
+    goals: list[int]
+    successes: int
+    threshold: int
+    window: int | None
+
+
+def default_slug(preset: str, population: str, seed: int) -> str:
+    return f"sim-{preset}-{population}-s{seed}"
+
+
+def at(seconds: float) -> datetime:
+    return datetime.fromtimestamp(seconds, UTC)
+
+
+def success_rule(preset: str) -> tuple[int, int | None]:
+    """The success threshold (goals) and analysis window (steps) of each preset."""
+    if preset in ("episodic-discount", "continuing-task"):
+        return 5, 300
+    return 10, None
+
+
+def choose_condition(
+    conditions: list[Condition], counts: dict[str, int], rng: np.random.Generator
+) -> tuple[Condition, list[Condition]]:
+    fewest = min(counts.values())
+    candidates = [c for c in conditions if counts[c.name] == fewest]
+    return candidates[int(rng.integers(len(candidates)))], candidates
+
+
+def simulate_experiment(
+    db: Database,
+    preset: str,
+    per_condition: int,
+    population_name: str,
+    seed: int,
+    slug: str | None = None,
+    progress: bool = True,
+) -> tuple[str, list[ConditionSummary]]:
+    population = get_population(population_name)
+    get_preset(preset)
+    slug = slug or default_slug(preset, population_name, seed)
+    children = np.random.SeedSequence(seed).spawn(1 + per_condition * len(get_preset(preset).conditions))
+    setup_rng = np.random.default_rng(children[0])
+    with db.transaction() as session:
+        if session.scalar(select(Experiment).where(Experiment.slug == slug)) is not None:
+            raise SimulationError(f"experiment {slug!r} exists already; choose another --slug or --seed")
+        experiment = create_from_preset(
+            session,
+            preset,
+            slug,
+            name=f"Simulation of {preset} ({population_name}, seed {seed})",
+            completion_code=f"SIM{int(setup_rng.integers(16**6)):06X}",
+        )
+        experiment.created_at = SIMULATION_EPOCH
+        experiment.status = "closed"
+        experiment.settings = {
+            **experiment.settings,
+            "simulated": {"population": population_name, "seed": seed, "per_condition": per_condition},
+        }
+        conditions = list(experiment.conditions)
+        experiment_id = experiment.id
+    counts = {c.name: 0 for c in conditions}
+    indexes: Iterable[int] = range(len(children) - 1)
+    if progress:
+        from tqdm import tqdm
+
+        indexes = tqdm(indexes, desc=f"simulating {slug}", unit="session")
+    goals: dict[str, list[int]] = {c.name: [] for c in conditions}
+    successes = dict.fromkeys(counts, 0)
+    threshold, window = success_rule(preset)
+    for i in indexes:
+        rng = np.random.default_rng(children[i + 1])
+        condition, candidates = choose_condition(conditions, counts, rng)
+        decision = {"counts": dict(counts), "candidates": [c.name for c in candidates]}
+        counts[condition.name] += 1
+        profile = population.draw(rng)
+        engine_seed = int(rng.integers(2**31))
+        start = SIMULATION_EPOCH.timestamp() + 3600.0 * i
+        result = simulate_session(
+            RunSpec.from_dict(condition.run_spec), engine_seed, profile, rng, start_time=start
+        )
+        with db.transaction() as session:
+            write_session(session, experiment_id, condition, i, result, population, seed, decision, rng)
+        goals[condition.name].append(result.engine.goals)
+        in_window = sum(s.goal for s in result.steps if window is None or s.step < window)
+        successes[condition.name] += in_window >= threshold
+    summaries = [
+        ConditionSummary(c.name, counts[c.name], goals[c.name], successes[c.name], threshold, window)
+        for c in conditions
+    ]
+    return slug, summaries
+
+
+def simulated_worker_hash(worker_id: str) -> str:
+    """Simulated workers are not secret; a fixed key keeps the rows reproducible."""
+    return hashlib.sha256(f"simulated:{worker_id}".encode()).hexdigest()
+
+
+def write_session(
+    session: Session,
+    experiment_id: int,
+    condition: Condition,
+    index: int,
+    result: SimulatedSession,
+    population: Population,
+    seed: int,
+    decision: dict[str, Any],
+    rng: np.random.Generator,
+) -> None:
+    start, end = result.start_time, result.end_time
+    worker_id = f"sim-{index:05d}"
+    participant = Participant(
+        token=base64.urlsafe_b64encode(rng.bytes(24)).decode(),
+        experiment_id=experiment_id,
+        condition_id=condition.id,
+        platform="simulated",
+        worker_id=worker_id,
+        worker_hash=simulated_worker_hash(worker_id),
+        url_params={"population": population.name, "profile": result.profile.name, "seed": seed, "index": index},
+        user_agent="kermitbot-simulator/1",
+        stage="complete",
+        simulated=True,
+        created_at=at(start - 300),
+        consented_at=at(start - 290),
+        completed_at=at(end + 60),
+        last_seen_at=at(end + 60),
+    )
+    session.add(participant)
+    session.flush()
+    session.add(
+        Assignment(
+            participant_id=participant.id,
+            experiment_id=experiment_id,
+            condition_id=condition.id,
+            counts=decision["counts"],
+            candidates=decision["candidates"],
+            seed=int(rng.integers(2**31)),
+            created_at=at(start - 5),
+        )
+    )
+    engine = result.engine
+    finished = result.finished
+    assert finished is not None
+    run = Run(
+        participant_id=participant.id,
+        condition_id=condition.id,
+        phase="training",
+        seed=engine.seed,
+        run_spec=condition.run_spec,
+        started_at=at(start),
+        ended_at=at(end),
+        end_reason=finished.reason,
+        steps=finished.steps,
+        goals=finished.goals,
+        end_participant_time=end,
+        final_snapshot=engine.learner.snapshot(),
+    )
+    session.add(run)
+    session.flush()
+    steps, presses = logged_rows(run.id, result)
+    session.execute(insert(Step), steps)
+    if presses:
+        session.execute(insert(Feedback), presses)
+    finished_steps = [f for s in result.steps for f in s.finished] + list(finished.finished)
+    credits = [
+        {"run_id": run.id, "feedback_seq": seq, "step_index": f.step, "share": share}
+        for f in finished_steps
+        for seq, share in f.credits
+    ]
+    if credits:
+        session.execute(insert(Credit), credits)
+    for kind, t, detail in (
+        ("run-opened", start, {"phase": "training"}),
+        ("run-ended", end, {"reason": finished.reason}),
+    ):
+        session.add(SessionEvent(participant_id=participant.id, run_id=run.id, kind=kind, server_time=t, detail=detail))
+
+
+def logged_rows(run_id: int, result: SimulatedSession) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Step and feedback rows with the ordinals a live server would have given them."""
+    steps: list[dict[str, Any]] = []
+    presses: list[dict[str, Any]] = []
+    ordinal = 0
+    for event in result.events:
+        if isinstance(event, StepDue):
+            step = result.steps[len(steps)]
+            row = step_row(run_id, step, ordinal, server_time=float(event.now or 0.0))
+            row.update(shown_time=None, shown_server_time=None, shown_ordinal=None)
+            steps.append(row)
+        elif isinstance(event, Shown):
+            steps[event.step].update(
+                shown_time=event.time, shown_server_time=event.time + NETWORK_DELAY, shown_ordinal=ordinal
+            )
+        elif isinstance(event, KeyPress):
+            presses.append(
+                feedback_row(
+                    run_id,
+                    seq=event.seq,
+                    value=event.value,
+                    key="/" if event.value > 0 else "z",
+                    participant_time=event.time,
+                    step_on_screen=event.step_on_screen,
+                    auto_repeat=False,
+                    ordinal=ordinal,
+                    server_time=event.time + NETWORK_DELAY,
+                )
+            )
+        elif isinstance(event, RunEnded):
+            continue
+        ordinal += 1
+    return steps, presses
