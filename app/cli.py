@@ -70,7 +70,13 @@ def simulate(args: argparse.Namespace) -> int:
     db = Database(url)
     try:
         slug, summaries = simulate_experiment(
-            db, args.preset, args.per_condition, args.population, args.seed, args.slug, not args.quiet
+            db,
+            args.preset,
+            args.per_condition,
+            args.population,
+            args.seed,
+            args.slug,
+            not args.quiet,
         )
     except (SimulationError, KeyError) as error:
         print(f"kermitbot simulate: {error}")
@@ -79,13 +85,32 @@ def simulate(args: argparse.Namespace) -> int:
         db.dispose()
     threshold, window = summaries[0].threshold, summaries[0].window
     scope = f"in the first {window} steps" if window else "in the run"
-    print(f"{'condition':12} {'n':>4} {'mean goals':>11} {'success':>8}  (≥{threshold} goals {scope})")
+    print(
+        f"{'condition':12} {'n':>4} {'mean goals':>11} {'success':>8}  (≥{threshold} goals {scope})"
+    )
     for s in summaries:
         mean = sum(s.goals) / len(s.goals) if s.goals else 0.0
         rate = s.successes / s.participants if s.participants else 0.0
         print(f"{s.name:12} {s.participants:4} {mean:11.2f} {rate:8.0%}")
     print(slug)
     return 0
+
+
+def bots(args: argparse.Namespace) -> int:
+    """Drive simulated participants through a live server at real speed."""
+    import asyncio
+
+    from app.bots import run_bots
+
+    results = asyncio.run(
+        run_bots(args.url, args.experiment, args.count, args.population, args.seed)
+    )
+    for r in results:
+        status = f"completed, code {r.code}" if r.completed else f"failed: {r.error}"
+        print(f"bot {r.index:3}: {status}; steps {r.steps}; presses {r.presses}")
+    done = sum(r.completed for r in results)
+    print(f"{done} of {len(results)} bots completed")
+    return 0 if done == len(results) else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -113,6 +138,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--slug", help="experiment slug (default sim-PRESET-POPULATION-sSEED)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=simulate)
+    p = commands.add_parser("bots", help=bots.__doc__)
+    p.add_argument("--url", required=True, help="the server, e.g. http://127.0.0.1:8000")
+    p.add_argument("--experiment", required=True, help="experiment slug")
+    p.add_argument("--count", type=int, default=1)
+    p.add_argument("--population", default="crowd", choices=sorted(POPULATIONS))
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(run=bots)
     return parser
 
 

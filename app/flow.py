@@ -41,14 +41,18 @@ def new_token() -> str:
     return secrets.token_urlsafe(24)
 
 
+def ensure_server_keys(session: Session) -> None:
+    """Make the server's own keys once (at start, before any request can race for them)."""
+    if session.get(ServerKey, "worker_hash") is None:
+        session.add(ServerKey(name="worker_hash", value=secrets.token_hex(32)))
+
+
 def hash_key(session: Session, configured: str) -> str:
     if configured:
         return configured
     key = session.get(ServerKey, "worker_hash")
     if key is None:
-        key = ServerKey(name="worker_hash", value=secrets.token_hex(32))
-        session.add(key)
-        session.flush()
+        raise RuntimeError("server keys missing: prepare_database() was not run")
     return key.value
 
 

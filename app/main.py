@@ -9,10 +9,12 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
+from sqlalchemy.exc import IntegrityError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.db.session import Database, upgrade_schema
 from app.experiments import ensure_demo_study
+from app.flow import ensure_server_keys
 from app.live import SessionManager
 from app.recorder import Recorder
 from app.routes import pages, ws
@@ -26,6 +28,11 @@ def prepare_database(settings: Settings) -> Database:
     """Upgrade the schema to the newest revision and, if asked, create the demo study."""
     upgrade_schema(settings.database_url)
     db = Database(settings.database_url)
+    try:
+        with db.transaction() as session:
+            ensure_server_keys(session)
+    except IntegrityError:  # another server process made them at the same moment
+        pass
     if settings.demo_study:
         with db.transaction() as session:
             ensure_demo_study(session)

@@ -18,7 +18,7 @@ import base64
 import hashlib
 from collections.abc import Iterable
 from dataclasses import dataclass
-from datetime import UTC, datetime, timedelta
+from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
@@ -98,11 +98,15 @@ def simulate_experiment(
     population = get_population(population_name)
     get_preset(preset)
     slug = slug or default_slug(preset, population_name, seed)
-    children = np.random.SeedSequence(seed).spawn(1 + per_condition * len(get_preset(preset).conditions))
+    children = np.random.SeedSequence(seed).spawn(
+        1 + per_condition * len(get_preset(preset).conditions)
+    )
     setup_rng = np.random.default_rng(children[0])
     with db.transaction() as session:
         if session.scalar(select(Experiment).where(Experiment.slug == slug)) is not None:
-            raise SimulationError(f"experiment {slug!r} exists already; choose another --slug or --seed")
+            raise SimulationError(
+                f"experiment {slug!r} exists already; choose another --slug or --seed"
+            )
         experiment = create_from_preset(
             session,
             preset,
@@ -114,7 +118,11 @@ def simulate_experiment(
         experiment.status = "closed"
         experiment.settings = {
             **experiment.settings,
-            "simulated": {"population": population_name, "seed": seed, "per_condition": per_condition},
+            "simulated": {
+                "population": population_name,
+                "seed": seed,
+                "per_condition": per_condition,
+            },
         }
         conditions = list(experiment.conditions)
         experiment_id = experiment.id
@@ -139,12 +147,16 @@ def simulate_experiment(
             RunSpec.from_dict(condition.run_spec), engine_seed, profile, rng, start_time=start
         )
         with db.transaction() as session:
-            write_session(session, experiment_id, condition, i, result, population, seed, decision, rng)
+            write_session(
+                session, experiment_id, condition, i, result, population, seed, decision, rng
+            )
         goals[condition.name].append(result.engine.goals)
         in_window = sum(s.goal for s in result.steps if window is None or s.step < window)
         successes[condition.name] += in_window >= threshold
     summaries = [
-        ConditionSummary(c.name, counts[c.name], goals[c.name], successes[c.name], threshold, window)
+        ConditionSummary(
+            c.name, counts[c.name], goals[c.name], successes[c.name], threshold, window
+        )
         for c in conditions
     ]
     return slug, summaries
@@ -175,7 +187,12 @@ def write_session(
         platform="simulated",
         worker_id=worker_id,
         worker_hash=simulated_worker_hash(worker_id),
-        url_params={"population": population.name, "profile": result.profile.name, "seed": seed, "index": index},
+        url_params={
+            "population": population.name,
+            "profile": result.profile.name,
+            "seed": seed,
+            "index": index,
+        },
         user_agent="kermitbot-simulator/1",
         stage="complete",
         simulated=True,
@@ -232,10 +249,20 @@ def write_session(
         ("run-opened", start, {"phase": "training"}),
         ("run-ended", end, {"reason": finished.reason}),
     ):
-        session.add(SessionEvent(participant_id=participant.id, run_id=run.id, kind=kind, server_time=t, detail=detail))
+        session.add(
+            SessionEvent(
+                participant_id=participant.id,
+                run_id=run.id,
+                kind=kind,
+                server_time=t,
+                detail=detail,
+            )
+        )
 
 
-def logged_rows(run_id: int, result: SimulatedSession) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+def logged_rows(
+    run_id: int, result: SimulatedSession
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Step and feedback rows with the ordinals a live server would have given them."""
     steps: list[dict[str, Any]] = []
     presses: list[dict[str, Any]] = []
@@ -248,7 +275,9 @@ def logged_rows(run_id: int, result: SimulatedSession) -> tuple[list[dict[str, A
             steps.append(row)
         elif isinstance(event, Shown):
             steps[event.step].update(
-                shown_time=event.time, shown_server_time=event.time + NETWORK_DELAY, shown_ordinal=ordinal
+                shown_time=event.time,
+                shown_server_time=event.time + NETWORK_DELAY,
+                shown_ordinal=ordinal,
             )
         elif isinstance(event, KeyPress):
             presses.append(

@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import socket
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -22,19 +18,13 @@ from app.db.session import Database
 from app.experiments import create_experiment
 from app.main import prepare_database
 from app.settings import Settings
+from tests.live_server import live_server
 
 pytestmark = pytest.mark.browser
 
 CHROMIUM = "/usr/bin/chromium"
 ARROWS = ["ArrowLeft"] * 4 + ["ArrowDown"] * 5 + ["ArrowRight"] * 5 + ["ArrowUp"] * 5
 TRAINING_STEPS = 16
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 @pytest.fixture
@@ -55,48 +45,8 @@ def server(tmp_path: Path) -> Iterator[tuple[str, str]]:
             completion_code="E2E-OK",
         )
     db.dispose()
-    port = free_port()
-    env = {
-        **os.environ,
-        "KERMITBOT_STEP_MS": "250",
-        "KERMITBOT_PRACTICE_STEPS": "6",
-        "KERMITBOT_SECRET_KEY": "e2e",
-    }
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "app",
-            "serve",
-            "--port",
-            str(port),
-            "--db",
-            url,
-            "--log-level",
-            "warning",
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-    )
-    base = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
-                break
-        except OSError:
-            time.sleep(0.1)
-    else:
-        process.kill()
-        pytest.fail(f"server did not start: {process.stdout.read() if process.stdout else ''!r}")
-    try:
+    with live_server(url, step_ms="250", practice_steps="6", secret_key="e2e") as base:
         yield base, url
-    finally:
-        process.terminate()
-        process.wait(timeout=10)
-        if process.stdout:
-            process.stdout.close()
 
 
 def test_participant_completes_the_study_in_chromium(server: tuple[str, str]) -> None:

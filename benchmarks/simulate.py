@@ -1,0 +1,60 @@
+"""Wall time of simulating a whole experiment into a fresh SQLite database.
+
+Run: ``python benchmarks/simulate.py [--preset continuing-task] [--per-condition 25]``.
+Prints the time for the agent and trainer work alone, and for the whole command with every
+row written (the issue's target: continuing-task, 25 per condition, under 60 s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from agent.presets import get_preset
+from agent.simulation import simulate_session
+from agent.trainers import get_population
+from app.db.session import Database, upgrade_schema
+from app.simulate import simulate_experiment
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default="continuing-task")
+    parser.add_argument("--per-condition", type=int, default=25)
+    parser.add_argument("--population", default="crowd")
+    args = parser.parse_args()
+    preset = get_preset(args.preset)
+    population = get_population(args.population)
+    sessions = args.per_condition * len(preset.conditions)
+
+    began = time.perf_counter()
+    steps = 0
+    for i in range(sessions):
+        rng = np.random.default_rng(i)
+        condition = preset.conditions[i % len(preset.conditions)]
+        steps += simulate_session(condition.run, i, population.draw(rng), rng).engine.steps
+    engine_s = time.perf_counter() - began
+    print(f"{args.preset}: {sessions} sessions, {steps} steps")
+    print(
+        f"  engine + trainers only : {engine_s:6.2f} s ({1e6 * engine_s / steps:.0f} µs per step)"
+    )
+
+    with tempfile.TemporaryDirectory() as folder:
+        url = f"sqlite:///{Path(folder) / 'bench.db'}"
+        upgrade_schema(url)
+        db = Database(url)
+        began = time.perf_counter()
+        simulate_experiment(
+            db, args.preset, args.per_condition, args.population, seed=0, progress=False
+        )
+        total_s = time.perf_counter() - began
+        db.dispose()
+    print(f"  whole simulate, SQLite : {total_s:6.2f} s (target < 60 s)")
+
+
+if __name__ == "__main__":
+    main()

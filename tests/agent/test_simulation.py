@@ -1,0 +1,62 @@
+from __future__ import annotations
+
+import numpy as np
+
+from agent.engine import StepDue, replay_run
+from agent.presets import get_preset
+from agent.replay import KeyPress, RunEnded, Shown
+from agent.simulation import simulate_session
+from agent.trainers import get_population
+
+
+def run(seed: int, preset: str = "continuing-task", condition: int = 3):  # type: ignore[no-untyped-def]
+    spec = get_preset(preset).conditions[condition].run
+    rng = np.random.default_rng(seed)
+    profile = get_population("crowd").draw(rng)
+    return simulate_session(spec, seed, profile, rng, start_time=1000.0)
+
+
+def test_same_seed_same_session_and_different_seed_differs() -> None:
+    a, b, c = run(1), run(1), run(2)
+    assert a.events == b.events and a.steps == b.steps
+    assert a.events != c.events
+
+
+def test_a_simulated_session_replays_to_itself() -> None:
+    for preset, condition in (("continuing-task", 3), ("local-bias", 1), ("failure-state", 3)):
+        session = run(4, preset, condition)
+        engine, outputs = replay_run(session.engine.spec, session.engine.seed, session.events)
+        np.testing.assert_array_equal(
+            engine.learner.model.weights, session.engine.learner.model.weights
+        )
+        np.testing.assert_array_equal(
+            engine.learner.state_values(), session.engine.learner.state_values()
+        )
+        assert [o for o in outputs if o is not outputs[-1]] == session.steps
+        assert (engine.goals, engine.steps) == (session.engine.goals, session.engine.steps)
+
+
+def test_events_come_in_a_live_servers_order() -> None:
+    session = run(5)
+    assert isinstance(session.events[-1], RunEnded)
+    last_time = -1.0
+    shown: dict[int, float] = {}
+    for event in session.events:
+        if isinstance(event, StepDue):
+            assert event.now is not None and event.now >= last_time
+            last_time = event.now
+        elif isinstance(event, Shown):
+            shown[event.step] = event.time
+            assert 0.004 <= event.time - last_time <= 0.030
+        elif isinstance(event, KeyPress):
+            # delivered before the next step is due, naming the step on screen at the time
+            assert event.time < last_time + 0.8 + 1e-9
+            assert shown[event.step_on_screen] <= event.time
+            later = shown.get(event.step_on_screen + 1)
+            assert later is None or event.time < later
+
+
+def test_stop_rule_ends_the_session() -> None:
+    session = run(6, "episodic-discount", 0)
+    assert session.finished is not None
+    assert session.engine.steps == 300 or session.engine.goals == 5

@@ -1,0 +1,48 @@
+"""``kermitbot bots`` against a real server: whole journeys, replayable logs."""
+
+from __future__ import annotations
+
+import asyncio
+
+from sqlalchemy import func, select
+
+from agent.engine import SessionEngine
+from app.bots import run_bots
+from app.db.models import Participant, Run, SessionEvent
+from app.experiments import create_experiment
+from app.main import prepare_database
+from app.runs import rebuild
+from app.settings import Settings
+from tests.live_server import live_server
+
+from .factories import short_conditions
+
+
+def test_bots_complete_the_study_and_their_runs_replay(sqlite_url: str) -> None:
+    db = prepare_database(Settings(database_url=sqlite_url))
+    with db.transaction() as session:
+        create_experiment(
+            session, "bots", short_conditions(max_steps=25), name="Bots", completion_code="BOTS"
+        )
+    with live_server(sqlite_url, step_ms="60", practice_steps="5") as base:
+        results = asyncio.run(run_bots(base, "bots", 3, seed=2))
+    assert [r.error for r in results] == [None, None, None]
+    assert all(r.completed and r.code == "BOTS" for r in results)
+    assert all(r.steps == {"practice": 5, "training": 25} for r in results)
+    with db.session() as session:
+        participants = session.scalars(select(Participant)).all()
+        assert len(participants) == 3 and all(p.stage == "complete" for p in participants)
+        assert {p.prolific_pid for p in participants} == {"bot-2-0", "bot-2-1", "bot-2-2"}
+        errors = session.scalar(
+            select(func.count())
+            .select_from(SessionEvent)
+            .where(SessionEvent.kind == "protocol-error")
+        )
+        assert errors == 0
+        for run in session.scalars(select(Run).where(Run.phase == "training")).all():
+            opened = rebuild(session, run)
+            assert isinstance(opened.engine, SessionEngine)
+            opened.engine.end(run.end_participant_time)
+            assert run.final_snapshot is not None
+            assert opened.engine.learner.snapshot()["weights"] == run.final_snapshot["weights"]
+    db.dispose()
