@@ -75,13 +75,18 @@ class Learner:
         """A credited key went down at ``participant_time`` (seconds) with reward ``value``."""
         self.credit.add_press(Press(seq, value, participant_time, step_on_screen))
 
-    def act(self, state: int, participant_now: float | None = None) -> Decision:
+    def act(
+        self, state: int, participant_now: float | None = None, forced: int | None = None
+    ) -> Decision:
         """The next action is due at ``state``; ``participant_now`` is the driver's best
         knowledge of the participant's clock (it lets steps finish without waiting for the
-        next message). Returns the action and the samples learned from."""
+        next message). Returns the action and the samples learned from.
+
+        ``forced`` makes the learner take a given action instead of its own choice: analysis
+        uses it to put another planner through a logged trajectory (the heat maps)."""
         self.credit.advance_clock(participant_now)
         finished = self._learn(self.credit.finish_ready())
-        action = self._greedy_action(state)
+        action = self._greedy_action(state) if forced is None else forced
         step = self.steps_taken
         self.credit.add_step(step, state, action)
         self.steps_taken += 1

@@ -79,6 +79,7 @@ class ParticipantSession:
         self.token = token
         self.ws: WebSocket | None = None
         self.run: OpenedRun | None = None
+        self.ended_runs: dict[str, OpenedRun] = {}  # late reports still land in their own run
         self.pause_reasons: set[str] = {NOT_STARTED, DISCONNECTED}
         self.changed = asyncio.Event()
         self.loop_task: asyncio.Task[None] | None = None
@@ -99,11 +100,18 @@ class ParticipantSession:
     def phase(self) -> str:
         return self.run.phase if self.run else "none"
 
-    def _ordinal(self) -> int:
-        assert self.run is not None
-        value = self.run.next_ordinal
-        self.run.next_ordinal += 1
+    def _ordinal(self, run: OpenedRun | None = None) -> int:
+        run = run or self.run
+        assert run is not None
+        value = run.next_ordinal
+        run.next_ordinal += 1
         return value
+
+    def run_for(self, phase: str | None) -> OpenedRun | None:
+        """The run a message is about: the current one, or an earlier phase's."""
+        if phase is None or (self.run is not None and phase == self.run.phase):
+            return self.run
+        return self.ended_runs.get(phase)
 
     async def event(self, kind: str, t: float | None = None, **detail: Any) -> None:
         run_id = self.run.run_id if self.run else None
@@ -312,15 +320,15 @@ class ParticipantSession:
             await self._finish_phase(step.end_reason or "goals", None)
 
     async def on_shown(self, message: ShownMsg) -> None:
-        run = self.run
+        run = self.run_for(message.phase)
         if run is None:
             raise ProtocolError("out-of-phase", "nothing is being shown")
         if message.step >= run.engine.steps:
             raise ProtocolError("unknown-step", f"step {message.step} has not been sent")
         if message.step not in run.shown_steps:
             run.shown_steps.add(message.step)
-            ordinal = self._ordinal()
-            if isinstance(run.engine, SessionEngine):
+            ordinal = self._ordinal(run)
+            if isinstance(run.engine, SessionEngine) and not run.engine.ended:
                 run.engine.shown(message.step, message.t)
                 self.last_shown = (message.t, time.monotonic())
             await self.recorder.write(
@@ -332,10 +340,10 @@ class ParticipantSession:
                     ordinal=ordinal,
                 )
             )
-        await self.send(server_message("ack", shown=message.step))
+        await self.send(server_message("ack", shown=message.step, phase=run.phase))
 
     async def on_feedback(self, message: FeedbackMsg) -> None:
-        run = self.run
+        run = self.run_for(message.phase)
         if run is None or not isinstance(run.engine, SessionEngine):
             raise ProtocolError(
                 "out-of-phase", "reward and punishment count only while the robot learns"
@@ -345,7 +353,7 @@ class ParticipantSession:
         if message.seq not in run.feedback_seqs:
             run.feedback_seqs.add(message.seq)
             credited = not message.repeat and not run.engine.ended
-            ordinal = self._ordinal() if credited else None
+            ordinal = self._ordinal(run) if credited else None
             if credited:
                 run.engine.feedback(message.seq, float(message.value), message.t, message.step)
             await self.recorder.write(
@@ -446,6 +454,7 @@ class ParticipantSession:
                 )
             )
             self.loop_task = None
+            self.ended_runs[run.phase] = run
             ended = server_message(
                 "run_end",
                 phase=run.phase,

@@ -32,12 +32,17 @@ class Ready(_Message):
     type: Literal["ready"]
 
 
+Phase = Literal["control", "practice", "training"]
+
+
 class ShownMsg(_Message):
     """The frame that drew step ``step`` was shown at participant time ``t`` (seconds)."""
 
     type: Literal["shown"]
     step: int = Field(ge=0)
     t: float
+    phase: Phase | None = None
+    """The phase the step belongs to (a report can arrive after the next phase began)."""
 
     _t = field_validator("t")(_finite)
 
@@ -52,6 +57,7 @@ class FeedbackMsg(_Message):
     t: float
     step: int = Field(ge=-1)
     repeat: bool = False
+    phase: Phase | None = None
 
     _t = field_validator("t")(_finite)
 

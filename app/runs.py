@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import secrets
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -89,6 +90,30 @@ def open_run(
     return rebuild(session, run)
 
 
+def logged_engine_events(
+    steps: Sequence[Mapping[str, Any]], presses: Sequence[Mapping[str, Any]]
+) -> list[EngineEvent]:
+    """A run's logged rows as engine events, in the order the live driver applied them.
+
+    Auto-repeats and presses after the run ended have no ordinal: the learner never saw them.
+    """
+    events: list[tuple[int, EngineEvent]] = []
+    for s in steps:
+        events.append((s["ordinal"], StepDue(s["participant_now"])))
+        if s["shown_ordinal"] is not None and s["shown_time"] is not None:
+            events.append((s["shown_ordinal"], Shown(s["index"], s["shown_time"])))
+    for f in presses:
+        if f["ordinal"] is not None:
+            press = KeyPress(f["seq"], f["value"], f["participant_time"], f["step_on_screen"])
+            events.append((f["ordinal"], press))
+    events.sort(key=lambda e: e[0])
+    return [e for _, e in events]
+
+
+def as_row(obj: Any) -> dict[str, Any]:
+    return {c.key: getattr(obj, c.key) for c in obj.__mapper__.column_attrs}
+
+
 def rebuild(session: Session, run: Run) -> OpenedRun:
     """The replay driver: the logged events of ``run``, in their original order."""
     steps = session.scalars(select(Step).where(Step.run_id == run.id).order_by(Step.index)).all()
@@ -101,20 +126,8 @@ def rebuild(session: Session, run: Run) -> OpenedRun:
         )
         outputs = [engine.move(s.action) for s in steps]
     else:
-        events: list[tuple[int, EngineEvent]] = []
-        for s in steps:
-            events.append((s.ordinal, StepDue(s.participant_now)))
-            if s.shown_ordinal is not None and s.shown_time is not None:
-                events.append((s.shown_ordinal, Shown(s.index, s.shown_time)))
-        for f in presses:
-            if f.ordinal is not None:
-                events.append(
-                    (f.ordinal, KeyPress(f.seq, f.value, f.participant_time, f.step_on_screen))
-                )
-        events.sort(key=lambda e: e[0])
-        engine, outputs = replay_run(
-            RunSpec.from_dict(run.run_spec), run.seed, [e for _, e in events]
-        )
+        events = logged_engine_events([as_row(s) for s in steps], [as_row(f) for f in presses])
+        engine, outputs = replay_run(RunSpec.from_dict(run.run_spec), run.seed, events)
     ordinals = [s.ordinal for s in steps] + [s.shown_ordinal or 0 for s in steps]
     ordinals += [f.ordinal or 0 for f in presses]
     taken = [o for o in outputs if isinstance(o, StepTaken)]

@@ -44,7 +44,7 @@ export class Connection {
 
   acknowledge(ack) {
     if (ack.seq !== undefined) this.outbox.delete(`feedback:${ack.seq}`);
-    if (ack.shown !== undefined) this.outbox.delete(`shown:${ack.shown}`);
+    if (ack.shown !== undefined) this.outbox.delete(`shown:${ack.phase}:${ack.shown}`);
   }
 
   send(message) { this.sendNow({ v: 1, ...message }); }

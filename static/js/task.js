@@ -57,7 +57,9 @@ function drawStep(message) {
     state.step = message.step;
     showCounts(message.goals, message.steps_left);
     if (message.phase !== "control") {
-      connection.sendReliably(`shown:${message.step}`, { type: "shown", step: message.step, t: participantTime(frameTime) });
+      connection.sendReliably(`shown:${message.phase}:${message.step}`, {
+        type: "shown", step: message.step, t: participantTime(frameTime), phase: message.phase,
+      });
     }
   });
 }
@@ -156,7 +158,7 @@ document.addEventListener("keydown", (event) => {
   state.seq += 1;
   const seq = state.seq;
   connection.sendReliably(`feedback:${seq}`, {
-    type: "feedback", seq, value, key: event.key, t, step: state.step, repeat: event.repeat,
+    type: "feedback", seq, value, key: event.key, t, step: state.step, repeat: event.repeat, phase: state.phase,
   });
   if (!event.repeat) showFlash(value > 0 ? "reward" : "punish");
 });

@@ -38,6 +38,7 @@ def test_whole_journey_is_recorded(client: TestClient) -> None:
         training = trainer.train(press_every=2)
         assert training["phase"] == "training" and training["next"] == "survey"
         assert training["url"] == f"/p/{token}"
+        trainer.settle()
     with services(client).db.session() as db:
         p = participant(db, token)
         assert p.stage == "survey" and p.condition_id is not None
@@ -53,21 +54,28 @@ def test_whole_journey_is_recorded(client: TestClient) -> None:
         assert all(s.shown_time is not None for s in steps)
         presses = db.scalars(select(Feedback).where(Feedback.run_id == train.id)).all()
         assert len(presses) == 6 and all(f.participant_time > 1e9 for f in presses)
+        full_credit = 0
         for press in presses:
             shares = db.scalars(
                 select(Credit.share).where(
                     Credit.run_id == train.id, Credit.feedback_seq == press.seq
                 )
             ).all()
-            if press.step_on_screen == 10:
-                # The last press may race the run's end: this fake trainer's clock runs 80 times
-                # faster than the server's 10 ms steps, so the end can come before it (kept,
-                # not credited) or close the last step before its window (partly credited).
+            if press.ordinal is None:
+                # This fake trainer's clock runs 80 times faster than the server's 10 ms steps;
+                # when the server runs ahead, presses can arrive after the run ended: they are
+                # kept, not credited.
+                assert shares == []
+                continue
+            if press.step_on_screen >= 10:
+                # the run's end closes the last steps' intervals at the estimated end time
                 assert sum(shares) <= 1.0 + 1e-9
                 continue
             # pressed 0.5 s after the step was shown: its whole delay window [0.1, 0.35] s after
             # the step appeared lies in that step (epoch-second floats: ~1e-7 s resolution)
             assert len(shares) == 1 and shares[0] == pytest.approx(1.0, abs=1e-5)
+            full_credit += 1
+        assert full_credit >= 3
         kinds = set(
             db.scalars(select(SessionEvent.kind).where(SessionEvent.participant_id == p.id))
         )
@@ -323,3 +331,43 @@ def test_unknown_token_and_finished_participant_sockets(client: TestClient) -> N
     token = enter(client, "short", PROLIFIC_PID="early")
     with client.websocket_connect(f"/ws/{token}") as ws:
         assert ws.receive_json() == {"v": 1, "type": "redirect", "url": f"/p/{token}"}
+
+
+def test_late_reports_of_the_previous_phase_land_in_its_own_run(client: TestClient) -> None:
+    token = start(client, max_steps=30)
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        trainer.drive_control()
+        hello = trainer.until("hello")
+        ws.send_json({"type": "ready"})
+        steps = [trainer.until("step") for _ in range(4)]  # practice: 4 steps, then run_end
+        trainer.until("run_end")
+        assert trainer.until("hello")["phase"] == "training"
+        late = steps[-1]
+        ws.send_json({"type": "shown", "step": late["step"], "t": 9.0, "phase": "practice"})
+        press = {
+            "type": "feedback",
+            "seq": 77,
+            "value": -1,
+            "key": "z",
+            "t": 9.5,
+            "step": late["step"],
+        }
+        ws.send_json({**press, "phase": "practice"})
+        assert trainer.until("ack") == {
+            "v": 1,
+            "type": "ack",
+            "shown": late["step"],
+            "phase": "practice",
+        }
+        assert trainer.until("ack")["seq"] == 77
+        assert hello["phase"] == "practice"
+    with services(client).db.session() as db:
+        practice = db.scalar(select(Run).where(Run.phase == "practice"))
+        assert practice is not None
+        step = db.scalar(select(Step).where(Step.run_id == practice.id, Step.index == late["step"]))
+        assert step is not None and step.shown_time == 9.0
+        kept = db.scalar(select(Feedback).where(Feedback.seq == 77))
+        assert (
+            kept is not None and kept.run_id == practice.id and kept.ordinal is None
+        )  # not credited

@@ -44,6 +44,12 @@ class Trainer:
                 assert self.until("step")["phase"] == "control"
         return self.until("run_end")
 
+    def settle(self) -> None:
+        """Wait until every "shown" report sent so far is acknowledged (all are recorded)."""
+        wanted = {(m["phase"], m["step"]) for m in self.steps}
+        while wanted - {(a.get("phase"), a.get("shown")) for a in self.acks}:
+            self.receive()
+
     def train(
         self, press_every: int = 1, value: int = 1, max_steps: int | None = None
     ) -> dict[str, Any]:
@@ -61,7 +67,10 @@ class Trainer:
             self.steps.append(message)
             count += 1
             shown = self.clock + 0.8 * message["step"]
-            self.ws.send_json({"type": "shown", "step": message["step"], "t": shown})
+            phase = message["phase"]
+            self.ws.send_json(
+                {"type": "shown", "step": message["step"], "t": shown, "phase": phase}
+            )
             if message["step"] % press_every == 0:
                 self.seq += 1
                 self.ws.send_json(
@@ -72,6 +81,7 @@ class Trainer:
                         "key": "/" if value > 0 else "z",
                         "t": shown + 0.5,
                         "step": message["step"],
+                        "phase": phase,
                     }
                 )
             if max_steps is not None and count >= max_steps:

@@ -1,0 +1,139 @@
+"""Post-training tests of a trained agent (main paper, Figure 7) and positive circuits (001).
+
+The agent acts in a (possibly changed) world with its final Ĥ and its own planner, planning
+each step with its usual budget and learning nothing more; ties go to the lowest-numbered
+action so a test has one answer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from agent.config import LearnerConfig
+from agent.features import FloatArray, state_features
+from agent.gridworld import DOWN, UP, Cell, Task, TaskSpec, make_task
+from agent.learner import build_planner
+from agent.planners import Planner, RelativeValueIteration, UctValueIteration, ValueIteration
+
+OFF_PATH_STATES: tuple[Cell, ...] = (
+    (2, 1), (3, 1), (4, 1), (2, 2), (2, 3), (3, 3), (4, 3), (2, 4), (3, 4), (4, 4),
+)  # fmt: skip
+BLOCKED_CELL: Cell = (5, 2)
+INTO_BLOCKED: tuple[tuple[Cell, int], ...] = (((5, 1), DOWN), ((5, 3), UP))
+MAX_TEST_STEPS = 100
+
+
+@dataclass(frozen=True)
+class TrainedAgent:
+    """What a final snapshot says about an agent, independent of state numbering."""
+
+    task_spec: TaskSpec
+    config: LearnerConfig
+    weights: FloatArray
+    values_by_cell: dict[Cell, Any]  # V(s) (VI, RVI) or the Q(s, ·) row (aVI)
+
+    @classmethod
+    def from_snapshot(cls, snapshot: dict[str, Any]) -> TrainedAgent:
+        spec = TaskSpec.from_dict(snapshot["task"])
+        task = make_task(spec)
+        planner = snapshot["planner"]
+        table = planner["Q"] if planner["kind"] == "avi" else planner["V"]
+        return cls(
+            spec,
+            LearnerConfig.from_dict(snapshot["config"]),
+            np.asarray(snapshot["weights"], dtype=np.float64),
+            {cell: table[i] for i, cell in enumerate(task.cells)},
+        )
+
+    def reward_table(self, task: Task) -> FloatArray:
+        features = state_features(task, self.config.rbf_width, self.config.bias_feature)
+        return np.ascontiguousarray(features @ self.weights.T)
+
+    def planner_for(self, task: Task) -> Planner:
+        """The agent's planner on ``task``, starting from its final values (by cell)."""
+        planner = build_planner(task, self.config)
+        rows = [self.values_by_cell.get(cell) for cell in task.cells]
+        if isinstance(planner, UctValueIteration):
+            planner.Q = np.array(
+                [r if r is not None else [0.0] * 4 for r in rows], dtype=np.float64
+            )
+        elif isinstance(planner, ValueIteration | RelativeValueIteration):
+            planner.V = np.array([r if r is not None else 0.0 for r in rows], dtype=np.float64)
+        return planner
+
+
+def walk_to_goal(
+    task: Task, H: FloatArray, planner: Planner, start: int, max_steps: int = MAX_TEST_STEPS
+) -> int | None:
+    """Steps the agent needs from ``start`` to the water (None: not within ``max_steps``)."""
+    state = start
+    priority = np.zeros(H.shape)  # no randomness: ties go to the lowest action
+    for step in range(1, max_steps + 1):
+        values = planner.action_values(H, state)
+        action = int(np.argmax(values))
+        landed = int(task.env_next[state, action])
+        if landed == task.goal:
+            return step
+        state = task.position_after(state, action)
+        planner.plan(H, state, priority)
+    return None
+
+
+def off_path_test(agent: TrainedAgent) -> dict[Cell, int | None]:
+    """From each of the 10 states off the optimal path: steps to the water, or None."""
+    task = make_task(agent.task_spec)
+    H = agent.reward_table(task)
+    return {
+        cell: walk_to_goal(task, H, agent.planner_for(task), task.state_of(cell))
+        for cell in OFF_PATH_STATES
+        if cell in task.index
+    }
+
+
+def blocked_path_test(agent: TrainedAgent) -> int | None:
+    """(5, 2) blocked and Ĥ of the two transitions that led into it set to 0: steps from S."""
+    task = make_task(replace(agent.task_spec, blocked=(BLOCKED_CELL,)))
+    H = agent.reward_table(task)
+    for cell, action in INTO_BLOCKED:
+        H[task.state_of(cell), action] = 0.0
+    return walk_to_goal(task, H, agent.planner_for(task), task.start)
+
+
+def has_positive_circuit(task: Task, H: FloatArray) -> bool:
+    """Is there a cycle of moves with net-positive Ĥ reachable from the start?
+
+    Cycles may not pass through the water or the pit (an episode ends there), so this is
+    the 001 definition in both task variants. Max-plus Floyd–Warshall on ≤ 36 states.
+    """
+    n = task.n_states
+    best = np.full((n, n), -np.inf)
+    for s in range(n):
+        if task.terminal[s]:
+            continue
+        for a in range(H.shape[1]):
+            s2 = int(task.env_next[s, a])
+            if not task.terminal[s2]:
+                best[s, s2] = max(best[s, s2], H[s, a])
+    reach = np.isfinite(best) | np.eye(n, dtype=bool)
+    for k in range(n):
+        best = np.maximum(best, best[:, k : k + 1] + best[k : k + 1, :])
+        reach |= reach[:, k : k + 1] & reach[k : k + 1, :]
+    circuits = np.diag(best) > 1e-12
+    return bool((circuits & reach[task.start]).any())
+
+
+def greedy_reward_path_is_optimal(task: Task, H: FloatArray, optimal_length: int) -> bool:
+    """Does following argmax Ĥ from the start reach the water in the optimal number of moves?"""
+    state = task.start
+    for _ in range(optimal_length):
+        action = int(np.argmax(H[state]))
+        landed = int(task.env_next[state, action])
+        if landed == task.goal:
+            return True
+        if task.terminal[landed]:
+            return False
+        state = landed
+    return False

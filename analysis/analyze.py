@@ -1,0 +1,268 @@
+"""The whole analysis of one experiment, as plain data (what ``results.json`` holds)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections import Counter
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+import numpy as np
+
+from agent.gridworld import TaskSpec, make_task
+from agent.posttraining import TrainedAgent, blocked_path_test, has_positive_circuit, off_path_test
+from analysis.data import Tables
+from analysis.heatmaps import HeatMap, heat_map
+from analysis.metrics import (
+    SUCCESS_LEVELS,
+    AnalysisWindow,
+    ParticipantMetrics,
+    group_by,
+    participant_metrics,
+    window_for,
+)
+from analysis.stats import TestResult, fisher_exact, mann_whitney, spearman
+
+T = TypeVar("T")
+Progress = Callable[[Iterable[T], str], Iterable[T]]
+HEAT_MAPS = 4
+
+
+def no_progress(items: Iterable[T], _: str) -> Iterable[T]:
+    return items
+
+
+@dataclass
+class Analysis:
+    experiment: dict[str, Any]
+    window: AnalysisWindow
+    include_simulated: bool
+    conditions: list[dict[str, Any]]
+    participants: list[ParticipantMetrics]
+    summary: dict[str, dict[str, Any]]
+    tests: list[TestResult]
+    post_training: dict[str, dict[str, Any]]
+    heat_maps: list[HeatMap] = field(default_factory=list)
+
+    def analysed(self, condition: str | None = None) -> list[ParticipantMetrics]:
+        return [
+            m
+            for m in self.participants
+            if m.excluded is None and (condition is None or m.condition == condition)
+        ]
+
+
+def summarise(
+    conditions: list[dict[str, Any]], metrics: list[ParticipantMetrics]
+) -> dict[str, dict[str, Any]]:
+    summary: dict[str, dict[str, Any]] = {}
+    for c in conditions:
+        enrolled = [m for m in metrics if m.condition == c["name"]]
+        analysed = [m for m in enrolled if m.excluded is None]
+        summary[c["name"]] = {
+            "algorithm": c["algorithm"],
+            "gamma": c["gamma"],
+            "episodic": c["episodic"],
+            "pit": c["pit"],
+            "target": c["target_participants"],
+            "enrolled": len(enrolled),
+            "excluded": dict(Counter(m.excluded for m in enrolled if m.excluded)),
+            "analysed": len(analysed),
+            "success": {
+                level: sum(m.success == level for m in analysed) for level in SUCCESS_LEVELS
+            },
+        }
+    unassigned = [m for m in metrics if m.condition is None]
+    if unassigned:
+        summary["(not assigned)"] = {
+            "enrolled": len(unassigned),
+            "excluded": dict(Counter(m.excluded for m in unassigned if m.excluded)),
+            "analysed": 0,
+        }
+    return summary
+
+
+def pairwise_tests(
+    names: list[str], groups: dict[str, list[ParticipantMetrics]], threshold: int
+) -> list[TestResult]:
+    tests: list[TestResult] = []
+    for a, b in itertools.combinations(names, 2):
+        x, y = groups[a], groups[b]
+        full = (sum(m.success == "full" for m in x), sum(m.success == "full" for m in y))
+        tests.append(fisher_exact(f"Fisher Success ({threshold})", (a, b), full, (len(x), len(y))))
+        tests.append(
+            mann_whitney(
+                "MWU Episodes Finished",
+                (a, b),
+                [m.episodes_finished for m in x],
+                [m.episodes_finished for m in y],
+                True,
+            )
+        )
+        tests.append(
+            mann_whitney(
+                "MWU Time To Goal",
+                (a, b),
+                [float(m.time_to_first_goal or 0) for m in x],
+                [float(m.time_to_first_goal or 0) for m in y],
+                False,
+            )
+        )
+        xr = [m for m in x if m.had_optimal_episode]
+        yr = [m for m in y if m.had_optimal_episode]
+        tests.append(
+            fisher_exact(
+                "Fisher Relapse",
+                (a, b),
+                (sum(m.relapsed for m in xr), sum(m.relapsed for m in yr)),
+                (len(xr), len(yr)),
+                higher_is_better=False,
+            )
+        )
+    return tests
+
+
+def gamma_tests(
+    conditions: list[dict[str, Any]], analysed: list[ParticipantMetrics]
+) -> list[TestResult]:
+    """Spearman between γ and the feedback ratio, when conditions differ only in γ."""
+    if (
+        len({(c["algorithm"], c["episodic"], c["pit"]) for c in conditions}) != 1
+        or len({c["gamma"] for c in conditions}) < 3
+    ):
+        return []
+    tests = []
+    for label, subset in (
+        ("all trainers", analysed),
+        ("successful trainers", [m for m in analysed if m.success == "full"]),
+    ):
+        for with_one in (True, False):
+            chosen = [m for m in subset if with_one or m.gamma != 1.0]
+            tests.append(
+                spearman(
+                    f"Spearman discount factor vs ratio ({label}, "
+                    f"{'with' if with_one else 'without'} γ = 1)",
+                    sorted({str(m.condition) for m in chosen}),
+                    [float(m.gamma or 0.0) for m in chosen],
+                    [m.ratio for m in chosen],
+                )
+            )
+    return tests
+
+
+def post_training(
+    tables: Tables, metrics: list[ParticipantMetrics], progress: Progress[Any]
+) -> dict[str, dict[str, Any]]:
+    runs = {r["id"]: r for r in tables["runs"]}
+    results: dict[str, dict[str, Any]] = {}
+    analysed = [m for m in metrics if m.excluded is None and m.run_id is not None]
+    for m in progress(analysed, "post-training tests"):
+        assert m.run_id is not None
+        run = runs[m.run_id]
+        snapshot = run["final_snapshot"]
+        if not snapshot:
+            continue
+        agent = TrainedAgent.from_snapshot(snapshot)
+        task = make_task(TaskSpec.from_dict(snapshot["task"]))
+        m.extra["positive_circuit"] = has_positive_circuit(task, agent.reward_table(task))
+        if m.success == "full" and task.grid.name == "loop_maze":
+            off = off_path_test(agent)
+            m.extra["off_path"] = {f"{x},{y}": steps for (x, y), steps in off.items()}
+            m.extra["off_path_successes"] = sum(v is not None for v in off.values())
+            m.extra["blocked_path"] = blocked_path_test(agent)
+    for name, group in _by_condition(analysed).items():
+        qualified = [m for m in group if "off_path" in m.extra]
+        circuits = [m.extra["positive_circuit"] for m in group if "positive_circuit" in m.extra]
+        fractions = [m.extra["off_path_successes"] / len(m.extra["off_path"]) for m in qualified]
+        blocked = [m.extra["blocked_path"] is not None for m in qualified]
+        results[name] = {
+            "qualified": len(qualified),
+            "off_path_success_mean": float(np.mean(fractions)) if fractions else None,
+            "off_path_success_se": float(np.std(fractions, ddof=1) / math.sqrt(len(fractions)))
+            if len(fractions) > 1
+            else None,
+            "blocked_path_successes": sum(blocked),
+            "positive_circuit_fraction": float(np.mean(circuits)) if circuits else None,
+            "positive_circuits": sum(circuits),
+        }
+    return results
+
+
+def _by_condition(metrics: list[ParticipantMetrics]) -> dict[str, list[ParticipantMetrics]]:
+    groups: dict[str, list[ParticipantMetrics]] = {}
+    for m in metrics:
+        groups.setdefault(str(m.condition), []).append(m)
+    return groups
+
+
+def choose_heat_map_runs(
+    conditions: list[dict[str, Any]], metrics: list[ParticipantMetrics]
+) -> list[ParticipantMetrics]:
+    """Up to 4 VI-TAMER continuing agents that reached the goal, spread over time to goal."""
+    vi = [c["name"] for c in conditions if c["algorithm"] == "vi" and not c["episodic"]]
+    if not vi:
+        return []
+    preferred = sorted(
+        vi, key=lambda n: abs(next(c["gamma"] for c in conditions if c["name"] == n) - 0.99)
+    )[0]
+    pool = sorted(
+        (m for m in metrics if m.excluded is None and m.condition == preferred and m.reached_goal),
+        key=lambda m: (m.time_to_first_goal or 0, m.participant_id),
+    )
+    if len(pool) <= HEAT_MAPS:
+        return pool
+    picks = np.linspace(0, len(pool) - 1, HEAT_MAPS).round().astype(int)
+    return [pool[i] for i in picks]
+
+
+def analyze(
+    tables: Tables,
+    include_simulated: bool = False,
+    progress: Progress[Any] = no_progress,
+    heat_maps: bool = True,
+) -> Analysis:
+    experiment = tables.experiment
+    conditions = tables["conditions"]
+    window = window_for(experiment.get("preset"), conditions)
+    metrics = participant_metrics(tables, window, include_simulated)
+    names = [c["name"] for c in conditions]
+    groups = {n: [m for m in metrics if m.excluded is None and m.condition == n] for n in names}
+    tests = pairwise_tests(names, groups, window.threshold)
+    for n in names:
+        tests.append(
+            spearman(
+                f"Spearman Success ({n})",
+                [n],
+                [m.ratio for m in groups[n]],
+                [float(m.success_rank) for m in groups[n]],
+            )
+        )
+    tests += gamma_tests(conditions, [m for m in metrics if m.excluded is None])
+    post = post_training(tables, metrics, progress)
+    maps: list[HeatMap] = []
+    if heat_maps:
+        steps = group_by(tables["steps"], "run_id")
+        presses = group_by(tables["feedback"], "run_id")
+        runs = {r["id"]: r for r in tables["runs"]}
+        for m in progress(choose_heat_map_runs(conditions, metrics), "heat maps"):
+            made = heat_map(
+                runs[m.run_id],
+                steps.get(m.run_id, []),
+                presses.get(m.run_id, []),
+                m.time_to_first_goal,
+            )
+            if made is not None:
+                maps.append(made)
+    return Analysis(
+        experiment,
+        window,
+        include_simulated,
+        conditions,
+        metrics,
+        summarise(conditions, metrics),
+        tests,
+        post,
+        maps,
+    )

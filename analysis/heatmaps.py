@@ -1,0 +1,73 @@
+"""Figure 11 of the main paper: value functions learned by VI-TAMER and aVI-TAMER from one
+logged training session (same experience, same Ĥ), stopped at the first step at which Ĥ's
+greedy policy is the task-optimal path."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+from agent.engine import RunSpec, StepDue
+from agent.gridworld import Cell, make_task, shortest_path_lengths
+from agent.learner import Learner
+from agent.posttraining import greedy_reward_path_is_optimal
+from agent.replay import KeyPress, Shown
+from app.runs import logged_engine_events
+
+VI_SWEEPS = 2000
+AVI_TRAJECTORIES = 1000
+
+
+@dataclass
+class HeatMap:
+    run_id: int
+    stop_step: int
+    agent_cell: Cell
+    time_to_first_goal: int | None
+    vi: dict[Cell, float]
+    avi: dict[Cell, float]
+
+
+def heat_map(
+    run: dict[str, Any],
+    steps: list[dict[str, Any]],
+    presses: list[dict[str, Any]],
+    time_to_goal: int | None,
+) -> HeatMap | None:
+    spec = RunSpec.from_dict(run["run_spec"])
+    task = make_task(spec.task)
+    optimal = int(shortest_path_lengths(task, task.goal)[task.start])
+    vi_config = replace(spec.learner, algorithm="vi", vi_sweeps_per_step=VI_SWEEPS)
+    avi_config = replace(
+        spec.learner,
+        algorithm="avi",
+        avi_updates_per_step=AVI_TRAJECTORIES * spec.learner.avi_depth,
+        ucb_constant="paper" if spec.learner.gamma >= 1 else spec.learner.ucb_constant,
+    )
+    learners = [Learner(task, vi_config, run["seed"]), Learner(task, avi_config, run["seed"])]
+    by_index = {s["index"]: s for s in steps}
+    taken = 0
+    for event in logged_engine_events(steps, presses):
+        if isinstance(event, StepDue):
+            logged = by_index[taken]
+            state = task.state_of((logged["x"], logged["y"]))
+            for learner in learners:
+                learner.act(state, event.now, forced=logged["action"])
+            taken += 1
+            if greedy_reward_path_is_optimal(task, learners[0].H, optimal):
+                after = task.position_after(state, logged["action"])
+                return HeatMap(
+                    run["id"],
+                    taken - 1,
+                    task.cells[after],
+                    time_to_goal,
+                    dict(zip(task.cells, learners[0].state_values().tolist(), strict=True)),
+                    dict(zip(task.cells, learners[1].state_values().tolist(), strict=True)),
+                )
+        elif isinstance(event, Shown):
+            for learner in learners:
+                learner.step_shown(event.step, event.time)
+        elif isinstance(event, KeyPress):
+            for learner in learners:
+                learner.key_press(event.seq, event.value, event.time, event.step_on_screen)
+    return None

@@ -1,0 +1,225 @@
+"""Exclusions and per-participant metrics, within each preset's analysis window.
+
+Conventions (also in the report):
+
+* **Window.** ``continuing-task``: the first 5 episodes before step 301 (steps 0–299, cut
+  after the 5th goal), as 000 did for comparison with 001. Every other preset: the whole
+  training run. Feedback counts and rates use the presses made while a step in the window
+  was on screen.
+* **Episodes finished**: goals reached in the window.
+* **Time to first goal**: steps up to and including the first goal. A run that never reaches
+  the water gets the window's length (it is censored there), so it ranks last in a
+  Mann–Whitney test; ``reached_goal`` says which values are censored.
+* **Success**: ``full`` if episodes finished ≥ the preset's threshold (5 for
+  ``episodic-discount`` and ``continuing-task``, 10 otherwise), ``partial`` if ≥ 1,
+  ``none`` if 0.
+* **Ratio** of cumulative positive to cumulative negative feedback (counts of '/' and 'z'
+  presses, auto-repeats excluded): ``inf`` when there was no negative feedback (it ranks
+  above every finite ratio), undefined (NaN) when there was no feedback at all.
+* **Relapse**: after an episode completed in the minimal number of steps (19 on Loop-Maze),
+  a later episode that is not (longer, ending in the pit, or unfinished and already longer).
+* **Exclusions**, in this order: simulated (unless included), a worker's second or later
+  participation, incomplete (no training run, or it did not end by its stop rule),
+  non-compliant (fewer than 2 presses per 100 steps over the training run).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from agent.engine import RunSpec
+from agent.gridworld import make_task, shortest_path_lengths
+from analysis.data import Row, Tables
+
+SUCCESS_LEVELS = ("none", "partial", "full")
+
+
+@dataclass(frozen=True)
+class AnalysisWindow:
+    threshold: int
+    max_steps: int | None
+    max_episodes: int | None
+
+    def describe(self) -> str:
+        if self.max_steps is None:
+            return "the whole training run"
+        return f"the first {self.max_episodes} episodes before step {self.max_steps + 1}"
+
+
+def window_for(preset: str | None, conditions: list[Row]) -> AnalysisWindow:
+    if preset == "continuing-task":
+        return AnalysisWindow(5, 300, 5)
+    if preset == "episodic-discount":
+        return AnalysisWindow(5, None, None)
+    if preset in ("local-bias", "failure-state"):
+        return AnalysisWindow(10, None, None)
+    goals = [c["max_goals"] for c in conditions if c["max_goals"]]
+    return AnalysisWindow(min(goals) if goals else 10, None, None)
+
+
+@dataclass
+class ParticipantMetrics:
+    participant_id: int
+    condition: str | None
+    algorithm: str | None
+    gamma: float | None
+    episodic: bool | None
+    simulated: bool
+    excluded: str | None = None
+    run_id: int | None = None
+    steps: int = 0
+    window_steps: int = 0
+    episodes_finished: int = 0
+    time_to_first_goal: int | None = None
+    reached_goal: bool = False
+    success: str = "none"
+    positive: int = 0
+    negative: int = 0
+    ratio: float = math.nan
+    feedback_per_100_steps: float = 0.0
+    had_optimal_episode: bool = False
+    relapses: int = 0
+    pits: int = 0
+    td_updates_per_step: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def relapsed(self) -> bool:
+        return self.relapses > 0
+
+    @property
+    def success_rank(self) -> int:
+        return SUCCESS_LEVELS.index(self.success)
+
+
+def group_by(rows: list[Row], key: str) -> dict[Any, list[Row]]:
+    groups: dict[Any, list[Row]] = {}
+    for row in rows:
+        groups.setdefault(row[key], []).append(row)
+    return groups
+
+
+def episode_lengths(steps: list[Row], window_end: int) -> list[tuple[int, str]]:
+    """(length, how it ended: goal, pit or open) for each episode within the window."""
+    episodes: list[tuple[int, str]] = []
+    length = 0
+    for step in steps[:window_end]:
+        length += 1
+        if step["goal"] or step["pit"]:
+            episodes.append((length, "goal" if step["goal"] else "pit"))
+            length = 0
+    if length:
+        episodes.append((length, "open"))
+    return episodes
+
+
+def count_relapses(episodes: list[tuple[int, str]], minimal: int) -> tuple[bool, int]:
+    first = next((i for i, (n, end) in enumerate(episodes) if end == "goal" and n == minimal), None)
+    if first is None:
+        return False, 0
+    later = episodes[first + 1 :]
+    relapses = sum(1 for n, end in later if end == "pit" or n > minimal)
+    return True, relapses
+
+
+def window_end(steps: list[Row], window: AnalysisWindow) -> int:
+    end = len(steps) if window.max_steps is None else min(len(steps), window.max_steps)
+    if window.max_episodes is not None:
+        goals = 0
+        for i, step in enumerate(steps[:end]):
+            goals += bool(step["goal"])
+            if goals >= window.max_episodes:
+                return i + 1
+    return end
+
+
+def participant_metrics(
+    tables: Tables, window: AnalysisWindow, include_simulated: bool
+) -> list[ParticipantMetrics]:
+    conditions = {c["id"]: c for c in tables["conditions"]}
+    training = {r["participant_id"]: r for r in tables["runs"] if r["phase"] == "training"}
+    steps_by_run = group_by(tables["steps"], "run_id")
+    presses_by_run = group_by([f for f in tables["feedback"] if not f["auto_repeat"]], "run_id")
+    minimal_cache: dict[str, int] = {}
+    results = []
+    for p in tables["participants"]:
+        condition = conditions.get(p["condition_id"])
+        m = ParticipantMetrics(
+            participant_id=p["id"],
+            condition=condition["name"] if condition else None,
+            algorithm=condition["algorithm"] if condition else None,
+            gamma=condition["gamma"] if condition else None,
+            episodic=condition["episodic"] if condition else None,
+            simulated=bool(p["simulated"]),
+        )
+        results.append(m)
+        run = training.get(p["id"])
+        if run is not None:
+            m.run_id = run["id"]
+            measure(
+                m,
+                run,
+                steps_by_run.get(run["id"], []),
+                presses_by_run.get(run["id"], []),
+                window,
+                minimal_cache,
+            )
+        m.excluded = exclusion(p, run, m, include_simulated)
+    return results
+
+
+def measure(
+    m: ParticipantMetrics,
+    run: Row,
+    steps: list[Row],
+    presses: list[Row],
+    window: AnalysisWindow,
+    minimal_cache: dict[str, int],
+) -> None:
+    spec = RunSpec.from_dict(run["run_spec"])
+    key = repr(spec.task)
+    if key not in minimal_cache:
+        task = make_task(spec.task)
+        minimal_cache[key] = int(shortest_path_lengths(task, task.goal)[task.start])
+    end = window_end(steps, window)
+    goals_at = [i for i, s in enumerate(steps[:end]) if s["goal"]]
+    m.steps = len(steps)
+    m.window_steps = end
+    m.episodes_finished = len(goals_at)
+    m.reached_goal = bool(goals_at)
+    m.time_to_first_goal = goals_at[0] + 1 if goals_at else end
+    if m.episodes_finished >= window.threshold:
+        m.success = "full"
+    elif m.episodes_finished >= 1:
+        m.success = "partial"
+    in_window = [f for f in presses if f["step_on_screen"] < end]
+    m.positive = sum(1 for f in in_window if f["value"] > 0)
+    m.negative = sum(1 for f in in_window if f["value"] < 0)
+    if m.negative:
+        m.ratio = m.positive / m.negative
+    elif m.positive:
+        m.ratio = math.inf
+    m.feedback_per_100_steps = 100.0 * len(presses) / len(steps) if steps else 0.0
+    m.had_optimal_episode, m.relapses = count_relapses(
+        episode_lengths(steps, end), minimal_cache[key]
+    )
+    m.pits = sum(1 for s in steps[:end] if s["pit"])
+    m.td_updates_per_step = float(np.median([s["td_updates"] for s in steps])) if steps else 0.0
+
+
+def exclusion(
+    p: Row, run: Row | None, m: ParticipantMetrics, include_simulated: bool
+) -> str | None:
+    if p["simulated"] and not include_simulated:
+        return "simulated"
+    if p.get("earlier_participations", 0):
+        return "repeat participation"
+    if run is None or run["end_reason"] not in ("goals", "steps"):
+        return "incomplete"
+    if m.feedback_per_100_steps < 2.0:
+        return "non-compliant (< 2 presses per 100 steps)"
+    return None

@@ -1,0 +1,127 @@
+"""The papers' named tests, each reporting its statistic, p-value, sample sizes, direction and
+the exact method used. A test whose samples are too small says so instead of a number."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+MIN_SPEARMAN_N = 4
+MWU_EXACT_MAX_N = 20
+
+
+@dataclass
+class TestResult:
+    name: str
+    groups: list[str]
+    n: list[int]
+    statistic: float | None
+    p_value: float | None
+    method: str
+    better: str | None = None
+    note: str | None = None
+    details: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        data = asdict(self)
+        for key in ("statistic", "p_value"):
+            value = data[key]
+            if value is not None and not math.isfinite(value):
+                data[key] = None
+        return data
+
+
+def not_computed(name: str, groups: list[str], n: list[int], method: str, why: str) -> TestResult:
+    return TestResult(name, groups, n, None, None, method, note=f"not computed: {why}")
+
+
+def fisher_exact(
+    name: str,
+    groups: tuple[str, str],
+    hits: tuple[int, int],
+    n: tuple[int, int],
+    higher_is_better: bool = True,
+) -> TestResult:
+    """Two-sided Fisher's exact test on a 2×2 table (hits vs misses by group)."""
+    method = "Fisher's exact test, two-sided (sum of tables as or less probable)"
+    if min(n) == 0:
+        return not_computed(name, list(groups), list(n), method, "a group is empty")
+    table = [[hits[0], n[0] - hits[0]], [hits[1], n[1] - hits[1]]]
+    odds, p = stats.fisher_exact(table, alternative="two-sided")
+    rates = (hits[0] / n[0], hits[1] / n[1])
+    better = (
+        None if rates[0] == rates[1] else groups[int((rates[1] > rates[0]) == higher_is_better)]
+    )
+    return TestResult(
+        name, list(groups), list(n), float(odds), float(p), method, better,
+        details={"hits": list(hits), "rates": list(rates)},
+    )  # fmt: skip
+
+
+def mann_whitney(
+    name: str, groups: tuple[str, str], x: list[float], y: list[float], higher_is_better: bool
+) -> TestResult:
+    """Two-sided Mann–Whitney U; exact distribution when there are no ties and both samples
+    have at most 20 values, else the normal approximation with tie and continuity corrections."""
+    n = [len(x), len(y)]
+    if min(n) < 2:
+        return not_computed(
+            name, list(groups), n, "Mann–Whitney U", "fewer than 2 values in a group"
+        )
+    values = np.concatenate([x, y])
+    ties = len(np.unique(values)) < len(values)
+    if np.all(values == values[0]):
+        return not_computed(name, list(groups), n, "Mann–Whitney U", "all values are equal")
+    exact = not ties and max(n) <= MWU_EXACT_MAX_N
+    method = "Mann–Whitney U, two-sided, " + (
+        "exact distribution (no ties)"
+        if exact
+        else "normal approximation with tie correction and continuity correction"
+    )
+    result = stats.mannwhitneyu(
+        x,
+        y,
+        alternative="two-sided",
+        method="exact" if exact else "asymptotic",
+        use_continuity=True,
+    )
+    means = (float(np.mean(x)), float(np.mean(y)))
+    medians = (float(np.median(x)), float(np.median(y)))
+    if medians[0] != medians[1]:
+        first_higher = medians[0] > medians[1]
+    elif means[0] != means[1]:
+        first_higher = means[0] > means[1]
+    else:
+        first_higher = None
+    better = None if first_higher is None else groups[0 if first_higher == higher_is_better else 1]
+    return TestResult(
+        name, list(groups), n, float(result.statistic), float(result.pvalue), method, better,
+        details={"means": list(means), "medians": list(medians), "U_of": groups[0]},
+    )  # fmt: skip
+
+
+def spearman(name: str, groups: list[str], x: list[float], y: list[float]) -> TestResult:
+    """Spearman's ρ with average ranks for ties (infinite values rank highest); p-value from
+    the t distribution with n − 2 degrees of freedom, two-sided."""
+    method = "Spearman rank correlation, average ranks for ties, two-sided t-approximation"
+    pairs = [(a, b) for a, b in zip(x, y, strict=True) if not (math.isnan(a) or math.isnan(b))]
+    n = len(pairs)
+    if n < MIN_SPEARMAN_N:
+        return not_computed(name, groups, [n], method, f"fewer than {MIN_SPEARMAN_N} pairs")
+    a = np.array([p[0] for p in pairs])
+    b = np.array([p[1] for p in pairs])
+    if np.all(a == a[0]) or np.all(b == b[0]):
+        return not_computed(name, groups, [n], method, "one variable is constant")
+    ra, rb = stats.rankdata(a), stats.rankdata(b)
+    rho = float(np.corrcoef(ra, rb)[0, 1])
+    if abs(rho) >= 1.0:
+        p = 0.0
+    else:
+        t = rho * math.sqrt((n - 2) / (1 - rho**2))
+        p = float(2 * stats.t.sf(abs(t), n - 2))
+    direction = "positive" if rho > 0 else "negative" if rho < 0 else None
+    return TestResult(name, groups, [n], rho, p, method, direction)

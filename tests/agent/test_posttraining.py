@@ -1,0 +1,77 @@
+from __future__ import annotations
+
+import numpy as np
+
+from agent.config import LearnerConfig
+from agent.gridworld import LEFT, RIGHT, UP, Task, TaskSpec, make_task, optimal_actions
+from agent.learner import Learner
+from agent.posttraining import (
+    OFF_PATH_STATES,
+    TrainedAgent,
+    blocked_path_test,
+    greedy_reward_path_is_optimal,
+    has_positive_circuit,
+    off_path_test,
+)
+
+
+def shaped_reward(task: Task, good: float = 1.0, bad: float = -1.0) -> np.ndarray:
+    best = optimal_actions(task)
+    H = np.full((task.n_states, 4), bad)
+    for s, actions in enumerate(best):
+        H[s, actions] = good
+    return H
+
+
+def test_positive_circuit_found_only_when_a_cycle_nets_positive(loop_maze: Task) -> None:
+    H = np.full((30, 4), -1.0)
+    assert not has_positive_circuit(loop_maze, H)
+    H[loop_maze.state_of((2, 5)), RIGHT] = 3.0  # (2,5) → (3,5) → back: +3 − 1 > 0
+    assert has_positive_circuit(loop_maze, H)
+    H[loop_maze.state_of((2, 5)), RIGHT] = 0.5  # +0.5 − 1 < 0
+    assert not has_positive_circuit(loop_maze, H)
+    H[loop_maze.state_of((4, 0)), UP] = 0.1  # a bump into the edge is a one-step circuit
+    assert has_positive_circuit(loop_maze, H)
+
+
+def test_circuits_through_the_goal_do_not_count() -> None:
+    task = make_task(TaskSpec())
+    H = np.full((30, 4), -1.0)
+    H[task.state_of((5, 1)), UP] = 100.0  # into the water: the episode ends there
+    assert not has_positive_circuit(task, H)
+
+
+def test_greedy_reward_path(loop_maze: Task) -> None:
+    H = shaped_reward(loop_maze)
+    assert greedy_reward_path_is_optimal(loop_maze, H, 19)
+    H[loop_maze.start, LEFT] = -5.0
+    assert not greedy_reward_path_is_optimal(loop_maze, H, 19)
+
+
+def agent_with_reward(
+    H_target: np.ndarray, spec: TaskSpec, gamma: float, algorithm: str = "vi"
+) -> TrainedAgent:
+    """Fit Ĥ's weights to a table by least squares (the RBF model can represent it closely)."""
+    task = make_task(spec)
+    learner = Learner(task, LearnerConfig(algorithm=algorithm, gamma=gamma, rbf_width="paper"), 0)  # type: ignore[arg-type]
+    phi = learner.features
+    for a in range(4):
+        learner.model.weights[a] = np.linalg.lstsq(phi, H_target[:, a], rcond=None)[0]
+    return TrainedAgent.from_snapshot(learner.snapshot())
+
+
+def test_agent_shaped_towards_the_goal_passes_the_off_path_test(loop_maze: Task) -> None:
+    agent = agent_with_reward(shaped_reward(loop_maze), TaskSpec(), gamma=0.0)
+    results = off_path_test(agent)
+    assert set(results) == set(OFF_PATH_STATES)
+    assert all(steps is not None and steps < 100 for steps in results.values())
+
+
+def test_myopic_agent_fails_the_blocked_path_but_a_planner_passes() -> None:
+    task = make_task(TaskSpec())
+    H = shaped_reward(task, good=0.2, bad=-1.0)
+    H[task.state_of((5, 1)), UP] = 5.0  # the water pays well
+    # γ = 0 follows Ĥ into the wall where (5, 2) was, forever; γ = 0.9 plans around it
+    assert blocked_path_test(agent_with_reward(H, TaskSpec(), gamma=0.0)) is None
+    steps = blocked_path_test(agent_with_reward(H, TaskSpec(), gamma=0.9))
+    assert steps is not None and 25 <= steps < 100

@@ -1,0 +1,154 @@
+"""The whole report on simulated experiments of every preset, from the database and an export."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from analysis.cli import main as analysis_main
+from app.db.session import Database, upgrade_schema
+from app.simulate import simulate_experiment
+
+
+def simulated(url: str, preset: str, per_condition: int = 3, seed: int = 5) -> str:
+    upgrade_schema(url)
+    db = Database(url)
+    slug, _ = simulate_experiment(db, preset, per_condition, "crowd", seed, progress=False)
+    db.dispose()
+    return slug
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "preset", ["episodic-discount", "continuing-task", "local-bias", "failure-state"]
+)
+def test_report_of_each_preset(preset: str, sqlite_url: str, tmp_path: Path) -> None:
+    slug = simulated(sqlite_url, preset)
+    out = tmp_path / "report"
+    args = [
+        "report",
+        "--db",
+        sqlite_url,
+        "--experiment",
+        slug,
+        "--out",
+        str(out),
+        "--include-simulated",
+        "--quiet",
+    ]
+    assert analysis_main(args) == 0
+    for name in ("report.html", "report.md", "results.json", "participants.csv"):
+        assert (out / name).stat().st_size > 0
+    results = json.loads((out / "results.json").read_text())
+    conditions = results["conditions"]
+    assert all(c["enrolled"] == 3 for c in conditions.values())
+    with (out / "participants.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 3 * len(conditions)
+    for name, c in conditions.items():
+        analysed = [r for r in rows if r["condition"] == name and not r["excluded"]]
+        assert c["analysed"] == len(analysed)
+        assert c["success"]["full"] == sum(r["success"] == "full" for r in analysed)
+    names = {t["name"] for t in results["tests"]}
+    assert any(n.startswith("Fisher Success") for n in names)
+    assert {"MWU Episodes Finished", "MWU Time To Goal", "Fisher Relapse"} <= names
+    assert all(t["p_value"] is not None or t["note"] for t in results["tests"])
+    assert all(t["method"] for t in results["tests"])
+    if preset in ("episodic-discount", "continuing-task"):
+        assert any(n.startswith("Spearman discount factor vs ratio") for n in names)
+    figures = {p.name for p in (out / "figures").iterdir()}
+    assert {
+        "success_by_condition.png",
+        "success_by_condition.svg",
+        "ratio_by_condition.png",
+        "pvalues.svg",
+    } <= figures
+    html = (out / "report.html").read_text()
+    assert "data:image/png;base64," in html and "<table>" in html and 'src="figures' not in html
+
+
+def test_simulated_participants_are_excluded_by_default(sqlite_url: str, tmp_path: Path) -> None:
+    slug = simulated(sqlite_url, "local-bias", per_condition=2)
+    out = tmp_path / "r"
+    assert (
+        analysis_main(
+            [
+                "report",
+                "--db",
+                sqlite_url,
+                "--experiment",
+                slug,
+                "--out",
+                str(out),
+                "--quiet",
+                "--no-heat-maps",
+            ]
+        )
+        == 0
+    )
+    results = json.loads((out / "results.json").read_text())
+    assert all(
+        c["analysed"] == 0 and c["excluded"] == {"simulated": 2}
+        for c in results["conditions"].values()
+    )
+    assert all(t["note"] for t in results["tests"])  # nothing to test: each says why
+
+
+def test_report_from_an_export_equals_the_report_from_the_database(
+    database_url: str, tmp_path: Path
+) -> None:
+    slug = simulated(database_url, "continuing-task", per_condition=2, seed=8)
+    export = tmp_path / "export"
+    assert (
+        analysis_main(["export", "--db", database_url, "--experiment", slug, "--out", str(export)])
+        == 0
+    )
+    assert {p.name for p in export.iterdir()} >= {
+        "steps.csv",
+        "feedback.csv",
+        "credits.csv",
+        "runs.csv",
+    }
+    common = ["--out", "--include-simulated", "--quiet"]
+    from_db, from_export = tmp_path / "db", tmp_path / "csv"
+    assert (
+        analysis_main(
+            [
+                "report",
+                "--db",
+                database_url,
+                "--experiment",
+                slug,
+                common[0],
+                str(from_db),
+                *common[1:],
+            ]
+        )
+        == 0
+    )
+    assert (
+        analysis_main(["report", "--export", str(export), common[0], str(from_export), *common[1:]])
+        == 0
+    )
+    assert (from_db / "results.json").read_text() == (from_export / "results.json").read_text()
+    assert (from_db / "participants.csv").read_text() == (
+        from_export / "participants.csv"
+    ).read_text()
+
+
+def test_unknown_experiment_and_bad_export_are_clear_errors(
+    sqlite_url: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    upgrade_schema(sqlite_url)
+    assert (
+        analysis_main(
+            ["report", "--db", sqlite_url, "--experiment", "nope", "--out", str(tmp_path)]
+        )
+        == 2
+    )
+    assert "no experiment 'nope'" in capsys.readouterr().out
+    assert analysis_main(["report", "--export", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    assert "not an export folder" in capsys.readouterr().out
