@@ -231,31 +231,12 @@ class ParticipantSession:
             if self.loop_task is not None:
                 self.loop_task.cancel()
             run = self.run
-            engine = run.engine if run else None
 
             def op(session: Session) -> None:
                 participant = session.get(Participant, self.participant_id)
                 assert participant is not None
-                if run is not None and engine is not None:
-                    finished = (
-                        engine.end(reason="abandoned")
-                        if isinstance(engine, SessionEngine) and not engine.ended
-                        else None
-                    )
-                    close_run(
-                        session,
-                        self.participant_id,
-                        run.run_id,
-                        reason="abandoned",
-                        steps=engine.steps,
-                        goals=engine.goals,
-                        finished=finished.finished if finished else (),
-                        snapshot=engine.learner.snapshot()
-                        if isinstance(engine, SessionEngine)
-                        else None,
-                        end_time=None,
-                        advance_stage=False,
-                    )
+                if run is not None:
+                    self._close(run, "abandoned", None, advance_stage=False)(session)
                 participant.stage = "abandoned"
                 release_assignment(session, participant)
                 record_event(session, participant, "abandoned")
@@ -268,6 +249,27 @@ class ParticipantSession:
             )
             with contextlib.suppress(Exception):
                 await self.ws.close(code=4001)
+
+    def _close(
+        self, run: OpenedRun, reason: str, end_time: float | None, *, advance_stage: bool
+    ) -> Callable[[Session], str]:
+        """End the run's engine now; the returned op records it (and moves the stage on)."""
+        engine = run.engine
+        finished = None
+        if isinstance(engine, SessionEngine) and not engine.ended:
+            finished = engine.end(end_time, reason)
+        return partial(
+            close_run,
+            participant_id=self.participant_id,
+            run_id=run.run_id,
+            reason=reason,
+            steps=engine.steps,
+            goals=engine.goals,
+            finished=finished.finished if finished else (),
+            snapshot=engine.learner.snapshot() if isinstance(engine, SessionEngine) else None,
+            end_time=end_time,
+            advance_stage=advance_stage,
+        )
 
     # --- messages ---------------------------------------------------------------------------
     async def handle(self, message: object) -> None:
@@ -432,26 +434,8 @@ class ParticipantSession:
             run = self.run
             assert run is not None
             engine = run.engine
-            finished = (
-                engine.end(end_time)
-                if isinstance(engine, SessionEngine) and not engine.ended
-                else None
-            )
             stage = await self.recorder.write(
-                partial(
-                    close_run,
-                    participant_id=self.participant_id,
-                    run_id=run.run_id,
-                    reason=reason,
-                    steps=engine.steps,
-                    goals=engine.goals,
-                    finished=finished.finished if finished else (),
-                    snapshot=engine.learner.snapshot()
-                    if isinstance(engine, SessionEngine)
-                    else None,
-                    end_time=end_time,
-                    advance_stage=True,
-                )
+                self._close(run, reason, end_time, advance_stage=True)
             )
             self.loop_task = None
             self.ended_runs[run.phase] = run
