@@ -47,8 +47,12 @@ def serve(args: argparse.Namespace) -> int:
         if v
     }
     settings = Settings(**overrides)
-    prepare_database(settings).dispose()
+    db = prepare_database(settings)
+    db.dispose()
     print(f"Kermitbot study server on {settings.base_url}")
+    print(f"Admin: {settings.base_url}/admin")
+    for notice in db.notices:
+        print(notice)
     print(
         f"Demo study participant link: {settings.base_url}/study/demo?PROLIFIC_PID=demo-participant"
     )

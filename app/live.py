@@ -41,6 +41,7 @@ from app.settings import Settings
 log = logging.getLogger(__name__)
 
 NOT_STARTED, DISCONNECTED, HIDDEN = "not-started", "disconnected", "hidden"
+WATCHED = ("hello", "step", "run_end")  # what an admin's live view is sent (and "feedback")
 
 
 def grid_description(grid: GridMap, pit: bool) -> dict[str, Any]:
@@ -87,6 +88,14 @@ class ParticipantSession:
         self.last_shown: tuple[float, float] | None = None  # (participant t, monotonic)
         self.lock = asyncio.Lock()
         self.closed = False
+        self.rtt_ms: float | None = None
+        self.watchers: set[asyncio.Queue[dict[str, Any]]] = set()
+
+    def publish(self, message: dict[str, Any]) -> None:
+        """Copy a message to every admin watching this session (read-only live view)."""
+        for queue in self.watchers:
+            if queue.qsize() < 1000:  # a stalled watcher never slows the participant
+                queue.put_nowait(message)
 
     @property
     def settings(self) -> Settings:
@@ -188,6 +197,8 @@ class ParticipantSession:
         await self.event("disconnect")
 
     async def send(self, message: dict[str, Any]) -> None:
+        if message["type"] in WATCHED:
+            self.publish(message)
         ws = self.ws
         if ws is None:
             return
@@ -295,6 +306,8 @@ class ParticipantSession:
             self.loop_task = self.manager.spawn(self._step_loop())
 
     async def on_ping(self, message: PingMsg) -> None:
+        if message.rtt_ms is not None:
+            self.rtt_ms = message.rtt_ms
         await self.send(server_message("pong", id=message.id, t=message.t, server_time=time.time()))
 
     async def on_visibility(self, message: VisibilityMsg) -> None:
@@ -369,6 +382,11 @@ class ParticipantSession:
                     step_on_screen=message.step,
                     auto_repeat=message.repeat,
                     ordinal=ordinal,
+                )
+            )
+            self.publish(
+                server_message(
+                    "feedback", value=message.value, step=message.step, credited=credited
                 )
             )
         await self.send(server_message("ack", seq=message.seq))

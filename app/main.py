@@ -12,6 +12,9 @@ from fastapi.staticfiles import StaticFiles
 from sqlalchemy.exc import IntegrityError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from app.admin import routes as admin_routes
+from app.admin.auth import LoginLimiter, NotLoggedInError, ensure_first_admin, ensure_session_key
+from app.admin.jobs import ReportJobs
 from app.db.session import Database, upgrade_schema
 from app.experiments import ensure_demo_study
 from app.flow import ensure_server_keys
@@ -25,12 +28,21 @@ log = logging.getLogger(__name__)
 
 
 def prepare_database(settings: Settings) -> Database:
-    """Upgrade the schema to the newest revision and, if asked, create the demo study."""
+    """Upgrade the schema to the newest revision, make the server's keys and first admin
+    account, and, if asked, the demo study. A generated admin password is left in
+    ``db.notices`` for the command to print once."""
     upgrade_schema(settings.database_url)
     db = Database(settings.database_url)
     try:
         with db.transaction() as session:
             ensure_server_keys(session)
+            ensure_session_key(session)
+            password = ensure_first_admin(session, settings.admin_username, settings.admin_password)
+        if password:
+            db.notices.append(
+                f"First admin account: {settings.admin_username} / {password} "
+                "(shown once; set KERMITBOT_ADMIN_PASSWORD to choose it)"
+            )
     except IntegrityError:  # another server process made them at the same moment
         pass
     if settings.demo_study:
@@ -49,9 +61,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         await recorder.start()
         manager = SessionManager(settings, recorder)
         app.state.services = Services(settings, db, recorder, manager)
+        app.state.login_limiter = LoginLimiter(settings.login_attempts, settings.login_window_s)
+        app.state.report_jobs = ReportJobs()
         try:
             yield
         finally:
+            app.state.report_jobs.shutdown()
             await manager.shutdown()
             await recorder.stop()
             db.dispose()
@@ -60,6 +75,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
     app.include_router(pages.router)
     app.include_router(ws.router)
+    app.include_router(admin_routes.router)
+
+    @app.exception_handler(NotLoggedInError)
+    async def login_first(request: Request, _: NotLoggedInError) -> Response:
+        return admin_routes.not_logged_in(request)
 
     @app.exception_handler(StarletteHTTPException)
     async def friendly_errors(request: Request, error: StarletteHTTPException) -> Response:

@@ -73,6 +73,8 @@ class PingMsg(_Message):
     type: Literal["ping"]
     id: int
     t: float
+    rtt_ms: float | None = Field(default=None, ge=0, le=600_000)
+    """The round-trip time the client measured with the previous ping, for the monitor."""
 
     _t = field_validator("t")(_finite)
 

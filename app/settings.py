@@ -32,6 +32,14 @@ class Settings(BaseSettings):
     """Websocket messages larger than this are refused (and recorded)."""
     group_commit_ms: float = Field(default=2.0, ge=0)
     """The recorder waits this long to gather rows from many sessions into one commit."""
+    admin_username: str = "admin"
+    """The first admin account's name, created at first start if there is none."""
+    admin_password: str = ""
+    """Its password; if empty, a one-time password is generated and printed at first start."""
+    admin_session_hours: float = Field(default=12.0, gt=0)
+    login_attempts: int = Field(default=5, ge=1)
+    """Failed logins allowed per address and name within ``login_window_s``."""
+    login_window_s: float = Field(default=900.0, gt=0)
     demo_study: bool = True
     """On first start with an empty database, create the ``demo`` study."""
 

@@ -49,6 +49,7 @@ class Database:
         self.url = url
         self.engine = make_engine(url)
         self.sessions = sessionmaker(self.engine, expire_on_commit=False)
+        self.notices: list[str] = []
 
     @contextmanager
     def session(self) -> Iterator[Session]:

@@ -104,6 +104,7 @@ function onRunEnd(message) {
 }
 
 function onMessage(message) {
+  measureRtt(message);
   switch (message.type) {
     case "hello": onHello(message); break;
     case "step": drawStep(message); break;
@@ -167,4 +168,12 @@ document.addEventListener("visibilitychange", () => {
   connection.send({ type: "visibility", hidden: document.hidden, t: participantTime() });
 });
 
-setInterval(() => connection.send({ type: "ping", id: Date.now(), t: participantTime() }), 5000);
+let lastRtt = null;
+setInterval(() => {
+  const ping = { type: "ping", id: Date.now(), t: participantTime() };
+  if (lastRtt !== null) ping.rtt_ms = lastRtt;
+  connection.send(ping);
+}, 5000);
+const measureRtt = (message) => {
+  if (message.type === "pong") lastRtt = Math.round((participantTime() - message.t) * 1000);
+};

@@ -17,6 +17,8 @@ def make_settings(database_url: str, **overrides: object) -> Settings:
         "abandon_after_s": 30.0,
         "secret_key": "test-key",
         "group_commit_ms": 1.0,
+        "admin_username": "admin",
+        "admin_password": "correct horse battery",
     }
     values.update(overrides)
     return Settings(**values)  # type: ignore[arg-type]

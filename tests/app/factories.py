@@ -73,3 +73,15 @@ def participant(session: Session, token: str) -> Participant:
 def to_control(client: TestClient, token: str) -> None:
     assert client.post(f"/p/{token}/consent", data={"agree": "yes"}).status_code == 200
     assert client.post(f"/p/{token}/instructions").status_code == 200
+
+
+ADMIN_PASSWORD = "correct horse battery"
+
+
+def log_in(client: TestClient, password: str = ADMIN_PASSWORD) -> str:
+    """Log in as the first admin; returns the session's CSRF token."""
+    response = client.post("/admin/login", data={"username": "admin", "password": password})
+    assert response.status_code == 200, response.text
+    marker = 'data-csrf="'
+    start = response.text.index(marker) + len(marker)
+    return response.text[start : response.text.index('"', start)]

@@ -1,0 +1,1 @@
+"""The experimenter's admin: accounts, experiments, recruitment links, live monitor, data."""
