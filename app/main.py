@@ -21,6 +21,7 @@ from app.flow import ensure_server_keys
 from app.live import SessionManager
 from app.recorder import Recorder
 from app.routes import pages, ws
+from app.security import SecurityHeaders
 from app.services import Services
 from app.settings import ROOT, Settings, get_settings
 
@@ -72,6 +73,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             db.dispose()
 
     app = FastAPI(title="Kermitbot", lifespan=lifespan, docs_url=None, redoc_url=None)
+    app.add_middleware(SecurityHeaders)
     app.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
     app.include_router(pages.router)
     app.include_router(ws.router)

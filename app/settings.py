@@ -30,6 +30,9 @@ class Settings(BaseSettings):
     control_goals: int = Field(default=2, ge=1)
     max_message_bytes: int = Field(default=4096, ge=256)
     """Websocket messages larger than this are refused (and recorded)."""
+    max_messages_per_s: float = Field(default=60.0, gt=0)
+    """Per connection; a held key auto-repeats about 30 times a second. Beyond this (with a
+    burst of twice as many) messages are dropped, counted and recorded, never credited."""
     group_commit_ms: float = Field(default=2.0, ge=0)
     """The recorder waits this long to gather rows from many sessions into one commit."""
     admin_username: str = "admin"

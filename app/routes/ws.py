@@ -5,6 +5,7 @@ replied to and recorded, never fatal) → disconnect (pause; always cleaned up).
 from __future__ import annotations
 
 import logging
+import time
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from sqlalchemy import select
@@ -15,6 +16,36 @@ from app.services import Services
 
 log = logging.getLogger(__name__)
 router = APIRouter()
+
+
+class TokenBucket:
+    """Messages per second per connection, with a burst of twice the rate."""
+
+    def __init__(self, rate: float) -> None:
+        self.rate = rate
+        self.capacity = 2 * rate
+        self.tokens = self.capacity
+        self.updated = time.monotonic()
+        self.dropped = 0
+        self.reported_at = 0.0
+
+    def take(self) -> bool:
+        now = time.monotonic()
+        self.tokens = min(self.capacity, self.tokens + (now - self.updated) * self.rate)
+        self.updated = now
+        if self.tokens >= 1:
+            self.tokens -= 1
+            return True
+        self.dropped += 1
+        return False
+
+    def should_report(self) -> bool:
+        """At most one error reply (and record) per second while a flood lasts."""
+        now = time.monotonic()
+        if now - self.reported_at >= 1.0:
+            self.reported_at = now
+            return True
+        return False
 
 
 @router.websocket("/ws/{token}")
@@ -36,12 +67,18 @@ async def participant_socket(websocket: WebSocket, token: str) -> None:
         return
     await session.attach(websocket)
     limit = services.settings.max_message_bytes
+    bucket = TokenBucket(services.settings.max_messages_per_s)
     try:
         while True:
             frame = await websocket.receive()
             if frame["type"] == "websocket.disconnect":
                 break
             raw: str | bytes = frame.get("text") or frame.get("bytes") or b""
+            if not bucket.take():
+                if bucket.should_report():
+                    dropped = f"too many messages: {bucket.dropped} dropped"
+                    await session.reject("rate-limited", dropped)
+                continue
             try:
                 await session.handle(parse_client_message(raw, limit))
             except ProtocolError as error:

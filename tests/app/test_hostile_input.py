@@ -1,0 +1,127 @@
+"""Hostile and broken input on the participant socket: floods, fuzzed messages, headers."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from sqlalchemy import func, select
+
+from app.db.models import Feedback, Run, SessionEvent, Step
+from app.main import create_app
+
+from .conftest import make_settings
+from .factories import create_short_experiment, enter, services, to_control
+from .ws_driver import Trainer
+
+json_values = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=30),
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4)
+    ),
+    max_leaves=12,
+)
+message_like = st.fixed_dictionaries(
+    {"type": st.sampled_from(["feedback", "shown", "move", "ping", "visibility", "ready", "nope"])},
+    optional={
+        "seq": json_values, "value": json_values, "key": json_values, "t": json_values,
+        "step": json_values, "repeat": json_values, "phase": json_values, "action": json_values,
+        "id": json_values, "hidden": json_values, "rtt_ms": json_values,
+    },
+)  # fmt: skip
+
+
+def in_training(client: TestClient, max_steps: int) -> tuple[str, Any]:
+    create_short_experiment(client, max_steps=max_steps)
+    token = enter(client, "short", PROLIFIC_PID="hostile")
+    to_control(client, token)
+    return token, None
+
+
+def test_security_headers_on_pages(sqlite_url: str) -> None:
+    with TestClient(create_app(make_settings(sqlite_url))) as client:
+        response = client.get("/study/demo", follow_redirects=True)
+        csp = response.headers["content-security-policy"]
+        assert "script-src 'self'" in csp and "frame-ancestors 'none'" in csp
+        assert "unsafe-inline" not in csp
+        assert response.headers["x-content-type-options"] == "nosniff"
+        assert response.headers["referrer-policy"] == "no-referrer"
+        assert "<script>" not in response.text  # no inline script on any page
+
+
+def test_a_flood_of_presses_is_throttled_recorded_and_not_credited(sqlite_url: str) -> None:
+    rate = 100.0
+    app = create_app(make_settings(sqlite_url, max_messages_per_s=rate))
+    with TestClient(app) as client:
+        token, _ = in_training(client, max_steps=400)
+        with client.websocket_connect(f"/ws/{token}") as ws:
+            trainer = Trainer(ws)
+            trainer.drive_control()
+            trainer.train()
+            trainer.until("hello")
+            time.sleep(2.0)  # from empty, the bucket refills to its burst (2·rate) in 2 s
+            ws.send_json({"type": "ready"})
+            step = trainer.until("step")
+            began = time.monotonic()
+            for seq in range(1000, 3000):
+                press = {"type": "feedback", "seq": seq, "value": 1, "key": "/", "t": 5.0}
+                ws.send_json({**press, "step": step["step"], "phase": "training"})
+            elapsed = time.monotonic() - began
+            assert trainer.until("error")["code"] == "rate-limited"
+        with services(client).db.session() as db:
+            stored = db.scalar(
+                select(func.count()).select_from(Feedback).where(Feedback.seq >= 1000)
+            )
+            assert stored is not None and 0 < stored <= 2 * rate + rate * elapsed + 5
+            errors = db.scalars(
+                select(SessionEvent.detail).where(SessionEvent.kind == "protocol-error")
+            ).all()
+            assert any(d["code"] == "rate-limited" for d in errors)
+            assert len(errors) <= 2 + elapsed  # recorded, but at most once a second
+
+
+@pytest.fixture(scope="module")
+def fuzz_target(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[TestClient, str]]:
+    """One participant in a long training run, shared by all fuzzing examples."""
+    url = f"sqlite:///{tmp_path_factory.mktemp('fuzz') / 'fuzz.db'}"
+    with TestClient(create_app(make_settings(url, step_ms=20))) as client:
+        token, _ = in_training(client, max_steps=100_000)
+        with client.websocket_connect(f"/ws/{token}") as ws:
+            trainer = Trainer(ws)
+            trainer.drive_control()
+            trainer.train()
+        yield client, token
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    messages=st.lists(st.tuples(message_like | json_values, st.booleans()), min_size=1, max_size=20)
+)
+def test_fuzzed_messages_never_break_the_run(
+    fuzz_target: tuple[TestClient, str], messages: list[tuple[Any, bool]]
+) -> None:
+    client, token = fuzz_target
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        for message, truncate in messages:
+            text = json.dumps(message)
+            ws.send_text(text[: len(text) // 2] if truncate else text)
+        ws.send_json({"type": "ping", "id": 424242, "t": 1.0})
+        while True:  # the session still answers, with well-formed replies only
+            reply = ws.receive_json()
+            assert isinstance(reply, dict) and "type" in reply
+            if reply["type"] == "pong" and reply["id"] == 424242:
+                break
+    with services(client).db.session() as db:
+        for run in db.scalars(select(Run)):
+            indexes = db.scalars(
+                select(Step.index).where(Step.run_id == run.id).order_by(Step.index)
+            ).all()
+            assert list(indexes) == list(range(len(indexes)))  # no corrupted or missing steps
