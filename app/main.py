@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -12,6 +13,7 @@ from fastapi.staticfiles import StaticFiles
 from sqlalchemy.exc import IntegrityError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from agent.planners.kernels import warm_up
 from app.admin import routes as admin_routes
 from app.admin.auth import LoginLimiter, NotLoggedInError, ensure_first_admin, ensure_session_key
 from app.admin.jobs import ReportJobs
@@ -57,6 +59,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        await asyncio.to_thread(warm_up)
         db = prepare_database(settings)
         recorder = Recorder(db, settings.group_commit_ms / 1000)
         await recorder.start()

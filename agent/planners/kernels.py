@@ -154,3 +154,14 @@ def uct_planning(Q, H, T, absorbing, gamma, root, budget, depth, c, priority):  
         if length == 0:
             break
     return updates
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel, so no participant's first step
+    waits for the compiler."""
+    H = np.zeros((2, 4))
+    T = np.zeros((2, 4), dtype=np.int64)
+    absorbing = np.zeros(2, dtype=np.bool_)
+    value_iteration_sweeps(np.zeros(2), H, T, absorbing, 0.9, 1)
+    relative_value_iteration_sweeps(np.zeros(2), H, T, absorbing, 0, 0.5, 1)
+    uct_planning(np.zeros((2, 4)), H, T, absorbing, 0.9, 0, 4, 2, 1.0, np.zeros((2, 4)))
