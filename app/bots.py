@@ -10,6 +10,7 @@ participant timeline is the wall clock in epoch seconds, as a browser's is.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import re
 import time
@@ -20,7 +21,7 @@ import httpx
 import numpy as np
 import websockets
 
-from agent.gridworld import ACTIONS, TaskSpec, make_task, optimal_actions
+from agent.gridworld import ACTIONS, Task, TaskSpec, make_task, optimal_actions
 from agent.trainers import SeenStep, SimulatedTrainer, get_population
 
 CODE_PATTERN = re.compile(r'id="completion-code">([^<]+)<')
@@ -34,11 +35,22 @@ class BotResult:
     code: str | None = None
     steps: dict[str, int] = field(default_factory=dict)
     presses: int = 0
+    reconnects: int = 0
+    acknowledged: set[str] = field(default_factory=set)
+    """Outbox keys (feedback:SEQ, shown:PHASE:STEP) the server acknowledged: all must be stored."""
     error: str | None = None
 
 
 class Bot:
-    def __init__(self, base_url: str, slug: str, index: int, population: str, seed: int) -> None:
+    def __init__(
+        self,
+        base_url: str,
+        slug: str,
+        index: int,
+        population: str,
+        seed: int,
+        reconnect_for: float = 60.0,
+    ) -> None:
         self.base_url = base_url.rstrip("/")
         self.slug = slug
         self.index = index
@@ -50,6 +62,14 @@ class Bot:
         self.seq = 0
         self.on_screen = -1
         self.goals_needed = 0
+        self.reconnect_for = reconnect_for
+        self.ws: Any = None
+        self.phase: str | None = None
+        self.task: Task | None = None
+        self.trainer: SimulatedTrainer | None = None
+        self.outbox: dict[str, dict[str, Any]] = {}
+        self.shown_sent: set[tuple[str, int]] = set()
+        self.pending: set[asyncio.Task[None]] = set()
 
     async def run(self) -> BotResult:
         try:
@@ -69,14 +89,18 @@ class Bot:
             "STUDY_ID": "kermitbot-bots",
             "SESSION_ID": f"bot-session-{self.index}",
         }
-        response = await http.get(f"/study/{self.slug}", params=params, follow_redirects=False)
+        response = await self.http(
+            http, "GET", f"/study/{self.slug}", params=params, follow_redirects=False
+        )
         if response.status_code != 303:
             raise RuntimeError(f"not admitted ({response.status_code}): {response.text[:200]}")
         token = response.headers["location"].rsplit("/", 1)[-1]
-        (await http.get(f"/p/{token}")).raise_for_status()
+        (await self.http(http, "GET", f"/p/{token}")).raise_for_status()
         self.result.token = token
-        (await http.post(f"/p/{token}/consent", data={"agree": "yes"})).raise_for_status()
-        (await http.post(f"/p/{token}/instructions")).raise_for_status()
+        (
+            await self.http(http, "POST", f"/p/{token}/consent", data={"agree": "yes"})
+        ).raise_for_status()
+        (await self.http(http, "POST", f"/p/{token}/instructions")).raise_for_status()
         return token
 
     async def send(self, ws: Any, message: dict[str, Any]) -> None:
@@ -84,53 +108,111 @@ class Bot:
             await ws.send(json.dumps({"v": 1, **message}))
 
     async def live(self, token: str) -> None:
+        """The live stages over one websocket, reconnecting (and resending every message the
+        server has not acknowledged) whenever the connection or the server goes away."""
         url = re.sub(r"^http", "ws", self.base_url) + f"/ws/{token}"
-        async with websockets.connect(url, max_size=2**20) as ws:
-            trainer: SimulatedTrainer | None = None
-            task = None
-            pending: set[asyncio.Task[None]] = set()
-            while True:
-                message = json.loads(await ws.recv())
-                kind = message["type"]
-                if kind == "hello":
-                    task = make_task(
-                        TaskSpec(map_name=message["map"]["name"], pit=bool(message["map"]["pit"]))
-                    )
-                    trainer = None
-                    self.goals_needed = message["goals_needed"] or 0
-                    if message["phase"] != "control":
-                        trainer = SimulatedTrainer(task, self.population.draw(self.rng), self.rng)
-                    await self.send(ws, {"type": "ready"})
-                    if message["phase"] == "control":
-                        await self.drive(ws, task, message["position"])
-                elif kind == "step" and message["phase"] == "control" and task is not None:
-                    if message["goals"] >= self.goals_needed:
-                        continue  # the control period is over
-                    cell = list(task.cells[task.start]) if message["goal"] else message["cell"]
-                    await self.drive(ws, task, cell)
-                elif kind == "step" and trainer is not None and task is not None:
-                    self.result.steps[message["phase"]] = message["step"] + 1
-                    self.on_screen = message["step"]
-                    shown = time.time()
-                    await self.send(ws, {"type": "shown", "step": message["step"], "t": shown})
-                    seen = SeenStep(
-                        message["step"],
-                        tuple(message["prev"]),
-                        tuple(message["cell"]),
-                        ACTIONS.index(message["action"]),
-                        message["goal"],
-                        message["pit"],
-                    )
-                    for at, value in trainer.react(seen, shown):
-                        job = asyncio.create_task(self.press(ws, at, value))
-                        pending.add(job)
-                        job.add_done_callback(pending.discard)
-                elif kind == "run_end" and message.get("url"):
-                    for job in list(pending):
-                        job.cancel()
-                    return
-                elif kind == "error" and message["code"] in ("abandoned", "replaced"):
-                    raise RuntimeError(message["message"])
+        deadline = time.monotonic() + self.reconnect_for
+        while True:
+            try:
+                async with websockets.connect(url, max_size=2**20, open_timeout=5) as ws:
+                    self.ws = ws
+                    if await self.converse(ws):
+                        return
+            except (
+                OSError,
+                TimeoutError,
+                websockets.ConnectionClosed,
+                websockets.InvalidHandshake,
+            ):
+                pass
+            self.ws = None
+            self.result.reconnects += 1
+            if time.monotonic() > deadline:
+                raise RuntimeError("the server stayed away too long")
+            await asyncio.sleep(0.2)
+
+    async def converse(self, ws: Any) -> bool:
+        """One connection's messages; True once training is over."""
+        while True:
+            message = json.loads(await ws.recv())
+            kind = message["type"]
+            if kind == "hello":
+                await self.on_hello(ws, message)
+            elif kind == "ack":
+                self.acknowledge(message)
+            elif kind == "step" and message["phase"] == "control" and self.task is not None:
+                if message["goals"] >= self.goals_needed:
+                    continue  # the control period is over
+                cell = (
+                    list(self.task.cells[self.task.start]) if message["goal"] else message["cell"]
+                )
+                await self.drive(ws, self.task, cell)
+            elif kind == "step" and self.trainer is not None:
+                await self.on_step(message, react=True)
+            elif kind == "run_end" and message.get("url"):
+                for job in list(self.pending):
+                    job.cancel()
+                return True
+            elif kind == "error" and message["code"] in ("abandoned", "replaced"):
+                raise RuntimeError(message["message"])
+
+    async def on_hello(self, ws: Any, message: dict[str, Any]) -> None:
+        phase = message["phase"]
+        if phase != self.phase:  # a new phase (not a reconnect into the same one)
+            self.phase = phase
+            self.task = make_task(
+                TaskSpec(map_name=message["map"]["name"], pit=bool(message["map"]["pit"]))
+            )
+            self.trainer = None
+            if phase != "control":
+                self.trainer = SimulatedTrainer(self.task, self.population.draw(self.rng), self.rng)
+        self.goals_needed = message["goals_needed"] or 0
+        await self.send(ws, {"type": "ready"})
+        for queued in list(self.outbox.values()):
+            await self.send(ws, queued)
+        last = message.get("last_step")
+        if phase == "control" and self.task is not None:
+            await self.drive(ws, self.task, message["position"])
+        elif last is not None and (phase, last["step"]) not in self.shown_sent:
+            await self.on_step(last, react=False)  # committed, then the server went down
+
+    async def on_step(self, message: dict[str, Any], react: bool) -> None:
+        phase, step = message["phase"], message["step"]
+        self.result.steps[phase] = step + 1
+        self.on_screen = step
+        shown = time.time()
+        self.shown_sent.add((phase, step))
+        await self.send_reliably(
+            f"shown:{phase}:{step}", {"type": "shown", "step": step, "t": shown, "phase": phase}
+        )
+        if not react or self.trainer is None:
+            return
+        seen = SeenStep(
+            step,
+            tuple(message["prev"]),
+            tuple(message["cell"]),
+            ACTIONS.index(message["action"]),
+            message["goal"],
+            message["pit"],
+        )
+        for at, value in self.trainer.react(seen, shown):
+            job = asyncio.create_task(self.press(at, value))
+            self.pending.add(job)
+            job.add_done_callback(self.pending.discard)
+
+    async def send_reliably(self, key: str, message: dict[str, Any]) -> None:
+        self.outbox[key] = message
+        if self.ws is not None:
+            with contextlib.suppress(websockets.ConnectionClosed):  # resent after the reconnect
+                await self.send(self.ws, message)
+
+    def acknowledge(self, ack: dict[str, Any]) -> None:
+        if "seq" in ack:
+            key = f"feedback:{ack['seq']}"
+        else:
+            key = f"shown:{ack.get('phase')}:{ack.get('shown')}"
+        if self.outbox.pop(key, None) is not None:
+            self.result.acknowledged.add(key)
 
     async def drive(self, ws: Any, task: Any, cell: list[int]) -> None:
         """Control period: one move along a shortest path to the water."""
@@ -139,27 +221,37 @@ class Bot:
         if best:
             await self.send(ws, {"type": "move", "action": ACTIONS[best[0]]})
 
-    async def press(self, ws: Any, at: float, value: float) -> None:
+    async def press(self, at: float, value: float) -> None:
         await asyncio.sleep(max(0.0, at - time.time()))
-        step = self.on_screen
         self.seq += 1
         self.result.presses += 1
-        key = "/" if value > 0 else "z"
-        await self.send(
-            ws,
-            {
-                "type": "feedback",
-                "seq": self.seq,
-                "value": int(value),
-                "key": key,
-                "t": time.time(),
-                "step": step,
-            },
-        )
+        message = {
+            "type": "feedback",
+            "seq": self.seq,
+            "value": int(value),
+            "key": "/" if value > 0 else "z",
+            "t": time.time(),
+            "step": self.on_screen,
+            "phase": self.phase,
+        }
+        await self.send_reliably(f"feedback:{self.seq}", message)
+
+    async def http(
+        self, http: httpx.AsyncClient, method: str, url: str, **options: Any
+    ) -> httpx.Response:
+        """A request that waits out a server restart (a few seconds) before giving up."""
+        deadline = time.monotonic() + self.reconnect_for
+        while True:
+            try:
+                return await http.request(method, url, **options)
+            except httpx.TransportError:
+                if time.monotonic() > deadline:
+                    raise
+                await asyncio.sleep(0.2)
 
     async def finish(self, http: httpx.AsyncClient, token: str) -> None:
         answers = {"strategy": "simulated bot", "learning": "3", "problems": ""}
-        response = await http.post(f"/p/{token}/survey", data=answers)
+        response = await self.http(http, "POST", f"/p/{token}/survey", data=answers)
         response.raise_for_status()
         match = CODE_PATTERN.search(response.text)
         self.result.code = match.group(1) if match else None
@@ -173,9 +265,10 @@ async def run_bots(
     population: str = "crowd",
     seed: int = 0,
     stagger_s: float = 0.05,
+    reconnect_for: float = 60.0,
 ) -> list[BotResult]:
     async def one(index: int) -> BotResult:
         await asyncio.sleep(index * stagger_s)
-        return await Bot(base_url, slug, index, population, seed).run()
+        return await Bot(base_url, slug, index, population, seed, reconnect_for).run()
 
     return list(await asyncio.gather(*(one(i) for i in range(count))))
