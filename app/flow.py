@@ -23,10 +23,10 @@ from app.db.models import (
     Experiment,
     Participant,
     Refusal,
-    ServerKey,
     SessionEvent,
     utcnow,
 )
+from app.keys import server_key
 
 STAGES = ("consent", "instructions", "control", "practice", "training", "survey", "complete")
 LIVE_STAGES = ("control", "practice", "training")
@@ -41,19 +41,8 @@ def new_token() -> str:
     return secrets.token_urlsafe(24)
 
 
-def ensure_server_keys(session: Session) -> None:
-    """Make the server's own keys once (at start, before any request can race for them)."""
-    if session.get(ServerKey, "worker_hash") is None:
-        session.add(ServerKey(name="worker_hash", value=secrets.token_hex(32)))
-
-
 def hash_key(session: Session, configured: str) -> str:
-    if configured:
-        return configured
-    key = session.get(ServerKey, "worker_hash")
-    if key is None:
-        raise RuntimeError("server keys missing: prepare_database() was not run")
-    return key.value
+    return server_key(session, "worker_hash", configured)
 
 
 def worker_hash(key: str, platform: str, worker_id: str) -> str:

@@ -15,11 +15,11 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from agent.planners.kernels import warm_up
 from app.admin import routes as admin_routes
-from app.admin.auth import LoginLimiter, NotLoggedInError, ensure_first_admin, ensure_session_key
+from app.admin.auth import LoginLimiter, NotLoggedInError, ensure_first_admin
 from app.admin.jobs import ReportJobs
 from app.db.session import Database, upgrade_schema
 from app.experiments import ensure_demo_study
-from app.flow import ensure_server_keys
+from app.keys import ensure_server_keys
 from app.live import SessionManager
 from app.recorder import Recorder
 from app.routes import pages, ws
@@ -39,7 +39,6 @@ def prepare_database(settings: Settings) -> Database:
     try:
         with db.transaction() as session:
             ensure_server_keys(session)
-            ensure_session_key(session)
             password = ensure_first_admin(session, settings.admin_username, settings.admin_password)
         if password:
             db.notices.append(

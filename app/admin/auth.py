@@ -17,7 +17,8 @@ from itsdangerous import BadSignature, URLSafeTimedSerializer
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from app.db.models import AdminUser, AuditEntry, ServerKey
+from app.db.models import AdminUser, AuditEntry
+from app.keys import server_key
 from app.services import Services, ServicesDep, SessionDep
 
 COOKIE = "kb_admin"
@@ -52,23 +53,9 @@ def ensure_first_admin(session: Session, username: str, password: str) -> str | 
     return generated
 
 
-def signing_key(session: Session, configured: str) -> str:
-    if configured:
-        return configured
-    key = session.get(ServerKey, "admin_session")
-    if key is None:
-        raise RuntimeError("server keys missing: prepare_database() was not run")
-    return key.value
-
-
-def ensure_session_key(session: Session) -> None:
-    if session.get(ServerKey, "admin_session") is None:
-        session.add(ServerKey(name="admin_session", value=secrets.token_hex(32)))
-
-
 def serializer(services: Services) -> URLSafeTimedSerializer:
     with services.db.session() as session:
-        key = signing_key(session, services.settings.secret_key)
+        key = server_key(session, "admin_session", services.settings.secret_key)
     return URLSafeTimedSerializer(key, salt="kermitbot-admin")
 
 

@@ -8,11 +8,8 @@ final learner equals a fresh replay of the whole log.
 from __future__ import annotations
 
 import asyncio
-import os
 import random
-import socket
 import subprocess
-import sys
 import threading
 import time
 
@@ -26,39 +23,15 @@ from app.experiments import create_experiment
 from app.main import prepare_database
 from app.runs import rebuild
 from app.settings import Settings
-from tests.live_server import free_port
+from tests.live_server import free_port, start_server, stop_server, wait_for_port
 
 from .factories import short_conditions
 
 
-def start_server(url: str, port: int) -> subprocess.Popen[bytes]:
-    env = {**os.environ, "KERMITBOT_STEP_MS": "60", "KERMITBOT_PRACTICE_STEPS": "5"}
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "app",
-            "serve",
-            "--port",
-            str(port),
-            "--db",
-            url,
-            "--log-level",
-            "warning",
-        ],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
-                return process
-        except OSError:
-            time.sleep(0.05)
-    process.kill()
-    pytest.fail("server did not start")
+def restartable_server(url: str, port: int) -> subprocess.Popen[bytes]:
+    process = start_server(url, port, step_ms="60", practice_steps="5")
+    wait_for_port(process, port)
+    return process
 
 
 @pytest.mark.slow
@@ -70,7 +43,7 @@ def test_sigkill_at_random_moments_loses_nothing_acknowledged(sqlite_url: str) -
         )
     port = free_port()
     base = f"http://127.0.0.1:{port}"
-    server = start_server(sqlite_url, port)
+    server = restartable_server(sqlite_url, port)
     results: list[BotResult] = []
     bots = threading.Thread(
         target=lambda: results.extend(
@@ -84,13 +57,12 @@ def test_sigkill_at_random_moments_loses_nothing_acknowledged(sqlite_url: str) -
         while bots.is_alive() and kills < 4:
             time.sleep(rng.uniform(1.5, 4.0))
             server.kill()  # SIGKILL: no shutdown, no flush
-            server.wait()
+            stop_server(server)
             kills += 1
-            server = start_server(sqlite_url, port)
+            server = restartable_server(sqlite_url, port)
         bots.join(timeout=180)
     finally:
-        server.terminate()
-        server.wait(timeout=10)
+        stop_server(server)
     assert kills >= 2
     assert [r.error for r in results] == [None] * 4
     assert all(r.completed and r.code == "OK" for r in results)
