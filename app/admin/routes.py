@@ -6,7 +6,6 @@ from __future__ import annotations
 import asyncio
 import io
 import json
-import shutil
 import tempfile
 import zipfile
 from pathlib import Path
@@ -583,7 +582,3 @@ def not_logged_in(request: Request) -> Response:
     ):
         return JSONResponse({"detail": "log in as an admin first"}, status_code=401)
     return back(f"/admin/login?next={quote(request.url.path)}")
-
-
-def cleanup_folder(folder: Path) -> None:
-    shutil.rmtree(folder, ignore_errors=True)
