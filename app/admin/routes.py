@@ -70,6 +70,11 @@ def back(url: str) -> RedirectResponse:
     return RedirectResponse(url, status_code=303)
 
 
+def download(content: bytes | str, media_type: str, filename: str) -> Response:
+    disposition = f'attachment; filename="{filename}"'
+    return Response(content, media_type=media_type, headers={"content-disposition": disposition})
+
+
 # --- login -----------------------------------------------------------------------------------
 @router.get("/login", response_class=HTMLResponse)
 def login_form(request: Request, error: str = "") -> HTMLResponse:
@@ -375,11 +380,7 @@ def export_csv(
             bundle.write(path, f"{slug}/{path.name}")
     audit(db, admin, "exported-csv", experiment.id, client_ip(request))
     db.commit()
-    return Response(
-        buffer.getvalue(),
-        media_type="application/zip",
-        headers={"content-disposition": f'attachment; filename="{slug}-export.zip"'},
-    )
+    return download(buffer.getvalue(), "application/zip", f"{slug}-export.zip")
 
 
 @router.get("/experiments/{slug}/export.json")
@@ -404,11 +405,7 @@ def export_json(
     }
     audit(db, admin, "exported-json", experiment.id, client_ip(request))
     db.commit()
-    return Response(
-        json.dumps(data, default=str),
-        media_type="application/json",
-        headers={"content-disposition": f'attachment; filename="{slug}.json"'},
-    )
+    return download(json.dumps(data, default=str), "application/json", f"{slug}.json")
 
 
 @router.post("/experiments/{slug}/report")
@@ -447,11 +444,7 @@ def download_report(request: Request, job_id: str, admin: CurrentAdmin) -> Respo
         for path in sorted(job.folder.rglob("*")):
             if path.is_file():
                 bundle.write(path, f"report/{path.relative_to(job.folder)}")
-    return Response(
-        buffer.getvalue(),
-        media_type="application/zip",
-        headers={"content-disposition": f'attachment; filename="{job.slug}-report.zip"'},
-    )
+    return download(buffer.getvalue(), "application/zip", f"{job.slug}-report.zip")
 
 
 @router.post("/participants/{participant_id}/delete")

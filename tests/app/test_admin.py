@@ -252,8 +252,7 @@ def test_monitor_counts_and_active_sessions(client: TestClient) -> None:
     to_control(client, token)
     with client.websocket_connect(f"/ws/{token}") as ws:
         trainer = Trainer(ws)
-        trainer.drive_control()
-        trainer.train()
+        trainer.through_practice()
         trainer.train(max_steps=3)
         ws.send_json({"type": "ping", "id": 1, "t": 1.0, "rtt_ms": 42})
         trainer.until("pong")
@@ -273,8 +272,7 @@ def test_watching_a_session_live(client: TestClient) -> None:
     to_control(client, token)
     with client.websocket_connect(f"/ws/{token}") as ws:
         trainer = Trainer(ws)
-        trainer.drive_control()
-        trainer.train()
+        trainer.through_practice()
         hello = trainer.until("hello")
         with services(client).db.session() as db:
             pid = participant(db, token).id
@@ -309,8 +307,7 @@ def test_exports_report_and_deleting_a_participant(client: TestClient) -> None:
     to_control(client, token)
     with client.websocket_connect(f"/ws/{token}") as ws:
         trainer = Trainer(ws)
-        trainer.drive_control()
-        trainer.train()
+        trainer.through_practice()
         trainer.train()
     bundle = zipfile.ZipFile(io.BytesIO(client.get("/admin/experiments/short/export.zip").content))
     names = set(bundle.namelist())

@@ -62,8 +62,7 @@ def test_a_flood_of_presses_is_throttled_recorded_and_not_credited(sqlite_url: s
         token, _ = in_training(client, max_steps=400)
         with client.websocket_connect(f"/ws/{token}") as ws:
             trainer = Trainer(ws)
-            trainer.drive_control()
-            trainer.train()
+            trainer.through_practice()
             trainer.until("hello")
             time.sleep(2.0)  # from empty, the bucket refills to its burst (2·rate) in 2 s
             ws.send_json({"type": "ready"})
@@ -94,8 +93,7 @@ def fuzz_target(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Test
         token, _ = in_training(client, max_steps=100_000)
         with client.websocket_connect(f"/ws/{token}") as ws:
             trainer = Trainer(ws)
-            trainer.drive_control()
-            trainer.train()
+            trainer.through_practice()
         yield client, token
 
 

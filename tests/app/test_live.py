@@ -176,8 +176,7 @@ def test_disconnect_pauses_and_reconnect_resumes_at_the_same_step(client: TestCl
     token = start(client, max_steps=40)
     with client.websocket_connect(f"/ws/{token}") as ws:
         trainer = Trainer(ws)
-        trainer.drive_control()
-        trainer.train()
+        trainer.through_practice()
         trainer.train(max_steps=5)
     wait_for_event(client, "disconnect")
     with services(client).db.session() as db:
@@ -206,8 +205,7 @@ def test_hidden_page_pauses_stepping(client: TestClient) -> None:
     token = start(client, max_steps=200)
     with client.websocket_connect(f"/ws/{token}") as ws:
         trainer = Trainer(ws)
-        trainer.drive_control()
-        trainer.train()
+        trainer.through_practice()
         trainer.train(max_steps=3)
         ws.send_json({"type": "visibility", "hidden": True, "t": 3.0})
         time.sleep(0.2)
@@ -234,8 +232,7 @@ def test_a_restarted_server_rebuilds_the_run_from_the_log(settings: Settings) ->
         token = start(first, max_steps=40)
         with first.websocket_connect(f"/ws/{token}") as ws:
             trainer = Trainer(ws)
-            trainer.drive_control()
-            trainer.train()
+            trainer.through_practice()
             trainer.train(max_steps=8)
         live = services(first).sessions.sessions[participant_id(first, token)].run
         assert live is not None and isinstance(live.engine, SessionEngine)
@@ -272,8 +269,7 @@ def test_a_finished_run_replays_to_its_logged_snapshot(client: TestClient) -> No
     token = start(client, max_steps=25)
     with client.websocket_connect(f"/ws/{token}") as ws:
         trainer = Trainer(ws)
-        trainer.drive_control()
-        trainer.train()
+        trainer.through_practice()
         trainer.train(press_every=3, value=-1)
     with services(client).db.session() as db:
         run = db.scalar(select(Run).where(Run.phase == "training"))
@@ -293,8 +289,7 @@ def test_abandoned_session_ends_the_run_and_releases_the_slot(database_url: str)
         token = start(client, max_steps=100)
         with client.websocket_connect(f"/ws/{token}") as ws:
             trainer = Trainer(ws)
-            trainer.drive_control()
-            trainer.train()
+            trainer.through_practice()
             trainer.train(max_steps=2)
         deadline = time.monotonic() + 5
         while time.monotonic() < deadline:

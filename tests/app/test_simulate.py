@@ -156,8 +156,7 @@ def test_simulated_rows_have_the_shape_of_live_rows(client: TestClient) -> None:
     token = start(client, max_steps=30)
     with client.websocket_connect(f"/ws/{token}") as ws:
         trainer = Trainer(ws)
-        trainer.drive_control()
-        trainer.train()
+        trainer.through_practice()
         trainer.train(press_every=2)
     assert "C0DE42" in client.post(f"/p/{token}/survey", data={"strategy": "x"}).text
     db = services(client).db

@@ -44,6 +44,11 @@ class Trainer:
                 assert self.until("step")["phase"] == "control"
         return self.until("run_end")
 
+    def through_practice(self) -> None:
+        """Drive the control period and train through the practice session."""
+        self.drive_control()
+        self.train()
+
     def settle(self) -> None:
         """Wait until every "shown" report sent so far is acknowledged (all are recorded)."""
         wanted = {(m["phase"], m["step"]) for m in self.steps}
