@@ -117,6 +117,45 @@ def bots(args: argparse.Namespace) -> int:
     return 0 if done == len(results) else 1
 
 
+def loadtest(args: argparse.Namespace) -> int:
+    """Many participants over real websockets from several processes; prints timing figures."""
+    import json
+    import secrets
+
+    from app.loadtest import run_loadtest
+
+    run_id = secrets.token_hex(3)
+    report = run_loadtest(
+        args.url,
+        args.experiment,
+        args.participants,
+        args.duration,
+        args.processes,
+        args.server_pid,
+        run_id,
+    )
+    e, a = report["step_interval_error_ms"], report["feedback_to_commit_ms"]
+    intervals = report["step_intervals"]
+    print(f"{args.participants} participants, {args.duration:g} s: {intervals} step intervals")
+    print(
+        f"step-interval error vs {report['step_ms']:g} ms: "
+        f"p50 {e['p50']:.1f} ms, p99 {e['p99']:.1f} ms, max {e['max']:.1f} ms"
+    )
+    print(f"feedback to commit (ack): p50 {a['p50']:.1f} ms, p99 {a['p99']:.1f} ms")
+    print(
+        f"presses sent {report['presses_sent']}, lost {report['presses_lost']}, "
+        f"duplicated {report['presses_duplicated']}"
+    )
+    if "server_cpu_percent" in report:
+        cpu, rss = report["server_cpu_percent"], report["server_rss_mb"]
+        print(f"server CPU {cpu:.0f} % of a core, memory {rss:.0f} MB")
+    if report["failed_participants"]:
+        print(f"{report['failed_participants']} failed, e.g. {report['failures'][:3]}")
+    if args.json:
+        print(json.dumps(report))
+    return 0 if not report["failed_participants"] and not report["presses_lost"] else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="kermitbot", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -149,6 +188,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--population", default="crowd", choices=sorted(POPULATIONS))
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=bots)
+    p = commands.add_parser("loadtest", help=loadtest.__doc__)
+    p.add_argument("--url", required=True)
+    p.add_argument("--experiment", default="demo")
+    p.add_argument("--participants", type=int, default=50)
+    p.add_argument("--duration", type=float, default=30.0)
+    p.add_argument("--processes", type=int, default=2)
+    p.add_argument("--server-pid", type=int, help="read the server's CPU and memory from /proc")
+    p.add_argument("--json", action="store_true", help="also print the figures as JSON")
+    p.set_defaults(run=loadtest)
     return parser
 
 

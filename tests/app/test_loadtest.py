@@ -1,0 +1,20 @@
+"""A small load test as a test of correctness (no loss, no duplicates), not of speed."""
+
+from __future__ import annotations
+
+from app.loadtest import run_loadtest
+from app.main import prepare_database
+from app.settings import Settings
+from tests.live_server import live_server
+
+
+def test_small_load_test_loses_and_duplicates_nothing(sqlite_url: str) -> None:
+    prepare_database(Settings(database_url=sqlite_url)).dispose()
+    with live_server(sqlite_url, step_ms="100", practice_steps="20") as base:
+        report = run_loadtest(
+            base, "demo", participants=20, duration=8.0, processes=2, server_pid=None, run_id="ci"
+        )
+    assert report["failed_participants"] == 0, report["failures"]
+    assert report["step_intervals"] > 20 * 10  # every participant reached the stepping phases
+    assert report["presses_sent"] > 50
+    assert report["presses_lost"] == 0 and report["presses_duplicated"] == 0
