@@ -197,11 +197,9 @@ def feedback_row(
 
 
 def insert_step(session: Session, run_id: int, step: StepTaken, ordinal: int) -> None:
+    # Run.steps and Run.goals are written once, when the run closes: the step rows are the log
     session.add(Step(**step_row(run_id, step, ordinal, time.time())))
     session.add_all(credit_rows(run_id, step.finished))
-    session.execute(
-        update(Run).where(Run.id == run_id).values(steps=step.step + 1, goals=step.goals)
-    )
 
 
 def record_shown(session: Session, run_id: int, step: int, time_shown: float, ordinal: int) -> None:
