@@ -67,22 +67,28 @@ def test_a_flood_of_presses_is_throttled_recorded_and_not_credited(sqlite_url: s
             time.sleep(2.0)  # from empty, the bucket refills to its burst (2·rate) in 2 s
             ws.send_json({"type": "ready"})
             step = trainer.until("step")
-            began = time.monotonic()
             for seq in range(1000, 3000):
                 press = {"type": "feedback", "seq": seq, "value": 1, "key": "/", "t": 5.0}
                 ws.send_json({**press, "step": step["step"], "phase": "training"})
-            elapsed = time.monotonic() - began
             assert trainer.until("error")["code"] == "rate-limited"
         with services(client).db.session() as db:
-            stored = db.scalar(
-                select(func.count()).select_from(Feedback).where(Feedback.seq >= 1000)
-            )
-            assert stored is not None and 0 < stored <= 2 * rate + rate * elapsed + 5
-            errors = db.scalars(
-                select(SessionEvent.detail).where(SessionEvent.kind == "protocol-error")
+            flood = Feedback.seq >= 1000
+            stored = db.scalar(select(func.count()).select_from(Feedback).where(flood))
+            first, last = db.execute(
+                select(func.min(Feedback.server_time), func.max(Feedback.server_time)).where(flood)
+            ).one()
+            # The server reads the flood after the client has sent it, so bound what it let
+            # through by its own clock: the burst plus what the bucket refilled meanwhile.
+            assert stored is not None and 0 < stored <= 2 * rate + rate * (last - first) + 1
+            assert stored < 2000
+            errors = db.execute(
+                select(SessionEvent.detail, SessionEvent.server_time).where(
+                    SessionEvent.kind == "protocol-error"
+                )
             ).all()
-            assert any(d["code"] == "rate-limited" for d in errors)
-            assert len(errors) <= 2 + elapsed  # recorded, but at most once a second
+            assert any(detail["code"] == "rate-limited" for detail, _ in errors)
+            times = sorted(t for _, t in errors)
+            assert len(errors) <= 1 + (times[-1] - times[0])  # recorded, at most once a second
 
 
 @pytest.fixture(scope="module")
