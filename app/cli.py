@@ -58,7 +58,12 @@ def serve(args: argparse.Namespace) -> int:
     )
     print(f"(or without a platform id: {settings.base_url}/study/demo)")
     uvicorn.run(
-        create_app(settings), host=settings.host, port=settings.port, log_level=args.log_level
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level=args.log_level,
+        # messages are a few hundred bytes: compressing each costs more CPU than it saves
+        ws_per_message_deflate=False,
     )
     return 0
 

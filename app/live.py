@@ -35,7 +35,7 @@ from app.protocol import (
     server_message,
 )
 from app.recorder import Recorder
-from app.runs import OpenedRun, close_run, insert_feedback, insert_step, open_run, record_shown
+from app.runs import OpenedRun, close_run, feedback_rows, open_run, shown_rows, step_rows
 from app.settings import Settings
 
 log = logging.getLogger(__name__)
@@ -326,9 +326,7 @@ class ParticipantSession:
         if self.pause_reasons:
             raise ProtocolError("paused", "press Start first")
         step = run.engine.move(ACTIONS.index(message.action))
-        await self.recorder.write(
-            partial(insert_step, run_id=run.run_id, step=step, ordinal=self._ordinal())
-        )
+        await self.recorder.write_rows(*step_rows(run.run_id, step, self._ordinal()))
         run.last_step = step
         await self.send(step_message(step, "control"))
         if run.engine.done:
@@ -346,14 +344,8 @@ class ParticipantSession:
             if isinstance(run.engine, SessionEngine) and not run.engine.ended:
                 run.engine.shown(message.step, message.t)
                 self.last_shown = (message.t, time.monotonic())
-            await self.recorder.write(
-                partial(
-                    record_shown,
-                    run_id=run.run_id,
-                    step=message.step,
-                    time_shown=message.t,
-                    ordinal=ordinal,
-                )
+            await self.recorder.write_rows(
+                *shown_rows(run.run_id, message.step, message.t, ordinal)
             )
         await self.send(server_message("ack", shown=message.step, phase=run.phase))
 
@@ -371,10 +363,9 @@ class ParticipantSession:
             ordinal = self._ordinal(run) if credited else None
             if credited:
                 run.engine.feedback(message.seq, float(message.value), message.t, message.step)
-            await self.recorder.write(
-                partial(
-                    insert_feedback,
-                    run_id=run.run_id,
+            await self.recorder.write_rows(
+                *feedback_rows(
+                    run.run_id,
                     seq=message.seq,
                     value=float(message.value),
                     key=message.key,
@@ -421,18 +412,20 @@ class ParticipantSession:
         assert run is not None and isinstance(run.engine, SessionEngine)
         engine = run.engine
         step_s = self.settings.step_ms / 1000
+        # Each step is chosen and committed ``step_lead_ms`` before it is due and sent at its
+        # due time, so commit latency never lands in the interval the participant sees.
+        lead_s = min(self.settings.step_lead_ms / 1000, step_s / 2)
         next_due = time.monotonic()
         try:
             while engine.end_reason is None:
-                if not await self._wait_until(next_due):
+                if not await self._wait_until(next_due - lead_s):
                     await self._wait_unpaused()
                     next_due = time.monotonic() + step_s  # the step on screen gets a fresh interval
                     continue
                 step = engine.step_due(self.participant_now())
-                await self.recorder.write(
-                    partial(insert_step, run_id=run.run_id, step=step, ordinal=self._ordinal())
-                )
+                await self.recorder.write_rows(*step_rows(run.run_id, step, self._ordinal()))
                 run.last_step = step
+                await self._wait_until(next_due, ignore_pause=True)
                 await self.send(step_message(step, run.phase))
                 next_due += step_s
                 if time.monotonic() - next_due > step_s:  # fell a whole step behind: no burst

@@ -68,7 +68,7 @@ async def participant(base: str, slug: str, name: str, until: float, out: Measur
     acked: set[int] = set()
     seq = 0
     last_step_at: float | None = None
-    async with websockets.connect(url, max_size=2**20, open_timeout=60) as ws:
+    async with websockets.connect(url, max_size=2**20, open_timeout=60, compression=None) as ws:
         task = None
         while time.monotonic() < until:
             try:

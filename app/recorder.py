@@ -5,15 +5,22 @@ await returns once that transaction has committed. This is what lets the live dr
 a step before sending it and a key press before acknowledging it, while a server with many
 sessions pays for one commit per few milliseconds rather than one per row. If a group fails,
 its ops are retried one by one, so one bad row never loses the others' data.
+
+The rows of the step loop's hot path (steps, credits, key presses, "shown" reports) come as
+``Rows``: plain dicts for one Core statement, sent to the database as a single executemany
+per statement per group instead of one ORM flush per row. Within a group, rows are written
+before any later op runs, inserts before updates, so every update finds the row it updates.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
+from sqlalchemy import Executable
 from sqlalchemy.orm import Session
 
 from app.db.session import Database
@@ -23,11 +30,47 @@ log = logging.getLogger(__name__)
 Op = Callable[[Session], Any]
 
 
+@dataclass(frozen=True)
+class Rows:
+    """Parameter sets for one Core statement; ``order`` 0 for inserts, 1 for updates."""
+
+    statement: Executable
+    rows: Sequence[dict[str, Any]]
+    order: int = 0
+
+
+Entry = Op | tuple[Rows, ...]
+
+
+def _write_rows(session: Session, batches: dict[int, tuple[Rows, list[dict[str, Any]]]]) -> None:
+    connection = session.connection()
+    for rows, params in sorted(batches.values(), key=lambda batch: batch[0].order):
+        if params:
+            connection.execute(rows.statement, params)
+    batches.clear()
+
+
+def _apply(session: Session, entries: Sequence[Entry]) -> list[Any]:
+    """Run a group's entries in order, batching consecutive rows of each statement."""
+    results: list[Any] = []
+    batches: dict[int, tuple[Rows, list[dict[str, Any]]]] = {}
+    for entry in entries:
+        if isinstance(entry, tuple):
+            for rows in entry:
+                batches.setdefault(id(rows.statement), (rows, []))[1].extend(rows.rows)
+            results.append(None)
+        else:
+            _write_rows(session, batches)
+            results.append(entry(session))
+    _write_rows(session, batches)
+    return results
+
+
 class Recorder:
     def __init__(self, db: Database, group_window_s: float = 0.002) -> None:
         self.db = db
         self.group_window_s = group_window_s
-        self._pending: list[tuple[Op, asyncio.Future[Any]]] = []
+        self._pending: list[tuple[Entry, asyncio.Future[Any]]] = []
         self._wake: asyncio.Event | None = None
         self._task: asyncio.Task[None] | None = None
         self._stopping = False
@@ -50,10 +93,17 @@ class Recorder:
 
     async def write(self, op: Op) -> Any:
         """Run ``op(session)`` in the next group commit; returns its result once committed."""
+        return await self._enqueue(op)
+
+    async def write_rows(self, *rows: Rows) -> None:
+        """Write the rows in the next group commit; returns once committed."""
+        await self._enqueue(rows)
+
+    async def _enqueue(self, entry: Entry) -> Any:
         if self._task is None or self._wake is None:
-            return await asyncio.to_thread(self._run_alone, op)
+            return await asyncio.to_thread(self._run_alone, entry)
         future: asyncio.Future[Any] = asyncio.get_running_loop().create_future()
-        self._pending.append((op, future))
+        self._pending.append((entry, future))
         self._wake.set()
         return await future
 
@@ -70,7 +120,7 @@ class Recorder:
         batch, self._pending = self._pending, []
         if not batch:
             return
-        results = await asyncio.to_thread(self._commit_group, [op for op, _ in batch])
+        results = await asyncio.to_thread(self._commit_group, [entry for entry, _ in batch])
         for (_, future), (ok, value) in zip(batch, results, strict=True):
             if future.done():
                 continue
@@ -79,26 +129,26 @@ class Recorder:
             else:
                 future.set_exception(value)
 
-    def _commit_group(self, ops: list[Op]) -> list[tuple[bool, Any]]:
+    def _commit_group(self, entries: list[Entry]) -> list[tuple[bool, Any]]:
         try:
             with self.db.transaction() as session:
-                values = [op(session) for op in ops]
+                values = _apply(session, entries)
             self.commits += 1
-            self.ops_written += len(ops)
+            self.ops_written += len(entries)
             return [(True, v) for v in values]
         except Exception:
-            log.exception("group commit of %d ops failed; retrying one by one", len(ops))
+            log.exception("group commit of %d ops failed; retrying one by one", len(entries))
         results: list[tuple[bool, Any]] = []
-        for op in ops:
+        for entry in entries:
             try:
-                results.append((True, self._run_alone(op)))
+                results.append((True, self._run_alone(entry)))
             except Exception as error:  # reported to the op's own writer
                 results.append((False, error))
         return results
 
-    def _run_alone(self, op: Op) -> Any:
+    def _run_alone(self, entry: Entry) -> Any:
         with self.db.transaction() as session:
-            value = op(session)
+            (value,) = _apply(session, [entry])
         self.commits += 1
         self.ops_written += 1
         return value

@@ -7,10 +7,10 @@ from __future__ import annotations
 import secrets
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
-from sqlalchemy import select, update
+from sqlalchemy import bindparam, insert, select, update
 from sqlalchemy.orm import Session
 
 from agent.credit import FinishedStep
@@ -28,6 +28,7 @@ from agent.gridworld import TaskSpec
 from agent.replay import KeyPress, Shown
 from app.db.models import Condition, Credit, Experiment, Feedback, Participant, Run, Step, utcnow
 from app.flow import advance, assign_condition, record_event
+from app.recorder import Rows
 
 NEXT_STAGE = {"control": "practice", "practice": "training", "training": "survey"}
 
@@ -196,22 +197,54 @@ def feedback_row(
     }
 
 
-def insert_step(session: Session, run_id: int, step: StepTaken, ordinal: int) -> None:
-    # Run.steps and Run.goals are written once, when the run closes: the step rows are the log
-    session.add(Step(**step_row(run_id, step, ordinal, time.time())))
-    session.add_all(credit_rows(run_id, step.finished))
+# The hot path's statements, written by the recorder as one executemany per group commit.
+# Run.steps and Run.goals are written once, when the run closes: the step rows are the log.
+STEP_INSERT = Rows(insert(Step), ())
+CREDIT_INSERT = Rows(insert(Credit), ())
+FEEDBACK_INSERT = Rows(insert(Feedback), ())
+SHOWN_UPDATE = Rows(
+    update(Step)
+    .where(
+        Step.run_id == bindparam("b_run"),
+        Step.index == bindparam("b_step"),
+        Step.shown_time.is_(None),  # a report resent after a reconnect changes nothing
+    )
+    .values(
+        shown_time=bindparam("b_time"),
+        shown_server_time=bindparam("b_server_time"),
+        shown_ordinal=bindparam("b_ordinal"),
+    ),
+    (),
+    order=1,
+)
 
 
-def record_shown(session: Session, run_id: int, step: int, time_shown: float, ordinal: int) -> None:
-    session.execute(
-        update(Step)
-        .where(Step.run_id == run_id, Step.index == step, Step.shown_time.is_(None))
-        .values(shown_time=time_shown, shown_server_time=time.time(), shown_ordinal=ordinal)
+def step_rows(run_id: int, step: StepTaken, ordinal: int) -> tuple[Rows, ...]:
+    credits = [
+        {"run_id": run_id, "feedback_seq": seq, "step_index": f.step, "share": share}
+        for f in step.finished
+        for seq, share in f.credits
+    ]
+    return (
+        replace(STEP_INSERT, rows=[step_row(run_id, step, ordinal, time.time())]),
+        replace(CREDIT_INSERT, rows=credits),
     )
 
 
-def insert_feedback(session: Session, run_id: int, **fields: Any) -> None:
-    session.add(Feedback(**feedback_row(run_id, server_time=time.time(), **fields)))
+def shown_rows(run_id: int, step: int, time_shown: float, ordinal: int) -> tuple[Rows, ...]:
+    row = {
+        "b_run": run_id,
+        "b_step": step,
+        "b_time": time_shown,
+        "b_server_time": time.time(),
+        "b_ordinal": ordinal,
+    }
+    return (replace(SHOWN_UPDATE, rows=[row]),)
+
+
+def feedback_rows(run_id: int, **fields: Any) -> tuple[Rows, ...]:
+    row = feedback_row(run_id, server_time=time.time(), **fields)
+    return (replace(FEEDBACK_INSERT, rows=[row]),)
 
 
 def close_run(

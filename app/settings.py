@@ -26,6 +26,10 @@ class Settings(BaseSettings):
     """The agent takes one step every ``step_ms`` milliseconds (the papers: 800)."""
     abandon_after_s: float = Field(default=300.0, gt=0)
     """A run paused this long (socket gone or page hidden) is abandoned, its slot released."""
+    step_lead_ms: float = Field(default=60.0, ge=0)
+    """Each step is chosen and committed this long before it is due, then sent exactly when
+    due (at most half a step). A key press arriving in that window counts from the next step
+    on, as if the network were this much slower; it is never lost or mis-credited."""
     practice_steps: int = Field(default=60, ge=1)
     control_goals: int = Field(default=2, ge=1)
     max_message_bytes: int = Field(default=4096, ge=256)
