@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 from collections.abc import Sequence
 
 from agent.config import LearnerConfig
@@ -47,6 +48,8 @@ def serve(args: argparse.Namespace) -> int:
         if v
     }
     settings = Settings(**overrides)
+    # the app's own loggers (uvicorn configures only its own), at the same level
+    logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s: %(name)s: %(message)s")
     db = prepare_database(settings)
     db.dispose()
     print(f"Kermitbot study server on {settings.base_url}")
@@ -58,7 +61,7 @@ def serve(args: argparse.Namespace) -> int:
     )
     print(f"(or without a platform id: {settings.base_url}/study/demo)")
     uvicorn.run(
-        create_app(settings),
+        create_app(settings, freeze_heap=True),
         host=settings.host,
         port=settings.port,
         log_level=args.log_level,
@@ -138,13 +141,22 @@ def loadtest(args: argparse.Namespace) -> int:
         args.processes,
         args.server_pid,
         run_id,
+        args.ramp,
     )
     e, a = report["step_interval_error_ms"], report["feedback_to_commit_ms"]
     intervals = report["step_intervals"]
-    print(f"{args.participants} participants, {args.duration:g} s: {intervals} step intervals")
     print(
-        f"step-interval error vs {report['step_ms']:g} ms: "
+        f"{args.participants} participants arriving over {report['ramp_s']:g} s, then "
+        f"{args.duration:g} s measured: {intervals} step intervals"
+    )
+    print(
+        f"step-interval error vs {report['step_ms']:g} ms, as received: "
         f"p50 {e['p50']:.1f} ms, p99 {e['p99']:.1f} ms, max {e['max']:.1f} ms"
+    )
+    e = report["sent_interval_error_ms"]
+    print(
+        f"  as sent by the server: p50 {e['p50']:.1f} ms, p99 {e['p99']:.1f} ms, "
+        f"max {e['max']:.1f} ms"
     )
     print(f"feedback to commit (ack): p50 {a['p50']:.1f} ms, p99 {a['p99']:.1f} ms")
     print(
@@ -154,6 +166,7 @@ def loadtest(args: argparse.Namespace) -> int:
     if "server_cpu_percent" in report:
         cpu, rss = report["server_cpu_percent"], report["server_rss_mb"]
         print(f"server CPU {cpu:.0f} % of a core, memory {rss:.0f} MB")
+    print(f"load generator CPU {report['load_generator_cpu_percent']:.0f} % of a core")
     if report["failed_participants"]:
         print(f"{report['failed_participants']} failed, e.g. {report['failures'][:3]}")
     if args.json:
@@ -199,6 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--participants", type=int, default=50)
     p.add_argument("--duration", type=float, default=30.0)
     p.add_argument("--processes", type=int, default=2)
+    p.add_argument(
+        "--ramp", type=float, help="seconds over which participants arrive (default N/20, ≤ 60)"
+    )
     p.add_argument("--server-pid", type=int, help="read the server's CPU and memory from /proc")
     p.add_argument("--json", action="store_true", help="also print the figures as JSON")
     p.set_defaults(run=loadtest)

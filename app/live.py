@@ -13,6 +13,7 @@ import asyncio
 import contextlib
 import logging
 import time
+from collections import deque
 from collections.abc import Awaitable, Callable
 from functools import partial
 from typing import Any
@@ -70,6 +71,7 @@ def step_message(step: StepTaken, phase: str) -> dict[str, Any]:
         pit=step.pit,
         goals=step.goals,
         steps_left=step.steps_left,
+        server_time=time.time(),
     )
 
 
@@ -426,6 +428,7 @@ class ParticipantSession:
                 await self.recorder.write_rows(*step_rows(run.run_id, step, self._ordinal()))
                 run.last_step = step
                 await self._wait_until(next_due, ignore_pause=True)
+                self.manager.step_lateness_ms.append((time.monotonic() - next_due) * 1000)
                 await self.send(step_message(step, run.phase))
                 next_due += step_s
                 if time.monotonic() - next_due > step_s:  # fell a whole step behind: no burst
@@ -476,6 +479,8 @@ class SessionManager:
         self.recorder = recorder
         self.sessions: dict[int, ParticipantSession] = {}
         self.tasks: set[asyncio.Task[Any]] = set()
+        self.step_lateness_ms: deque[float] = deque(maxlen=100_000)
+        """How late each recent step was sent against its schedule (for the operator)."""
 
     def spawn(self, coro: Awaitable[Any]) -> asyncio.Task[Any]:
         task = asyncio.ensure_future(coro)
@@ -499,7 +504,25 @@ class SessionManager:
         if self.sessions.get(session.participant_id) is session:
             del self.sessions[session.participant_id]
 
+    def lateness_summary(self) -> dict[str, float] | None:
+        if not self.step_lateness_ms:
+            return None
+        values = sorted(self.step_lateness_ms)
+        return {
+            "steps": len(values),
+            "p50_ms": values[len(values) // 2],
+            "p99_ms": values[min(len(values) - 1, int(len(values) * 0.99))],
+            "max_ms": values[-1],
+        }
+
     async def shutdown(self) -> None:
+        summary = self.lateness_summary()
+        if summary:
+            log.info(
+                "step sends against schedule, last %(steps)d: p50 %(p50_ms).1f ms, "
+                "p99 %(p99_ms).1f ms, max %(max_ms).1f ms",
+                summary,
+            )
         for task in list(self.tasks):
             task.cancel()
         for task in list(self.tasks):

@@ -2,8 +2,11 @@
 
 Each simulated participant enters by the recruitment link, consents, drives the control
 period and then answers every step (a "shown" report, and a key press on some steps) for
-the test's duration. Measured at the participants' end, on loopback: the error of each
-step interval against the server's step period, the time from a key press to its
+the test's duration. Participants arrive over a ramp (as a study fills, not all in one
+second); timing is measured once all have arrived and settled. Measured at the participants'
+end, on loopback: the error of each step interval against the server's step period, both as
+received and as sent (from the server's ``server_time`` stamp, which leaves out the load
+generator's own scheduling delay), the time from a key press to its
 acknowledgement (the server acknowledges only after the press is committed), and presses
 lost (never acknowledged) or duplicated (acknowledged twice). With ``--server-pid``, the
 server's CPU time and resident memory are read from /proc.
@@ -12,6 +15,7 @@ server's CPU time and resident memory are read from /proc.
 from __future__ import annotations
 
 import asyncio
+import gc
 import json
 import multiprocessing
 import os
@@ -24,6 +28,7 @@ from typing import Any
 
 import httpx
 import numpy as np
+import uvloop
 import websockets
 
 from agent.gridworld import ACTIONS, TaskSpec, make_task, optimal_actions
@@ -34,6 +39,10 @@ PRESS_PROBABILITY = 0.4
 @dataclass
 class Measurements:
     intervals_ms: list[float] = field(default_factory=list)
+    """As received by the load generator (its own scheduling delay included)."""
+    sent_intervals_ms: list[float] = field(default_factory=list)
+    """As sent by the server (its ``server_time`` stamps)."""
+    cpu_s: float = 0.0
     ack_ms: list[float] = field(default_factory=list)
     sent: int = 0
     acked: int = 0
@@ -43,6 +52,8 @@ class Measurements:
 
     def merge(self, other: Measurements) -> None:
         self.intervals_ms += other.intervals_ms
+        self.sent_intervals_ms += other.sent_intervals_ms
+        self.cpu_s += other.cpu_s
         self.ack_ms += other.ack_ms
         self.sent += other.sent
         self.acked += other.acked
@@ -51,7 +62,20 @@ class Measurements:
         self.step_ms = other.step_ms
 
 
-async def participant(base: str, slug: str, name: str, until: float, out: Measurements) -> None:
+@dataclass(frozen=True)
+class Window:
+    """Monotonic times (shared by all processes on Linux): participants arrive from ``start``
+    over ``ramp_s``; timing is measured from ``measure_from`` (when all have arrived) to
+    ``until``. Presses lost or duplicated count over the whole test."""
+
+    start: float
+    ramp_s: float
+    measure_from: float
+    until: float
+
+
+async def participant(base: str, slug: str, name: str, window: Window, out: Measurements) -> None:
+    until = window.until
     async with httpx.AsyncClient(base_url=base, timeout=60, follow_redirects=False) as http:
         response = await http.get(
             f"/study/{slug}", params={"PROLIFIC_PID": name, "STUDY_ID": "load", "SESSION_ID": name}
@@ -65,9 +89,11 @@ async def participant(base: str, slug: str, name: str, until: float, out: Measur
     rng = np.random.default_rng(zlib.crc32(name.encode()))
     url = re.sub(r"^http", "ws", base) + f"/ws/{token}"
     pending: dict[int, float] = {}
+    timed: dict[int, bool] = {}  # whether a press's acknowledgement time is measured
     acked: set[int] = set()
     seq = 0
     last_step_at: float | None = None
+    last_sent_at: float | None = None
     async with websockets.connect(url, max_size=2**20, open_timeout=60, compression=None) as ws:
         task = None
         while time.monotonic() < until:
@@ -84,7 +110,7 @@ async def participant(base: str, slug: str, name: str, until: float, out: Measur
                     TaskSpec(map_name=message["map"]["name"], pit=bool(message["map"]["pit"]))
                 )
                 await ws.send(json.dumps({"type": "ready"}))
-                last_step_at = None
+                last_step_at = last_sent_at = None
                 if message["phase"] == "control":
                     await move(ws, task, message["position"])
             elif kind == "step" and message["phase"] == "control" and task is not None:
@@ -92,9 +118,12 @@ async def participant(base: str, slug: str, name: str, until: float, out: Measur
                 if message["goals"] < 2:
                     await move(ws, task, cell)
             elif kind == "step":
-                if last_step_at is not None:
+                measured = last_step_at is not None and last_step_at >= window.measure_from
+                if measured and last_step_at is not None and last_sent_at is not None:
                     out.intervals_ms.append((now - last_step_at) * 1000 - out.step_ms)
-                last_step_at = now
+                    sent = (message["server_time"] - last_sent_at) * 1000 - out.step_ms
+                    out.sent_intervals_ms.append(sent)
+                last_step_at, last_sent_at = now, message["server_time"]
                 t = time.time()
                 await ws.send(
                     json.dumps(
@@ -109,6 +138,7 @@ async def participant(base: str, slug: str, name: str, until: float, out: Measur
                 if rng.random() < PRESS_PROBABILITY:
                     seq += 1
                     pending[seq] = time.monotonic()
+                    timed[seq] = pending[seq] >= window.measure_from
                     press = {
                         "type": "feedback",
                         "seq": seq,
@@ -124,7 +154,9 @@ async def participant(base: str, slug: str, name: str, until: float, out: Measur
                 if number in acked:
                     out.duplicates += 1
                 elif number in pending:
-                    out.ack_ms.append((now - pending.pop(number)) * 1000)
+                    if timed[number]:
+                        out.ack_ms.append((now - pending[number]) * 1000)
+                    del pending[number]
                     acked.add(number)
                     out.acked += 1
         # give the last presses time to be acknowledged
@@ -136,8 +168,11 @@ async def participant(base: str, slug: str, name: str, until: float, out: Measur
                 )
             except TimeoutError:
                 break
-            if message["type"] == "ack" and message.get("seq") in pending:
-                out.ack_ms.append((time.monotonic() - pending.pop(message["seq"])) * 1000)
+            number = message.get("seq") if message["type"] == "ack" else None
+            if number in pending:
+                if timed[number]:
+                    out.ack_ms.append((time.monotonic() - pending[number]) * 1000)
+                del pending[number]
                 out.acked += 1
 
 
@@ -147,23 +182,34 @@ async def move(ws: Any, task: Any, cell: list[int]) -> None:
         await ws.send(json.dumps({"type": "move", "action": ACTIONS[best[0]]}))
 
 
-def worker(args: tuple[str, str, list[str], float, float]) -> Measurements:
-    base, slug, names, duration, stagger = args
+def worker(args: tuple[str, str, list[str], Window, int, int]) -> Measurements:
+    base, slug, names, window, offset, stride = args
     out = Measurements()
+    count = len(names) * stride
 
     async def main() -> None:
-        until = time.monotonic() + duration
-
         async def one(i: int, name: str) -> None:
-            await asyncio.sleep(i * stagger)
+            # participant i·stride + offset of all arrives at its share of the ramp
+            await asyncio.sleep(window.start + window.ramp_s * i / count - time.monotonic())
             try:
-                await participant(base, slug, name, until, out)
+                await participant(base, slug, name, window, out)
             except Exception as error:  # counted, so one failure does not end the test
                 out.failures.append(f"{name}: {type(error).__name__}: {error}")
 
-        await asyncio.gather(*(one(i, n) for i, n in enumerate(names)))
+        async def cpu_in_window() -> None:
+            await asyncio.sleep(window.measure_from - time.monotonic())
+            began = time.process_time()
+            await asyncio.sleep(window.until - time.monotonic())
+            out.cpu_s = time.process_time() - began
 
-    asyncio.run(main())
+        await asyncio.gather(
+            cpu_in_window(), *(one(i * stride + offset, n) for i, n in enumerate(names))
+        )
+
+    gc.collect()
+    gc.freeze()  # as the server does: no full collection rescans the imported modules
+    with asyncio.Runner(loop_factory=uvloop.new_event_loop) as runner:
+        runner.run(main())
     return out
 
 
@@ -183,26 +229,37 @@ def run_loadtest(
     processes: int,
     server_pid: int | None,
     run_id: str,
+    ramp_s: float | None = None,
+    settle_s: float = 5.0,
 ) -> dict[str, Any]:
+    """Participants arrive over ``ramp_s`` (default 20 a second, at most 60 s); timing is
+    measured for ``duration`` seconds from ``settle_s`` after the last has arrived."""
     names = [f"load-{run_id}-{i}" for i in range(participants)]
-    chunks = [names[i::processes] for i in range(processes)]
-    stagger = min(0.05, 10.0 / max(1, participants))
-    before = server_usage(server_pid) if server_pid else None
-    began = time.monotonic()
+    processes = max(1, min(processes, participants))
+    ramp = ramp_s if ramp_s is not None else min(60.0, participants / 20)
+    start = time.monotonic() + 3.0  # time for the worker processes to start
+    window = Window(start, ramp, start + ramp + settle_s, start + ramp + settle_s + duration)
     with multiprocessing.get_context("spawn").Pool(processes) as pool:
-        parts = pool.map(
+        pending = pool.map_async(
             worker,
-            [(base, slug, chunk, duration, stagger * processes) for chunk in chunks if chunk],
+            [(base, slug, names[i::processes], window, i, processes) for i in range(processes)],
         )
-    wall = time.monotonic() - began
+        time.sleep(max(0.0, window.measure_from - time.monotonic()))
+        before = server_usage(server_pid) if server_pid else None
+        time.sleep(max(0.0, window.until - time.monotonic()))
+        after = server_usage(server_pid) if server_pid else None
+        parts = pending.get()
+    wall = window.until - window.measure_from
     total = Measurements()
     for part in parts:
         total.merge(part)
     errors = np.abs(np.array(total.intervals_ms)) if total.intervals_ms else np.zeros(1)
+    sent = np.abs(np.array(total.sent_intervals_ms)) if total.sent_intervals_ms else np.zeros(1)
     acks = np.array(total.ack_ms) if total.ack_ms else np.zeros(1)
     report: dict[str, Any] = {
         "participants": participants,
         "duration_s": duration,
+        "ramp_s": ramp,
         "step_ms": total.step_ms,
         "step_intervals": len(total.intervals_ms),
         "step_interval_error_ms": {
@@ -210,6 +267,12 @@ def run_loadtest(
             "p99": float(np.percentile(errors, 99)),
             "max": float(errors.max()),
         },
+        "sent_interval_error_ms": {
+            "p50": float(np.percentile(sent, 50)),
+            "p99": float(np.percentile(sent, 99)),
+            "max": float(sent.max()),
+        },
+        "load_generator_cpu_percent": 100.0 * total.cpu_s / wall,
         "feedback_to_commit_ms": {
             "p50": float(np.percentile(acks, 50)),
             "p99": float(np.percentile(acks, 99)),
@@ -220,8 +283,7 @@ def run_loadtest(
         "failures": total.failures[:10],
         "failed_participants": len(total.failures),
     }
-    if before is not None and server_pid:
-        after = server_usage(server_pid)
+    if before is not None and after is not None:
         report["server_cpu_percent"] = 100.0 * (after[0] - before[0]) / wall
         report["server_rss_mb"] = after[1] / 2**20
     return report

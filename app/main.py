@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -53,7 +54,11 @@ def prepare_database(settings: Settings) -> Database:
     return db
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
+def create_app(settings: Settings | None = None, *, freeze_heap: bool = False) -> FastAPI:
+    """The app. ``freeze_heap`` (for a server process, not for tests that make many apps)
+    moves everything alive after start-up out of the garbage collector's sight: the modules,
+    compiled kernels and caches then cost nothing in its full collections, which otherwise
+    stall every session's step loop for 100 ms or more."""
     settings = settings or get_settings()
 
     @asynccontextmanager
@@ -66,6 +71,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.services = Services(settings, db, recorder, manager)
         app.state.login_limiter = LoginLimiter(settings.login_attempts, settings.login_window_s)
         app.state.report_jobs = ReportJobs()
+        if freeze_heap:
+            gc.collect()
+            gc.freeze()
         try:
             yield
         finally:
