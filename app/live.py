@@ -23,6 +23,7 @@ from sqlalchemy.orm import Session
 
 from agent.engine import ControlEngine, SessionEngine, StepTaken
 from agent.gridworld import ACTIONS, GridMap
+from app import leases
 from app.db.models import Participant
 from app.flow import LIVE_STAGES, record_event, release_assignment
 from app.protocol import (
@@ -240,6 +241,9 @@ class ParticipantSession:
         async with self.lock:
             if self.closed:
                 return
+            if not await self.manager.hold(self.participant_id):
+                self.manager.drop(self)  # the participant came back through another process
+                return
             self.closed = True
             if self.loop_task is not None:
                 self.loop_task.cancel()
@@ -262,6 +266,14 @@ class ParticipantSession:
             )
             with contextlib.suppress(Exception):
                 await self.ws.close(code=4001)
+
+    async def moved(self) -> None:
+        """Another process took this session over: stop, and make the page reconnect."""
+        self.manager.drop(self)
+        ws, self.ws = self.ws, None
+        if ws is not None:
+            with contextlib.suppress(Exception):
+                await ws.close(code=4003)
 
     def _close(
         self, run: OpenedRun, reason: str, end_time: float | None, *, advance_stage: bool
@@ -468,17 +480,22 @@ class ParticipantSession:
             else:
                 self.closed = True
                 self.manager.forget(self)
+                await self.manager.let_go(self.participant_id)
                 await self.send({**ended, "url": f"/p/{self.token}"})
 
 
 class SessionManager:
-    """All live participant sessions of this server process."""
+    """All live participant sessions of this server process, each held by a lease in the
+    database (``app.leases``) so that processes sharing the database never drive one
+    session twice."""
 
     def __init__(self, settings: Settings, recorder: Recorder) -> None:
         self.settings = settings
         self.recorder = recorder
+        self.owner = leases.new_owner_id()
         self.sessions: dict[int, ParticipantSession] = {}
         self.tasks: set[asyncio.Task[Any]] = set()
+        self.renewal_task: asyncio.Task[None] | None = None
         self.step_lateness_ms: deque[float] = deque(maxlen=100_000)
         """How late each recent step was sent against its schedule (for the operator)."""
 
@@ -488,14 +505,77 @@ class SessionManager:
         task.add_done_callback(self.tasks.discard)
         return task
 
+    def start(self) -> None:
+        self.renewal_task = self.spawn(self._renew_leases())
+
+    async def _acquire(self, participant_id: int) -> int | leases.LeaseHeldError:
+        return await self.recorder.write(  # type: ignore[no-any-return]
+            partial(
+                leases.acquire,
+                participant_id=participant_id,
+                owner=self.owner,
+                ttl=self.settings.lease_ttl_s,
+                now=time.time(),
+            )
+        )
+
+    async def hold(self, participant_id: int) -> bool:
+        """Take (or keep) the participant's lease; False if another live process has it."""
+        return not isinstance(await self._acquire(participant_id), leases.LeaseHeldError)
+
+    async def let_go(self, participant_id: int) -> None:
+        await self.recorder.write(
+            partial(leases.release, owner=self.owner, participant_ids=[participant_id])
+        )
+
+    async def _renew_leases(self) -> None:
+        """Renew the leases of connected sessions; drop any session whose lease was taken.
+        A disconnected session's lease lapses, so its participant may resume anywhere."""
+        while True:
+            await asyncio.sleep(self.settings.lease_ttl_s / 3)
+            connected = {pid for pid, s in self.sessions.items() if s.ws is not None}
+            try:
+                owned = await self.recorder.write(
+                    partial(
+                        leases.renew,
+                        owner=self.owner,
+                        participant_ids=connected,
+                        ttl=self.settings.lease_ttl_s,
+                        now=time.time(),
+                    )
+                )
+            except Exception:  # the database is away: keep driving, try again next time
+                log.exception("renewing session leases failed")
+                continue
+            for pid in connected - owned:
+                session = self.sessions.get(pid)
+                if session is not None:
+                    log.warning("participant %s was taken over by another process", pid)
+                    await session.moved()
+
+    def drop(self, session: ParticipantSession) -> None:
+        """Forget a session another process now drives (nothing more is written for it)."""
+        session.closed = True
+        for task in (session.loop_task, session.abandon_task):
+            if task is not None:
+                task.cancel()
+        self.forget(session)
+
     async def session_for(self, participant_id: int, token: str) -> ParticipantSession | None:
-        """The participant's live session, opened or rebuilt; None outside live stages."""
+        """The participant's live session, opened or rebuilt; None outside live stages.
+        Raises ``LeaseHeldError`` while another live process drives it."""
         session = self.sessions.get(participant_id)
+        result = await self._acquire(participant_id)
+        if isinstance(result, leases.LeaseHeldError):
+            if session is not None:
+                self.drop(session)  # a stale copy: the session moved on elsewhere
+            raise result
         if session is not None and not session.closed:
             return session
         session = ParticipantSession(self, participant_id, token)
         stage = await session.open_current_run()
         if stage not in LIVE_STAGES:
+            await self.let_go(participant_id)
             return None
         self.sessions[participant_id] = session
         return session
@@ -516,6 +596,8 @@ class SessionManager:
         }
 
     async def shutdown(self) -> None:
+        """Stop every session's tasks and let this process's leases go, so that another
+        process can take its participants over at once."""
         summary = self.lateness_summary()
         if summary:
             log.info(
@@ -528,3 +610,5 @@ class SessionManager:
         for task in list(self.tasks):
             with contextlib.suppress(BaseException):
                 await task
+        with contextlib.suppress(Exception):
+            await self.recorder.write(partial(leases.release, owner=self.owner))

@@ -68,6 +68,7 @@ def create_app(settings: Settings | None = None, *, freeze_heap: bool = False) -
         recorder = Recorder(db, settings.group_commit_ms / 1000)
         await recorder.start()
         manager = SessionManager(settings, recorder)
+        manager.start()
         app.state.services = Services(settings, db, recorder, manager)
         app.state.login_limiter = LoginLimiter(settings.login_attempts, settings.login_window_s)
         app.state.report_jobs = ReportJobs()

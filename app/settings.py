@@ -39,6 +39,9 @@ class Settings(BaseSettings):
     burst of twice as many) messages are dropped, counted and recorded, never credited."""
     group_commit_ms: float = Field(default=2.0, ge=0)
     """The recorder waits this long to gather rows from many sessions into one commit."""
+    lease_ttl_s: float = Field(default=15.0, gt=0)
+    """How long a server process's hold on a live session lasts unrenewed: after a process
+    dies, its participants can resume on another process sharing the database this much later."""
     admin_username: str = "admin"
     """The first admin account's name, created at first start if there is none."""
     admin_password: str = ""

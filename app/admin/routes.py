@@ -7,6 +7,7 @@ import asyncio
 import io
 import json
 import tempfile
+import time
 import zipfile
 from pathlib import Path
 from typing import Annotated, Any
@@ -22,6 +23,7 @@ from agent.engine import RunSpec, StopRule
 from agent.gridworld import TaskSpec
 from agent.planners.uct import UcbConstant
 from agent.presets import PRESETS, ConditionSpec
+from app import leases
 from app.admin.auth import (
     COOKIE,
     CurrentAdmin,
@@ -459,7 +461,9 @@ def delete_participant(
     participant = db.get(Participant, participant_id)
     if participant is None:
         raise HTTPException(status_code=404, detail="no such participant")
-    if participant_id in services.sessions.sessions:
+    if participant_id in services.sessions.sessions or leases.live_owner(
+        db, participant_id, time.time()
+    ):
         raise HTTPException(
             status_code=409, detail="this participant is in a live session; try again when it ends"
         )
@@ -470,6 +474,7 @@ def delete_participant(
     for name in ("session_events", "runs", "survey_answers", "assignments", "refusals"):
         table = TABLES[name]
         db.execute(delete(table).where(table.c.participant_id == participant_id))
+    leases.forget(db, participant_id)
     db.delete(participant)
     audit(
         db,

@@ -258,3 +258,19 @@ class AuditEntry(Base):
     detail: Mapped[dict[str, Any]] = mapped_column(default=dict)
     ip: Mapped[str | None] = mapped_column(String(64))
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class SessionLease(Base):
+    """Which server process owns a participant's live session (its control, practice and
+    training runs), until when. A process takes the lease when the participant connects and
+    renews it while the socket is open; when the process dies the lease lapses and any other
+    process sharing the database may take the session over, rebuilding it from the log."""
+
+    __tablename__ = "session_leases"
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), primary_key=True)
+    owner: Mapped[str] = mapped_column(String(96))
+    """The owning process: host, pid and a random part, made at its start."""
+    expires_at: Mapped[float] = mapped_column(Double)
+    """Unix time (the servers' clocks must agree to well within the lease's length)."""
+    epoch: Mapped[int] = mapped_column(Integer, default=1)
+    """Incremented at every change of owner."""

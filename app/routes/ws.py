@@ -11,6 +11,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from sqlalchemy import select
 
 from app.db.models import Participant
+from app.leases import LeaseHeldError
 from app.protocol import ProtocolError, parse_client_message, server_message
 from app.services import Services
 
@@ -60,7 +61,21 @@ async def participant_socket(websocket: WebSocket, token: str) -> None:
         )
         await websocket.close(code=4404)
         return
-    session = await services.sessions.session_for(participant.id, token)
+    try:
+        session = await services.sessions.session_for(participant.id, token)
+    except LeaseHeldError as held:
+        # Another server process drives this session (or did until it died, and its lease
+        # has yet to lapse): the page reconnects by itself and lands on one that may take it.
+        await websocket.send_json(
+            server_message(
+                "error",
+                code="elsewhere",
+                message="this session is on another server; reconnecting",
+                retry_after_s=round(held.expires_in, 1),
+            )
+        )
+        await websocket.close(code=4003)
+        return
     if session is None:
         await websocket.send_json(server_message("redirect", url=f"/p/{token}"))
         await websocket.close(code=4100)

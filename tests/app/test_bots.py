@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import asyncio
 
-from sqlalchemy import func, select
+from sqlalchemy import select
 
 from agent.engine import SessionEngine
 from app.bots import run_bots
@@ -33,12 +33,10 @@ def test_bots_complete_the_study_and_their_runs_replay(sqlite_url: str) -> None:
         participants = session.scalars(select(Participant)).all()
         assert len(participants) == 3 and all(p.stage == "complete" for p in participants)
         assert {p.prolific_pid for p in participants} == {"bot-2-0", "bot-2-1", "bot-2-2"}
-        errors = session.scalar(
-            select(func.count())
-            .select_from(SessionEvent)
-            .where(SessionEvent.kind == "protocol-error")
-        )
-        assert errors == 0
+        errors = session.scalars(
+            select(SessionEvent.detail).where(SessionEvent.kind == "protocol-error")
+        ).all()
+        assert errors == []
         for run in session.scalars(select(Run).where(Run.phase == "training")).all():
             opened = rebuild(session, run)
             assert isinstance(opened.engine, SessionEngine)
