@@ -14,18 +14,15 @@ import threading
 import time
 
 import pytest
-from sqlalchemy import select
 
-from agent.engine import SessionEngine
 from app.bots import BotResult, run_bots
-from app.db.models import Feedback, Participant, Run, Step
 from app.experiments import create_experiment
 from app.main import prepare_database
-from app.runs import rebuild
 from app.settings import Settings
 from tests.live_server import free_port, start_server, stop_server, wait_for_port
 
 from .factories import short_conditions
+from .log_checks import assert_nothing_lost
 
 
 def restartable_server(url: str, port: int) -> subprocess.Popen[bytes]:
@@ -70,42 +67,5 @@ def test_sigkill_at_random_moments_loses_nothing_acknowledged(sqlite_url: str) -
 
     with db.session() as session:
         for result in results:
-            participant = session.scalar(
-                select(Participant).where(Participant.token == result.token)
-            )
-            assert participant is not None and participant.stage == "complete"
-            runs = {
-                r.phase: r
-                for r in session.scalars(select(Run).where(Run.participant_id == participant.id))
-            }
-            stored_presses = {
-                f.seq
-                for f in session.scalars(
-                    select(Feedback).where(Feedback.run_id.in_([r.id for r in runs.values()]))
-                )
-            }
-            shown = {
-                (phase, s.index)
-                for phase, run in runs.items()
-                for s in session.scalars(
-                    select(Step).where(Step.run_id == run.id, Step.shown_time.is_not(None))
-                )
-            }
-            for key in result.acknowledged:  # nothing acknowledged is missing
-                kind, *rest = key.split(":")
-                if kind == "feedback":
-                    assert int(rest[0]) in stored_presses, key
-                else:
-                    assert (rest[0], int(rest[1])) in shown, key
-            training = runs["training"]
-            indexes = session.scalars(
-                select(Step.index).where(Step.run_id == training.id).order_by(Step.index)
-            ).all()
-            assert list(indexes) == list(range(80)) and training.end_reason == "steps"
-            opened = rebuild(session, training)
-            assert isinstance(opened.engine, SessionEngine)
-            opened.engine.end(training.end_participant_time)
-            assert training.final_snapshot is not None
-            assert opened.engine.learner.snapshot()["weights"] == training.final_snapshot["weights"]
-            assert opened.engine.learner.snapshot()["planner"] == training.final_snapshot["planner"]
+            assert_nothing_lost(session, result, training_steps=80)
     db.dispose()

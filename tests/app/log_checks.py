@@ -1,0 +1,51 @@
+"""Checks shared by the crash and failover tests: what bots were told is what the log holds."""
+
+from __future__ import annotations
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from agent.engine import SessionEngine
+from app.bots import BotResult
+from app.db.models import Feedback, Participant, Run, Step
+from app.runs import rebuild
+
+
+def assert_nothing_lost(session: Session, result: BotResult, training_steps: int) -> None:
+    """Every press and "shown" report acknowledged to the bot is stored; the training run has
+    each step exactly once and finished; the final learner equals a fresh replay of the log."""
+    participant = session.scalar(select(Participant).where(Participant.token == result.token))
+    assert participant is not None and participant.stage == "complete"
+    runs = {
+        r.phase: r for r in session.scalars(select(Run).where(Run.participant_id == participant.id))
+    }
+    stored_presses = {
+        f.seq
+        for f in session.scalars(
+            select(Feedback).where(Feedback.run_id.in_([r.id for r in runs.values()]))
+        )
+    }
+    shown = {
+        (phase, s.index)
+        for phase, run in runs.items()
+        for s in session.scalars(
+            select(Step).where(Step.run_id == run.id, Step.shown_time.is_not(None))
+        )
+    }
+    for key in result.acknowledged:  # nothing acknowledged is missing
+        kind, *rest = key.split(":")
+        if kind == "feedback":
+            assert int(rest[0]) in stored_presses, key
+        else:
+            assert (rest[0], int(rest[1])) in shown, key
+    training = runs["training"]
+    indexes = session.scalars(
+        select(Step.index).where(Step.run_id == training.id).order_by(Step.index)
+    ).all()
+    assert list(indexes) == list(range(training_steps)) and training.end_reason == "steps"
+    opened = rebuild(session, training)
+    assert isinstance(opened.engine, SessionEngine)
+    opened.engine.end(training.end_participant_time)
+    assert training.final_snapshot is not None
+    assert opened.engine.learner.snapshot()["weights"] == training.final_snapshot["weights"]
+    assert opened.engine.learner.snapshot()["planner"] == training.final_snapshot["planner"]
