@@ -13,6 +13,7 @@ WORKDIR /srv/kermitbot
 COPY pyproject.toml README.md alembic.ini ./
 COPY agent ./agent
 COPY app ./app
+COPY analysis ./analysis
 COPY migrations ./migrations
 COPY templates ./templates
 COPY static ./static
