@@ -9,9 +9,10 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.exc import DataError, IntegrityError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from agent.planners.kernels import warm_up
@@ -93,6 +94,29 @@ def create_app(settings: Settings | None = None, *, freeze_heap: bool = False) -
     @app.exception_handler(NotLoggedInError)
     async def login_first(request: Request, _: NotLoggedInError) -> Response:
         return admin_routes.not_logged_in(request)
+
+    @app.exception_handler(RequestValidationError)
+    async def malformed_request(request: Request, error: RequestValidationError) -> Response:
+        # a malformed path parameter is a wrong URL; a malformed form or query is a bad request
+        in_path = any(e.get("loc", ("",))[0] == "path" for e in error.errors())
+        status = 404 if in_path else 422
+        detail = (
+            "no such page"
+            if in_path
+            else "malformed request: "
+            + "; ".join(
+                f"{'.'.join(str(p) for p in e.get('loc', ()))}: {e.get('msg', '')}"
+                for e in error.errors()
+            )
+        )
+        return await friendly_errors(request, StarletteHTTPException(status, detail))
+
+    @app.exception_handler(DataError)
+    async def unstorable_input(request: Request, error: DataError) -> Response:
+        # e.g. a NUL character, which PostgreSQL cannot store in text, or a number out of range
+        log.warning("refused input the database cannot store: %s %s", request.url.path, error.orig)
+        detail = "the request held a value that cannot be stored (such as a NUL character)"
+        return await friendly_errors(request, StarletteHTTPException(400, detail))
 
     @app.exception_handler(StarletteHTTPException)
     async def friendly_errors(request: Request, error: StarletteHTTPException) -> Response:

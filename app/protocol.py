@@ -53,7 +53,8 @@ class FeedbackMsg(_Message):
     type: Literal["feedback"]
     seq: int = Field(ge=0, le=10_000_000)
     value: Literal[1, -1]
-    key: str = Field(max_length=16)
+    key: str = Field(max_length=16, pattern=r"^[^\x00-\x1f\x7f]*$")
+    """The browser's ``event.key``: printable (a NUL could not even be stored in PostgreSQL)."""
     t: float
     step: int = Field(ge=-1)
     repeat: bool = False

@@ -6,7 +6,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Path, Request
 from sqlalchemy.orm import Session
 
 from app.db.session import Database
@@ -37,3 +37,10 @@ def get_db_session(services: Annotated[Services, Depends(get_services)]) -> Iter
 
 ServicesDep = Annotated[Services, Depends(get_services)]
 SessionDep = Annotated[Session, Depends(get_db_session)]
+
+
+# Path parameters, checked before any handler sees them: a malformed value is a wrong URL
+# (404), never a database error (NUL bytes, integers beyond a column's range).
+Token = Annotated[str, Path(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_-]+$")]
+Slug = Annotated[str, Path(min_length=1, max_length=64, pattern=r"^[\w-]+$")]
+RowId = Annotated[int, Path(ge=1, le=2**31 - 1)]

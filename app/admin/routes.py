@@ -46,7 +46,7 @@ from app.db.models import (
 )
 from app.experiments import create_experiment, create_from_preset
 from app.routes.pages import templates
-from app.services import Services, ServicesDep, SessionDep
+from app.services import RowId, Services, ServicesDep, SessionDep, Slug
 
 router = APIRouter(prefix="/admin")
 TABLES = Base.metadata.tables
@@ -268,7 +268,7 @@ def recruitment_links(base: str, slug: str) -> dict[str, str]:
 
 @router.get("/experiments/{slug}", response_class=HTMLResponse)
 def experiment_page(
-    request: Request, slug: str, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
+    request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
 ) -> HTMLResponse:
     experiment = experiment_or_404(db, slug)
     return templates.TemplateResponse(
@@ -302,14 +302,18 @@ def exclusion_counts(services: Services, slug: str) -> dict[str, dict[str, int]]
 
 @router.get("/api/experiments/{slug}/monitor")
 def monitor_api(
-    slug: str, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
+    slug: Slug, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
 ) -> dict[str, Any]:
     return monitor(db, services.sessions, experiment_or_404(db, slug))
 
 
 @router.post("/experiments/{slug}/status")
 def set_status(
-    request: Request, slug: str, admin: CurrentAdmin, db: SessionDep, status: Annotated[str, Form()]
+    request: Request,
+    slug: Slug,
+    admin: CurrentAdmin,
+    db: SessionDep,
+    status: Annotated[str, Form()],
 ) -> Response:
     if status not in STATUSES:
         raise HTTPException(status_code=400, detail=f"status must be one of {STATUSES}")
@@ -330,7 +334,7 @@ def set_status(
 
 @router.post("/experiments/{slug}/settings")
 async def update_settings(
-    request: Request, slug: str, admin: CurrentAdmin, db: SessionDep
+    request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep
 ) -> Response:
     experiment = experiment_or_404(db, slug)
     form = await request.form()
@@ -367,7 +371,7 @@ async def update_settings(
 # --- data ------------------------------------------------------------------------------------
 @router.get("/experiments/{slug}/export.zip")
 def export_csv(
-    request: Request, slug: str, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
+    request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
 ) -> Response:
     from analysis.data import load_from_db, write_export
 
@@ -387,7 +391,7 @@ def export_csv(
 
 @router.get("/experiments/{slug}/export.json")
 def export_json(
-    request: Request, slug: str, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
+    request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
 ) -> Response:
     from analysis.data import load_from_db, to_text
 
@@ -412,7 +416,7 @@ def export_json(
 
 @router.post("/experiments/{slug}/report")
 def start_report(
-    request: Request, slug: str, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
+    request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
 ) -> dict[str, Any]:
     experiment = experiment_or_404(db, slug)
     jobs: ReportJobs = request.app.state.report_jobs
@@ -452,7 +456,7 @@ def download_report(request: Request, job_id: str, admin: CurrentAdmin) -> Respo
 @router.post("/participants/{participant_id}/delete")
 def delete_participant(
     request: Request,
-    participant_id: int,
+    participant_id: RowId,
     admin: CurrentAdmin,
     db: SessionDep,
     services: ServicesDep,
@@ -490,7 +494,7 @@ def delete_participant(
 
 @router.get("/experiments/{slug}/participants", response_class=HTMLResponse)
 def participants_page(
-    request: Request, slug: str, admin: CurrentAdmin, db: SessionDep
+    request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep
 ) -> HTMLResponse:
     experiment = experiment_or_404(db, slug)
     participants = db.scalars(
@@ -523,7 +527,7 @@ def audit_page(request: Request, admin: CurrentAdmin, db: SessionDep) -> HTMLRes
 # --- live view ---------------------------------------------------------------------------------
 @router.get("/watch/{participant_id}", response_class=HTMLResponse)
 def watch_page(
-    request: Request, participant_id: int, admin: CurrentAdmin, db: SessionDep
+    request: Request, participant_id: RowId, admin: CurrentAdmin, db: SessionDep
 ) -> HTMLResponse:
     participant = db.get(Participant, participant_id)
     if participant is None:
@@ -534,7 +538,7 @@ def watch_page(
 
 
 @router.websocket("/ws/watch/{participant_id}")
-async def watch_socket(websocket: WebSocket, participant_id: int) -> None:
+async def watch_socket(websocket: WebSocket, participant_id: RowId) -> None:
     """Read-only: the participant's grid, moves and key presses as they happen."""
     services: Services = websocket.app.state.services
     data = read_cookie(services, websocket.cookies.get(COOKIE, ""))

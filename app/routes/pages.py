@@ -13,7 +13,7 @@ from sqlalchemy.orm import Session
 
 from app.db.models import Experiment, Participant, SurveyAnswer, utcnow
 from app.flow import advance, enter_study, record_event
-from app.services import ServicesDep, SessionDep
+from app.services import ServicesDep, SessionDep, Slug, Token
 from app.settings import ROOT
 
 router = APIRouter()
@@ -105,7 +105,7 @@ def home(request: Request) -> HTMLResponse:
 
 
 @router.get("/study/{slug}", response_class=HTMLResponse)
-def enter(request: Request, slug: str, db: SessionDep, services: ServicesDep) -> Response:
+def enter(request: Request, slug: Slug, db: SessionDep, services: ServicesDep) -> Response:
     experiment = db.scalar(select(Experiment).where(Experiment.slug == slug))
     if experiment is None:
         return message_page(request, "unknown", 404)
@@ -130,7 +130,7 @@ def enter(request: Request, slug: str, db: SessionDep, services: ServicesDep) ->
 
 
 @router.get("/p/{token}", response_class=HTMLResponse)
-def stage_page(request: Request, token: str, db: SessionDep) -> Response:
+def stage_page(request: Request, token: Token, db: SessionDep) -> Response:
     participant = participant_or_404(db, token)
     experiment = experiment_of(db, participant)
     participant.last_seen_at = utcnow()
@@ -156,7 +156,7 @@ def stage_page(request: Request, token: str, db: SessionDep) -> Response:
 
 
 @router.post("/p/{token}/consent")
-def give_consent(token: str, db: SessionDep, agree: Annotated[str, Form()] = "") -> Response:
+def give_consent(token: Token, db: SessionDep, agree: Annotated[str, Form()] = "") -> Response:
     participant = participant_or_404(db, token)
     if participant.stage == "consent":
         if agree != "yes":
@@ -169,7 +169,7 @@ def give_consent(token: str, db: SessionDep, agree: Annotated[str, Form()] = "")
 
 
 @router.get("/p/{token}/instructions/{page}", response_class=HTMLResponse)
-def instructions(request: Request, token: str, page: int, db: SessionDep) -> Response:
+def instructions(request: Request, token: Token, page: int, db: SessionDep) -> Response:
     participant = participant_or_404(db, token)
     if participant.stage != "instructions":
         return to_stage(token)
@@ -191,7 +191,7 @@ def instructions(request: Request, token: str, page: int, db: SessionDep) -> Res
 
 
 @router.post("/p/{token}/instructions")
-def finish_instructions(token: str, db: SessionDep) -> Response:
+def finish_instructions(token: Token, db: SessionDep) -> Response:
     participant = participant_or_404(db, token)
     if participant.stage == "instructions":
         advance(db, participant, "control")
@@ -200,7 +200,7 @@ def finish_instructions(token: str, db: SessionDep) -> Response:
 
 
 @router.post("/p/{token}/survey")
-async def submit_survey(request: Request, token: str, db: SessionDep) -> Response:
+async def submit_survey(request: Request, token: Token, db: SessionDep) -> Response:
     participant = participant_or_404(db, token)
     if participant.stage == "survey":
         form = await request.form()

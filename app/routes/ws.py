@@ -13,7 +13,7 @@ from sqlalchemy import select
 from app.db.models import Participant
 from app.leases import LeaseHeldError
 from app.protocol import ProtocolError, parse_client_message, server_message
-from app.services import Services
+from app.services import Services, Token
 
 log = logging.getLogger(__name__)
 router = APIRouter()
@@ -50,7 +50,7 @@ class TokenBucket:
 
 
 @router.websocket("/ws/{token}")
-async def participant_socket(websocket: WebSocket, token: str) -> None:
+async def participant_socket(websocket: WebSocket, token: Token) -> None:
     services: Services = websocket.app.state.services
     with services.db.session() as db:
         participant = db.scalar(select(Participant).where(Participant.token == token))
@@ -99,6 +99,11 @@ async def participant_socket(websocket: WebSocket, token: str) -> None:
             except ProtocolError as error:
                 text = raw if isinstance(raw, str) else raw[:300].decode(errors="replace")
                 await session.reject(error.code, error.message, text)
+            except Exception:  # not the message's fault: say so, keep the socket and the run
+                log.exception("message of participant %s failed", participant.id)
+                await session.send(
+                    server_message("error", code="server", message="a server error occurred")
+                )
     except WebSocketDisconnect:
         pass
     except Exception:

@@ -15,6 +15,7 @@ from sqlalchemy import func, select
 
 from app.db.models import Feedback, Run, SessionEvent, Step
 from app.main import create_app
+from tests.conftest import fresh_postgres_url
 
 from .conftest import make_settings
 from .factories import create_short_experiment, enter, services, to_control
@@ -91,11 +92,22 @@ def test_a_flood_of_presses_is_throttled_recorded_and_not_credited(sqlite_url: s
             assert len(errors) <= 1 + (times[-1] - times[0])  # recorded, at most once a second
 
 
+@pytest.fixture(
+    scope="module", params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)]
+)
+def fuzz_database(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[str]:
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path_factory.mktemp('fuzz') / 'fuzz.db'}"
+    else:
+        yield from fresh_postgres_url()
+
+
 @pytest.fixture(scope="module")
-def fuzz_target(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[TestClient, str]]:
+def fuzz_target(fuzz_database: str) -> Iterator[tuple[TestClient, str]]:
     """One participant in a long training run, shared by all fuzzing examples."""
-    url = f"sqlite:///{tmp_path_factory.mktemp('fuzz') / 'fuzz.db'}"
-    with TestClient(create_app(make_settings(url, step_ms=20))) as client:
+    with TestClient(create_app(make_settings(fuzz_database, step_ms=20))) as client:
         token, _ = in_training(client, max_steps=100_000)
         with client.websocket_connect(f"/ws/{token}") as ws:
             trainer = Trainer(ws)
@@ -129,3 +141,21 @@ def test_fuzzed_messages_never_break_the_run(
                 select(Step.index).where(Step.run_id == run.id).order_by(Step.index)
             ).all()
             assert list(indexes) == list(range(len(indexes)))  # no corrupted or missing steps
+
+
+def test_values_the_database_cannot_store_are_refused_and_the_socket_stays(
+    fuzz_target: tuple[TestClient, str],
+) -> None:
+    client, token = fuzz_target
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        step = trainer.until("step")
+        press = {"type": "feedback", "seq": 900_001, "value": 1, "t": 2.0, "step": step["step"]}
+        ws.send_json({**press, "key": "\x00"})
+        assert trainer.until("error")["code"] == "invalid"
+        ws.send_json({**press, "key": "/"})  # the same socket goes on working
+        while not any(a.get("seq") == 900_001 for a in trainer.acks):
+            trainer.receive()
+    with services(client).db.session() as db:
+        keys = db.scalars(select(Feedback.key).where(Feedback.seq == 900_001)).all()
+        assert keys == ["/"]
