@@ -14,7 +14,7 @@ import contextlib
 import logging
 import time
 from collections import deque
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Iterable
 from functools import partial
 from typing import Any
 
@@ -76,6 +76,17 @@ def step_message(step: StepTaken, phase: str) -> dict[str, Any]:
     )
 
 
+def summary(values_ms: Iterable[float]) -> str:
+    values = sorted(values_ms)
+    if not values:
+        return "0"
+    p99 = values[min(len(values) - 1, int(len(values) * 0.99))]
+    return (
+        f"{len(values)}: p50 {values[len(values) // 2]:.1f} ms, p99 {p99:.1f} ms, "
+        f"max {values[-1]:.1f} ms"
+    )
+
+
 class ParticipantSession:
     def __init__(self, manager: SessionManager, participant_id: int, token: str) -> None:
         self.manager = manager
@@ -85,6 +96,7 @@ class ParticipantSession:
         self.run: OpenedRun | None = None
         self.ended_runs: dict[str, OpenedRun] = {}  # late reports still land in their own run
         self.pause_reasons: set[str] = {NOT_STARTED, DISCONNECTED}
+        self.pauses = 0  # how many times the session was paused, ever
         self.changed = asyncio.Event()
         self.loop_task: asyncio.Task[None] | None = None
         self.abandon_task: asyncio.Task[None] | None = None
@@ -214,6 +226,7 @@ class ParticipantSession:
     def pause(self, reason: str) -> None:
         was_running = not self.pause_reasons
         self.pause_reasons.add(reason)
+        self.pauses += 1
         self.changed.set()
         if was_running:
             self.manager.spawn(self.event("pause", reason=reason))
@@ -404,17 +417,12 @@ class ParticipantSession:
         t, received = self.last_shown
         return t + (time.monotonic() - received)
 
-    async def _wait_until(self, deadline: float, ignore_pause: bool = False) -> bool:
-        """Sleep until ``deadline`` (monotonic); False as soon as the session is paused."""
-        while True:
-            if self.pause_reasons and not ignore_pause:
-                return False
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return True
-            self.changed.clear()
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self.changed.wait(), remaining)
+    async def _sleep_until(self, deadline: float) -> None:
+        """A plain timer (no task per wait: the loop runs one per step per participant);
+        pauses in the meantime are noticed afterwards through ``pauses``."""
+        remaining = deadline - time.monotonic()
+        if remaining > 0:
+            await asyncio.sleep(remaining)
 
     async def _wait_unpaused(self) -> None:
         while self.pause_reasons:
@@ -432,20 +440,22 @@ class ParticipantSession:
         next_due = time.monotonic()
         try:
             while engine.end_reason is None:
-                if not await self._wait_until(next_due - lead_s):
+                pauses = self.pauses
+                await self._sleep_until(next_due - lead_s)
+                if self.pause_reasons or self.pauses != pauses:  # paused at any time meanwhile
                     await self._wait_unpaused()
                     next_due = time.monotonic() + step_s  # the step on screen gets a fresh interval
                     continue
                 step = engine.step_due(self.participant_now())
                 await self.recorder.write_rows(*step_rows(run.run_id, step, self._ordinal()))
                 run.last_step = step
-                await self._wait_until(next_due, ignore_pause=True)
+                await self._sleep_until(next_due)
                 self.manager.step_lateness_ms.append((time.monotonic() - next_due) * 1000)
                 await self.send(step_message(step, run.phase))
                 next_due += step_s
                 if time.monotonic() - next_due > step_s:  # fell a whole step behind: no burst
                     next_due = time.monotonic()
-            await self._wait_until(next_due, ignore_pause=True)  # the last step's interval
+            await self._sleep_until(next_due)  # the last step's interval
             await self._finish_phase(engine.end_reason, self.participant_now())
         except asyncio.CancelledError:
             raise
@@ -584,27 +594,21 @@ class SessionManager:
         if self.sessions.get(session.participant_id) is session:
             del self.sessions[session.participant_id]
 
-    def lateness_summary(self) -> dict[str, float] | None:
+    def timing_summary(self) -> str | None:
+        """Recent step lateness against the schedule and group-commit times, for the log."""
         if not self.step_lateness_ms:
             return None
-        values = sorted(self.step_lateness_ms)
-        return {
-            "steps": len(values),
-            "p50_ms": values[len(values) // 2],
-            "p99_ms": values[min(len(values) - 1, int(len(values) * 0.99))],
-            "max_ms": values[-1],
-        }
+        return (
+            f"step sends against schedule, last {summary(self.step_lateness_ms)}; "
+            f"group commits, last {summary(self.recorder.commit_ms)}"
+        )
 
     async def shutdown(self) -> None:
         """Stop every session's tasks and let this process's leases go, so that another
         process can take its participants over at once."""
-        summary = self.lateness_summary()
-        if summary:
-            log.info(
-                "step sends against schedule, last %(steps)d: p50 %(p50_ms).1f ms, "
-                "p99 %(p99_ms).1f ms, max %(max_ms).1f ms",
-                summary,
-            )
+        timing = self.timing_summary()
+        if timing:
+            log.info(timing)
         for task in list(self.tasks):
             task.cancel()
         for task in list(self.tasks):

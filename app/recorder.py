@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -76,6 +78,8 @@ class Recorder:
         self._stopping = False
         self.commits = 0
         self.ops_written = 0
+        self.commit_ms: deque[float] = deque(maxlen=100_000)
+        """How long recent group commits took (for the operator)."""
 
     async def start(self) -> None:
         self._wake = asyncio.Event()
@@ -130,9 +134,11 @@ class Recorder:
                 future.set_exception(value)
 
     def _commit_group(self, entries: list[Entry]) -> list[tuple[bool, Any]]:
+        began = time.perf_counter()
         try:
             with self.db.transaction() as session:
                 values = _apply(session, entries)
+            self.commit_ms.append((time.perf_counter() - began) * 1000)
             self.commits += 1
             self.ops_written += len(entries)
             return [(True, v) for v in values]

@@ -7,7 +7,7 @@ from __future__ import annotations
 import secrets
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 from sqlalchemy import bindparam, insert, select, update
@@ -226,8 +226,8 @@ def step_rows(run_id: int, step: StepTaken, ordinal: int) -> tuple[Rows, ...]:
         for seq, share in f.credits
     ]
     return (
-        replace(STEP_INSERT, rows=[step_row(run_id, step, ordinal, time.time())]),
-        replace(CREDIT_INSERT, rows=credits),
+        Rows(STEP_INSERT.statement, [step_row(run_id, step, ordinal, time.time())]),
+        Rows(CREDIT_INSERT.statement, credits),
     )
 
 
@@ -239,12 +239,12 @@ def shown_rows(run_id: int, step: int, time_shown: float, ordinal: int) -> tuple
         "b_server_time": time.time(),
         "b_ordinal": ordinal,
     }
-    return (replace(SHOWN_UPDATE, rows=[row]),)
+    return (Rows(SHOWN_UPDATE.statement, [row], order=1),)
 
 
 def feedback_rows(run_id: int, **fields: Any) -> tuple[Rows, ...]:
     row = feedback_row(run_id, server_time=time.time(), **fields)
-    return (replace(FEEDBACK_INSERT, rows=[row]),)
+    return (Rows(FEEDBACK_INSERT.statement, [row]),)
 
 
 def close_run(
