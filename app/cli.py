@@ -165,7 +165,8 @@ def loadtest(args: argparse.Namespace) -> int:
     )
     if "server_cpu_percent" in report:
         cpu, rss = report["server_cpu_percent"], report["server_rss_mb"]
-        print(f"server CPU {cpu:.0f} % of a core, memory {rss:.0f} MB")
+        processes = report["server_processes"]
+        print(f"server CPU {cpu:.0f} % of a core, memory {rss:.0f} MB ({processes} processes)")
     print(f"load generator CPU {report['load_generator_cpu_percent']:.0f} % of a core")
     if report["failed_participants"]:
         print(f"{report['failed_participants']} failed, e.g. {report['failures'][:3]}")
@@ -207,7 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=bots)
     p = commands.add_parser("loadtest", help=loadtest.__doc__)
-    p.add_argument("--url", required=True)
+    p.add_argument(
+        "--url", required=True, nargs="+", help="the server, or several sharing one database"
+    )
     p.add_argument("--experiment", default="demo")
     p.add_argument("--participants", type=int, default=50)
     p.add_argument("--duration", type=float, default=30.0)
@@ -215,7 +218,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--ramp", type=float, help="seconds over which participants arrive (default N/20, ≤ 60)"
     )
-    p.add_argument("--server-pid", type=int, help="read the server's CPU and memory from /proc")
+    p.add_argument(
+        "--server-pid",
+        type=int,
+        nargs="*",
+        default=[],
+        help="read the servers' CPU and memory from /proc",
+    )
     p.add_argument("--json", action="store_true", help="also print the figures as JSON")
     p.set_defaults(run=loadtest)
     return parser

@@ -10,6 +10,10 @@ generator's own scheduling delay), the time from a key press to its
 acknowledgement (the server acknowledges only after the press is committed), and presses
 lost (never acknowledged) or duplicated (acknowledged twice). With ``--server-pid``, the
 server's CPU time and resident memory are read from /proc.
+
+Given several server URLs (processes sharing one database), each participant keeps to one
+of them, chosen by a hash of its name, as a reverse proxy hashing the participant's token
+would route it (``docs/deployment.md``).
 """
 
 from __future__ import annotations
@@ -74,7 +78,10 @@ class Window:
     until: float
 
 
-async def participant(base: str, slug: str, name: str, window: Window, out: Measurements) -> None:
+async def participant(
+    bases: list[str], slug: str, name: str, window: Window, out: Measurements
+) -> None:
+    base = bases[zlib.crc32(name.encode()) % len(bases)]
     until = window.until
     async with httpx.AsyncClient(base_url=base, timeout=60, follow_redirects=False) as http:
         response = await http.get(
@@ -182,8 +189,8 @@ async def move(ws: Any, task: Any, cell: list[int]) -> None:
         await ws.send(json.dumps({"type": "move", "action": ACTIONS[best[0]]}))
 
 
-def worker(args: tuple[str, str, list[str], Window, int, int]) -> Measurements:
-    base, slug, names, window, offset, stride = args
+def worker(args: tuple[list[str], str, list[str], Window, int, int]) -> Measurements:
+    bases, slug, names, window, offset, stride = args
     out = Measurements()
     count = len(names) * stride
 
@@ -192,7 +199,7 @@ def worker(args: tuple[str, str, list[str], Window, int, int]) -> Measurements:
             # participant i·stride + offset of all arrives at its share of the ramp
             await asyncio.sleep(window.start + window.ramp_s * i / count - time.monotonic())
             try:
-                await participant(base, slug, name, window, out)
+                await participant(bases, slug, name, window, out)
             except Exception as error:  # counted, so one failure does not end the test
                 out.failures.append(f"{name}: {type(error).__name__}: {error}")
 
@@ -222,12 +229,12 @@ def server_usage(pid: int) -> tuple[float, int]:
 
 
 def run_loadtest(
-    base: str,
+    bases: list[str],
     slug: str,
     participants: int,
     duration: float,
     processes: int,
-    server_pid: int | None,
+    server_pids: list[int],
     run_id: str,
     ramp_s: float | None = None,
     settle_s: float = 5.0,
@@ -242,12 +249,12 @@ def run_loadtest(
     with multiprocessing.get_context("spawn").Pool(processes) as pool:
         pending = pool.map_async(
             worker,
-            [(base, slug, names[i::processes], window, i, processes) for i in range(processes)],
+            [(bases, slug, names[i::processes], window, i, processes) for i in range(processes)],
         )
         time.sleep(max(0.0, window.measure_from - time.monotonic()))
-        before = server_usage(server_pid) if server_pid else None
+        before = [server_usage(pid) for pid in server_pids]
         time.sleep(max(0.0, window.until - time.monotonic()))
-        after = server_usage(server_pid) if server_pid else None
+        after = [server_usage(pid) for pid in server_pids]
         parts = pending.get()
     wall = window.until - window.measure_from
     total = Measurements()
@@ -283,7 +290,9 @@ def run_loadtest(
         "failures": total.failures[:10],
         "failed_participants": len(total.failures),
     }
-    if before is not None and after is not None:
-        report["server_cpu_percent"] = 100.0 * (after[0] - before[0]) / wall
-        report["server_rss_mb"] = after[1] / 2**20
+    if server_pids:
+        cpu = sum(a[0] - b[0] for a, b in zip(after, before, strict=True))
+        report["server_processes"] = len(server_pids)
+        report["server_cpu_percent"] = 100.0 * cpu / wall
+        report["server_rss_mb"] = sum(a[1] for a in after) / 2**20
     return report

@@ -1,59 +1,133 @@
-"""Step timing and commit latency under load: starts a server on a fresh SQLite (or the
-given) database and runs ``kermitbot loadtest`` against it for each participant count.
+"""Step timing, commit latency and loss under load, for a sweep of participant counts.
 
-Run: ``python benchmarks/loadtest.py [--participants 50 200] [--duration 30] [--db URL]``.
-The load generator shares this machine's two cores with the server, so its own scheduling
-jitter is part of the figures.
+For each count: a fresh database (SQLite file, or a new PostgreSQL database with ``--postgres``),
+``--servers`` server processes on it, and ``kermitbot loadtest`` against them (participants
+arrive at 20 a second, then 30 s are measured). Participants train in the VI-TAMER conditions
+of the continuing-task preset, or with ``--algorithm avi`` in aVI-TAMER conditions (1,000 UCT
+updates a step, the papers' setting). Practice is cut to 5 steps so that everyone measured is
+in training. Prints one line per count and the largest count that meets the target: p99
+step-interval error ≤ 20 ms (as received) and nothing lost.
+
+Run: ``python benchmarks/loadtest.py [--participants 200 400 600] [--postgres] [--algorithm avi]``.
+The load generator shares this machine's cores with the servers (and PostgreSQL), so its own
+scheduling delay is in the "as received" figures; "as sent" leaves it out.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import secrets
 import subprocess
 import sys
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # for tests.live_server
 
+import psycopg
+
+from agent.presets import get_preset
+from app.experiments import create_experiment
 from app.main import prepare_database
 from app.settings import Settings
 from tests.live_server import free_port, start_server, stop_server, wait_for_port
 
+POSTGRES_ADMIN = "postgresql://postgres@127.0.0.1:5432/test"
+TARGET_P99_MS = 20.0
+
+
+@contextmanager
+def fresh_database(postgres: bool) -> Iterator[str]:
+    if not postgres:
+        with tempfile.TemporaryDirectory() as folder:
+            yield f"sqlite:///{Path(folder) / 'load.db'}"
+        return
+    name = f"kermitbot_load_{secrets.token_hex(4)}"
+    with psycopg.connect(POSTGRES_ADMIN, autocommit=True) as admin:
+        admin.execute(f'CREATE DATABASE "{name}"')
+    try:
+        yield f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
+    finally:
+        with psycopg.connect(POSTGRES_ADMIN, autocommit=True) as admin:
+            admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+def prepare(url: str, algorithm: str) -> str:
+    """The schema, and the experiment to load; returns its slug."""
+    db = prepare_database(Settings(database_url=url))
+    if algorithm == "vi":
+        db.dispose()
+        return "demo"  # the continuing-task preset: VI-TAMER at five discount factors
+    preset = get_preset("local-bias")
+    conditions = [c for c in preset.conditions if c.run.learner.algorithm == "avi"]
+    with db.transaction() as session:
+        create_experiment(session, "load-avi", conditions, name="Load: aVI-TAMER")
+    db.dispose()
+    return "load-avi"
+
+
+def one_run(n: int, args: argparse.Namespace) -> dict[str, Any]:
+    with fresh_database(args.postgres) as url:
+        slug = prepare(url, args.algorithm)
+        ports = [free_port() for _ in range(args.servers)]
+        servers = [start_server(url, port, practice_steps="5") for port in ports]
+        try:
+            for server, port in zip(servers, ports, strict=True):
+                wait_for_port(server, port, timeout=60)
+            command = [sys.executable, "-m", "app", "loadtest", "--experiment", slug]
+            command += ["--url", *(f"http://127.0.0.1:{port}" for port in ports)]
+            command += ["--participants", str(n), "--duration", str(args.duration)]
+            command += ["--server-pid", *(str(s.pid) for s in servers), "--json"]
+            result = subprocess.run(command, capture_output=True, text=True, check=False)
+        finally:
+            for server in servers:
+                stop_server(server)
+    lines = result.stdout.strip().splitlines()
+    if not lines or not lines[-1].startswith("{"):
+        raise SystemExit(f"loadtest failed:\n{result.stdout}\n{result.stderr}")
+    report: dict[str, Any] = json.loads(lines[-1])
+    return report
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--participants", type=int, nargs="+", default=[50, 200])
+    parser.add_argument("--participants", type=int, nargs="+", default=[200, 400, 600])
     parser.add_argument("--duration", type=float, default=30.0)
-    parser.add_argument("--db", help="database URL (default: a fresh SQLite file per run)")
+    parser.add_argument("--servers", type=int, default=1, help="server processes, one database")
+    parser.add_argument("--postgres", action="store_true", help="PostgreSQL at 127.0.0.1:5432")
+    parser.add_argument("--algorithm", choices=["vi", "avi"], default="vi")
     args = parser.parse_args()
+    database = "PostgreSQL" if args.postgres else "SQLite"
+    print(
+        f"{database}, {args.servers} server process(es), "
+        f"{'aVI' if args.algorithm == 'avi' else 'VI'}-TAMER "
+        f"conditions, {args.duration:g} s measured after arrivals"
+    )
+    print(
+        "participants | interval error p50 / p99 / max ms (received) | p99 (sent) | "
+        "ack p50 / p99 ms | lost | dup | server CPU % | generator CPU % | meets"
+    )
+    largest = None
     for n in args.participants:
-        with tempfile.TemporaryDirectory() as folder:
-            url = args.db or f"sqlite:///{Path(folder) / 'load.db'}"
-            prepare_database(Settings(database_url=url)).dispose()
-            port = free_port()
-            server = start_server(url, port)
-            wait_for_port(server, port)
-            try:
-                command = [
-                    sys.executable,
-                    "-m",
-                    "app",
-                    "loadtest",
-                    "--url",
-                    f"http://127.0.0.1:{port}",
-                ]
-                command += ["--participants", str(n), "--duration", str(args.duration)]
-                command += ["--server-pid", str(server.pid), "--json"]
-                result = subprocess.run(command, capture_output=True, text=True, check=False)
-            finally:
-                stop_server(server)
-        lines = result.stdout.strip().splitlines()
-        print("\n".join(lines[:-1]))
-        report = json.loads(lines[-1])
-        meets = report["step_interval_error_ms"]["p99"] <= 20 and report["presses_lost"] == 0
-        print(f"  → meets p99 ≤ 20 ms and zero loss: {meets}\n")
+        r = one_run(n, args)
+        e, s = r["step_interval_error_ms"], r["sent_interval_error_ms"]
+        a = r["feedback_to_commit_ms"]
+        lost, failed = r["presses_lost"], r["failed_participants"]
+        meets = e["p99"] <= TARGET_P99_MS and lost == 0 and not failed
+        if meets:
+            largest = n
+        print(
+            f"{n:>12} | {e['p50']:6.1f} / {e['p99']:6.1f} / {e['max']:6.1f} | {s['p99']:6.1f} | "
+            f"{a['p50']:6.1f} / {a['p99']:6.1f} | {lost} | {r['presses_duplicated']} | "
+            f"{r.get('server_cpu_percent', 0):4.0f} | {r['load_generator_cpu_percent']:4.0f} | "
+            f"{'yes' if meets else 'no'}",
+            flush=True,
+        )
+    print(f"largest count meeting p99 ≤ {TARGET_P99_MS:g} ms with nothing lost: {largest}")
 
 
 if __name__ == "__main__":

@@ -12,9 +12,9 @@ def test_small_load_test_loses_and_duplicates_nothing(sqlite_url: str) -> None:
     prepare_database(Settings(database_url=sqlite_url)).dispose()
     with live_server(sqlite_url, step_ms="100", practice_steps="20") as base:
         report = run_loadtest(
-            base, "demo", participants=20, duration=8.0, processes=2, server_pid=None, run_id="ci"
+            [base], "demo", participants=50, duration=10.0, processes=2, server_pids=[], run_id="ci"
         )
     assert report["failed_participants"] == 0, report["failures"]
-    assert report["step_intervals"] > 20 * 10  # every participant reached the stepping phases
+    assert report["step_intervals"] > 50 * 50  # every participant stepped all through the window
     assert report["presses_sent"] > 50
     assert report["presses_lost"] == 0 and report["presses_duplicated"] == 0
