@@ -267,6 +267,7 @@ def run_loadtest(
         "participants": participants,
         "duration_s": duration,
         "ramp_s": ramp,
+        "window": [window.measure_from, window.until],
         "step_ms": total.step_ms,
         "step_intervals": len(total.intervals_ms),
         "step_interval_error_ms": {

@@ -8,8 +8,12 @@ its ops are retried one by one, so one bad row never loses the others' data.
 
 The rows of the step loop's hot path (steps, credits, key presses, "shown" reports) come as
 ``Rows``: plain dicts for one Core statement, sent to the database as a single executemany
-per statement per group instead of one ORM flush per row. Within a group, rows are written
-before any later op runs, inserts before updates, so every update finds the row it updates.
+per statement per group instead of one ORM flush per row, inserts before updates, so every
+update finds the row it updates. They are committed in their own transaction, ahead of the
+ORM ops (opening and closing runs, connection events), which run afterwards within a time
+budget per cycle: a burst of participants changing phase never holds up everyone's steps.
+No writer depends on another writer's pending entry (each awaits its own writes in order),
+so this reordering across writers changes nothing that is stored.
 """
 
 from __future__ import annotations
@@ -72,7 +76,10 @@ class Recorder:
     def __init__(self, db: Database, group_window_s: float = 0.002) -> None:
         self.db = db
         self.group_window_s = group_window_s
-        self._pending: list[tuple[Entry, asyncio.Future[Any]]] = []
+        self._rows: list[tuple[Entry, asyncio.Future[Any]]] = []
+        self._ops: list[tuple[Entry, asyncio.Future[Any]]] = []
+        self.op_budget_s = 0.010
+        """Ops run per cycle until this much time has gone; the rest wait for the next."""
         self._wake: asyncio.Event | None = None
         self._task: asyncio.Task[None] | None = None
         self._stopping = False
@@ -107,7 +114,7 @@ class Recorder:
         if self._task is None or self._wake is None:
             return await asyncio.to_thread(self._run_alone, entry)
         future: asyncio.Future[Any] = asyncio.get_running_loop().create_future()
-        self._pending.append((entry, future))
+        (self._rows if isinstance(entry, tuple) else self._ops).append((entry, future))
         self._wake.set()
         return await future
 
@@ -121,17 +128,17 @@ class Recorder:
             await self._flush()
 
     async def _flush(self) -> None:
-        batch, self._pending = self._pending, []
-        if not batch:
-            return
-        results = await asyncio.to_thread(self._commit_group, [entry for entry, _ in batch])
-        for (_, future), (ok, value) in zip(batch, results, strict=True):
-            if future.done():
-                continue
-            if ok:
-                future.set_result(value)
-            else:
-                future.set_exception(value)
+        """Commit everything pending: all rows, then ops within the budget, until none is left."""
+        while self._rows or self._ops:
+            rows, self._rows = self._rows, []
+            if rows:
+                results = await asyncio.to_thread(self._commit_group, [e for e, _ in rows])
+                _settle(rows, results)
+            if self._ops:
+                ops, self._ops = self._ops, []
+                results = await asyncio.to_thread(self._commit_ops, [e for e, _ in ops])
+                _settle(ops[: len(results)], results)
+                self._ops = ops[len(results) :] + self._ops  # over budget: next cycle, in order
 
     def _commit_group(self, entries: list[Entry]) -> list[tuple[bool, Any]]:
         began = time.perf_counter()
@@ -143,12 +150,34 @@ class Recorder:
             self.ops_written += len(entries)
             return [(True, v) for v in values]
         except Exception:
-            log.exception("group commit of %d ops failed; retrying one by one", len(entries))
+            log.exception("group commit of %d entries failed; retrying one by one", len(entries))
+        return self._each_alone(entries)
+
+    def _commit_ops(self, ops: list[Entry]) -> list[tuple[bool, Any]]:
+        """Run ops in one transaction until the budget is spent; results of those run."""
+        began = time.perf_counter()
+        taken: list[Entry] = []
+        try:
+            with self.db.transaction() as session:
+                values = []
+                for op in ops:
+                    taken.append(op)
+                    values.extend(_apply(session, [op]))
+                    if time.perf_counter() - began > self.op_budget_s:
+                        break
+            self.commits += 1
+            self.ops_written += len(taken)
+            return [(True, v) for v in values]
+        except Exception:
+            log.exception("group commit of %d ops failed; retrying one by one", len(taken))
+        return self._each_alone(taken)
+
+    def _each_alone(self, entries: list[Entry]) -> list[tuple[bool, Any]]:
         results: list[tuple[bool, Any]] = []
         for entry in entries:
             try:
                 results.append((True, self._run_alone(entry)))
-            except Exception as error:  # reported to the op's own writer
+            except Exception as error:  # reported to the entry's own writer
                 results.append((False, error))
         return results
 
@@ -158,3 +187,15 @@ class Recorder:
         self.commits += 1
         self.ops_written += 1
         return value
+
+
+def _settle(
+    batch: list[tuple[Entry, asyncio.Future[Any]]], results: list[tuple[bool, Any]]
+) -> None:
+    for (_, future), (ok, value) in zip(batch, results, strict=True):
+        if future.done():
+            continue
+        if ok:
+            future.set_result(value)
+        else:
+            future.set_exception(value)

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Annotated, Any
 from urllib.parse import quote
 
-from fastapi import APIRouter, Form, HTTPException, Request, WebSocket
+from fastapi import APIRouter, Form, HTTPException, Query, Request, WebSocket
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
@@ -45,6 +45,7 @@ from app.db.models import (
     utcnow,
 )
 from app.experiments import create_experiment, create_from_preset
+from app.flow import hash_key, worker_hash
 from app.routes.pages import templates
 from app.services import RowId, Services, ServicesDep, SessionDep, Slug
 
@@ -494,14 +495,22 @@ def delete_participant(
 
 @router.get("/experiments/{slug}/participants", response_class=HTMLResponse)
 def participants_page(
-    request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep
+    request: Request,
+    slug: Slug,
+    admin: CurrentAdmin,
+    db: SessionDep,
+    services: ServicesDep,
+    worker: Annotated[str, Query(max_length=200)] = "",
 ) -> HTMLResponse:
+    """Participants by worker hash (raw worker ids appear only in the export); ``worker``
+    finds one by the id the platform shows, hashed here as at entry."""
     experiment = experiment_or_404(db, slug)
-    participants = db.scalars(
-        select(Participant)
-        .where(Participant.experiment_id == experiment.id)
-        .order_by(Participant.id)
-    ).all()
+    query = select(Participant).where(Participant.experiment_id == experiment.id)
+    if worker.strip():
+        key = hash_key(db, services.settings.secret_key)
+        hashes = [worker_hash(key, platform, worker.strip()) for platform in ("prolific", "mturk")]
+        query = query.where(Participant.worker_hash.in_(hashes))
+    participants = db.scalars(query.order_by(Participant.id)).all()
     conditions = {c.id: c.name for c in experiment.conditions}
     return templates.TemplateResponse(
         request,
@@ -511,6 +520,7 @@ def participants_page(
             "experiment": experiment,
             "participants": participants,
             "conditions": conditions,
+            "worker": worker,
         },
     )
 

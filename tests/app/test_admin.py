@@ -341,3 +341,37 @@ def test_exports_report_and_deleting_a_participant(client: TestClient) -> None:
         actions = set(db.scalars(select(AuditEntry.action)))
     assert {"exported-csv", "exported-json", "report-requested", "participant-deleted"} <= actions
     assert "participant-deleted" in client.get("/admin/audit").text
+
+
+def test_worker_ids_are_shown_only_hashed_outside_the_export(client: TestClient) -> None:
+    raw = "RAW5f3a9c1e7b2d4WORKER"
+    create_short_experiment(client)
+    token = enter(client, "short", PROLIFIC_PID=raw, STUDY_ID="s", SESSION_ID="x")
+    other = enter(client, "short", PROLIFIC_PID="someone-else")
+    to_control(client, token)
+    with services(client).db.session() as session:
+        found = participant(session, token)
+        pid, hashed = found.id, found.worker_hash
+    assert hashed and raw not in hashed
+    pages = [f"/p/{token}", f"/p/{token}/instructions/1", f"/p/{other}"]
+    for url in pages:  # the participant's own pages never echo the id back
+        assert raw not in client.get(url).text
+    log_in(client)
+    admin_pages = [
+        "/admin",
+        "/admin/experiments/short",
+        "/admin/api/experiments/short/monitor",
+        "/admin/experiments/short/participants",
+        f"/admin/watch/{pid}",
+        "/admin/audit",
+    ]
+    for url in admin_pages:
+        response = client.get(url)
+        assert response.status_code == 200 and raw not in response.text, url
+    listing = client.get("/admin/experiments/short/participants").text
+    assert hashed[:12] in listing
+    found_page = client.get("/admin/experiments/short/participants", params={"worker": raw}).text
+    assert hashed[:12] in found_page and found_page.count("/delete") == 1  # just that one
+    export = client.get("/admin/experiments/short/export.zip").content
+    with zipfile.ZipFile(io.BytesIO(export)) as exported:
+        assert any(raw in exported.read(name).decode() for name in exported.namelist())

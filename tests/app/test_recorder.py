@@ -1,0 +1,150 @@
+"""The recorder: group commits, rows ahead of ops, the ops' time budget, failures isolated."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from agent.engine import StepTaken
+from app.db.models import Run, SessionEvent, Step
+from app.db.session import Database
+from app.main import create_app
+from app.recorder import Recorder
+from app.runs import shown_rows, step_rows
+
+from .conftest import make_settings
+from .factories import create_short_experiment, enter, participant
+
+
+def a_run(database_url: str) -> tuple[int, int]:
+    """A participant and an (empty) run of theirs; returns (participant id, run id)."""
+    with TestClient(create_app(make_settings(database_url))) as client:
+        create_short_experiment(client)
+        token = enter(client, "short", PROLIFIC_PID="recorded")
+    db = Database(database_url)
+    with db.transaction() as session:
+        pid = participant(session, token).id
+        run = Run(participant_id=pid, phase="training", seed=1, run_spec={})
+        session.add(run)
+        session.flush()
+        run_id = run.id
+    db.dispose()
+    return pid, run_id
+
+
+def step(index: int) -> StepTaken:
+    return StepTaken(
+        step=index, episode=0, cell=(0, 0), action=1, next_cell=(0, 1), goal=False, pit=False,
+        goals=0, steps_left=10, td_updates=40, participant_now=None, finished=(), end_reason=None,
+    )  # fmt: skip
+
+
+def event_op(pid: int, kind: str, pause_s: float = 0.0) -> Any:
+    def op(session: Session) -> str:
+        time.sleep(pause_s)  # an op as slow as opening a run
+        session.add(SessionEvent(participant_id=pid, kind=kind, server_time=0.0, detail={}))
+        return kind
+
+    return op
+
+
+def failing_op(session: Session) -> None:
+    raise ValueError("this op is broken")
+
+
+async def record(database_url: str, work: Any) -> Any:
+    db = Database(database_url)
+    recorder = Recorder(db, group_window_s=0.002)
+    await recorder.start()
+    try:
+        return await work(recorder), recorder
+    finally:
+        await recorder.stop()
+        db.dispose()
+
+
+def test_many_writers_share_few_commits_and_every_entry_lands(database_url: str) -> None:
+    pid, run_id = a_run(database_url)
+
+    async def work(recorder: Recorder) -> list[Any]:
+        steps = [recorder.write_rows(*step_rows(run_id, step(i), ordinal=i)) for i in range(200)]
+        events = [recorder.write(event_op(pid, f"e{i}")) for i in range(20)]
+        return await asyncio.gather(*steps, *events)
+
+    results, recorder = asyncio.run(record(database_url, work))
+    assert results[200:] == [f"e{i}" for i in range(20)]  # each op's own result comes back
+    assert recorder.commits < 220 / 4
+    db = Database(database_url)
+    with db.session() as session:
+        indexes = session.scalars(select(Step.index).where(Step.run_id == run_id)).all()
+        assert sorted(indexes) == list(range(200))
+        assert session.scalar(select(func.count()).select_from(SessionEvent)) >= 20
+    db.dispose()
+
+
+def test_an_update_finds_the_row_inserted_in_the_same_group(database_url: str) -> None:
+    _, run_id = a_run(database_url)
+
+    async def work(recorder: Recorder) -> None:
+        # the update is queued first, as a late report can be: inserts still go first
+        update = recorder.write_rows(*shown_rows(run_id, 0, time_shown=12.5, ordinal=1))
+        insert = recorder.write_rows(*step_rows(run_id, step(0), ordinal=0))
+        await asyncio.gather(insert, update)
+
+    asyncio.run(record(database_url, work))
+    db = Database(database_url)
+    with db.session() as session:
+        assert session.scalars(select(Step.shown_time)).all() == [12.5]
+    db.dispose()
+
+
+def test_rows_never_wait_behind_a_burst_of_slow_ops(database_url: str) -> None:
+    pid, run_id = a_run(database_url)
+
+    async def work(recorder: Recorder) -> tuple[int, list[Any]]:
+        recorder.op_budget_s = 0.010
+        slow = [event_op(pid, f"s{i}", 0.004) for i in range(40)]
+        ops = [asyncio.ensure_future(recorder.write(op)) for op in slow]
+        await asyncio.sleep(0.02)  # the burst of ops (≥ 160 ms of work) is under way
+        await recorder.write_rows(*step_rows(run_id, step(0), ordinal=0))
+        done_before_the_row = sum(op.done() for op in ops)
+        return done_before_the_row, await asyncio.gather(*ops)
+
+    (done_before_the_row, results), _ = asyncio.run(record(database_url, work))
+    assert results == [f"s{i}" for i in range(40)]  # all ran, each writer got its own, in order
+    # the row went in after the cycle in progress (a budget's worth of ops), not the burst
+    assert done_before_the_row < 20
+
+
+def test_a_failing_op_fails_alone(database_url: str) -> None:
+    pid, run_id = a_run(database_url)
+
+    async def work(recorder: Recorder) -> list[Any]:
+        return await asyncio.gather(
+            recorder.write(event_op(pid, "before")),
+            recorder.write(failing_op),
+            recorder.write(event_op(pid, "after")),
+            recorder.write_rows(*step_rows(run_id, step(0), ordinal=0)),
+            return_exceptions=True,
+        )
+
+    results, _ = asyncio.run(record(database_url, work))
+    assert results[0] == "before" and results[2] == "after" and results[3] is None
+    assert isinstance(results[1], ValueError)
+    db = Database(database_url)
+    with db.session() as session:
+        kinds = set(session.scalars(select(SessionEvent.kind)).all())
+        assert {"before", "after"} <= kinds
+        assert session.scalar(select(func.count()).select_from(Step)) == 1
+    db.dispose()
+
+
+@pytest.fixture(autouse=True)
+def _quiet_failures(caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level("CRITICAL", logger="app.recorder")  # the failing op is logged, on purpose
