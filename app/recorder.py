@@ -10,8 +10,10 @@ The rows of the step loop's hot path (steps, credits, key presses, "shown" repor
 ``Rows``: plain dicts for one Core statement, sent to the database as a single executemany
 per statement per group instead of one ORM flush per row, inserts before updates, so every
 update finds the row it updates. They are committed in their own transaction, ahead of the
-ORM ops (opening and closing runs, connection events), which run afterwards within a time
-budget per cycle: a burst of participants changing phase never holds up everyone's steps.
+ORM ops (opening and closing runs, connection events), which have their own lane: on
+PostgreSQL the two commit side by side; on SQLite (one writer) they take turns, an ops
+transaction lasting at most about ``op_budget_s``. Either way a burst of participants
+changing phase never holds up everyone's steps.
 No writer depends on another writer's pending entry (each awaits its own writes in order),
 so this reordering across writers changes nothing that is stored.
 """
@@ -19,10 +21,11 @@ so this reordering across writers changes nothing that is stored.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -79,27 +82,36 @@ class Recorder:
         self._rows: list[tuple[Entry, asyncio.Future[Any]]] = []
         self._ops: list[tuple[Entry, asyncio.Future[Any]]] = []
         self.op_budget_s = 0.010
-        """Ops run per cycle until this much time has gone; the rest wait for the next."""
-        self._wake: asyncio.Event | None = None
-        self._task: asyncio.Task[None] | None = None
+        """An ops transaction stops taking ops after this long; the rest go in the next."""
+        self._rows_wake: asyncio.Event | None = None
+        self._ops_wake: asyncio.Event | None = None
+        self._tasks: list[asyncio.Task[None]] = []
+        # SQLite has one writer at a time: the two lanes take turns (FIFO) rather than wait
+        # in SQLite's busy handler; PostgreSQL commits them side by side.
+        self._turns: asyncio.Lock | None = None
         self._stopping = False
         self.commits = 0
         self.ops_written = 0
         self.commit_ms: deque[float] = deque(maxlen=100_000)
-        """How long recent group commits took (for the operator)."""
+        """How long recent group commits of rows took (for the operator)."""
 
     async def start(self) -> None:
-        self._wake = asyncio.Event()
-        self._task = asyncio.create_task(self._loop(), name="recorder")
+        self._rows_wake, self._ops_wake = asyncio.Event(), asyncio.Event()
+        self._turns = asyncio.Lock() if self.db.is_sqlite else None
+        self._tasks = [
+            asyncio.create_task(self._lane(self._rows_wake, self._flush_rows), name="rows"),
+            asyncio.create_task(self._lane(self._ops_wake, self._flush_ops), name="ops"),
+        ]
 
     async def stop(self) -> None:
         """Write everything still pending, then stop (a commit in flight is never cut off)."""
-        if self._task is None or self._wake is None:
+        if not self._tasks or self._rows_wake is None or self._ops_wake is None:
             return
         self._stopping = True
-        self._wake.set()
-        await self._task
-        self._task = None
+        self._rows_wake.set()
+        self._ops_wake.set()
+        await asyncio.gather(*self._tasks)
+        self._tasks = []
         await self._flush()
 
     async def write(self, op: Op) -> Any:
@@ -111,34 +123,48 @@ class Recorder:
         await self._enqueue(rows)
 
     async def _enqueue(self, entry: Entry) -> Any:
-        if self._task is None or self._wake is None:
+        if not self._tasks or self._rows_wake is None or self._ops_wake is None:
             return await asyncio.to_thread(self._run_alone, entry)
         future: asyncio.Future[Any] = asyncio.get_running_loop().create_future()
-        (self._rows if isinstance(entry, tuple) else self._ops).append((entry, future))
-        self._wake.set()
+        if isinstance(entry, tuple):
+            self._rows.append((entry, future))
+            self._rows_wake.set()
+        else:
+            self._ops.append((entry, future))
+            self._ops_wake.set()
         return await future
 
-    async def _loop(self) -> None:
-        assert self._wake is not None
+    async def _lane(self, wake: asyncio.Event, flush: Callable[[], Awaitable[None]]) -> None:
         while not self._stopping:
-            await self._wake.wait()
+            await wake.wait()
             if self.group_window_s:
                 await asyncio.sleep(self.group_window_s)
-            self._wake.clear()
-            await self._flush()
+            wake.clear()
+            await flush()
+
+    def _turn(self) -> contextlib.AbstractAsyncContextManager[Any]:
+        return self._turns if self._turns is not None else contextlib.nullcontext()
+
+    async def _flush_rows(self) -> None:
+        while self._rows:
+            rows, self._rows = self._rows, []
+            async with self._turn():
+                results = await asyncio.to_thread(self._commit_group, [e for e, _ in rows])
+            _settle(rows, results)
+
+    async def _flush_ops(self) -> None:
+        while self._ops:
+            ops, self._ops = self._ops, []
+            async with self._turn():
+                results = await asyncio.to_thread(self._commit_ops, [e for e, _ in ops])
+            _settle(ops[: len(results)], results)
+            self._ops = ops[len(results) :] + self._ops  # over budget: next turn, in order
 
     async def _flush(self) -> None:
-        """Commit everything pending: all rows, then ops within the budget, until none is left."""
-        while self._rows or self._ops:
-            rows, self._rows = self._rows, []
-            if rows:
-                results = await asyncio.to_thread(self._commit_group, [e for e, _ in rows])
-                _settle(rows, results)
-            if self._ops:
-                ops, self._ops = self._ops, []
-                results = await asyncio.to_thread(self._commit_ops, [e for e, _ in ops])
-                _settle(ops[: len(results)], results)
-                self._ops = ops[len(results) :] + self._ops  # over budget: next cycle, in order
+        """Commit everything pending (rows first)."""
+        await self._flush_rows()
+        await self._flush_ops()
+        await self._flush_rows()
 
     def _commit_group(self, entries: list[Entry]) -> list[tuple[bool, Any]]:
         began = time.perf_counter()
