@@ -84,7 +84,8 @@ def test_many_writers_share_few_commits_and_every_entry_lands(database_url: str)
     with db.session() as session:
         indexes = session.scalars(select(Step.index).where(Step.run_id == run_id)).all()
         assert sorted(indexes) == list(range(200))
-        assert session.scalar(select(func.count()).select_from(SessionEvent)) >= 20
+        events = session.scalar(select(func.count()).select_from(SessionEvent))
+        assert events is not None and events >= 20
     db.dispose()
 
 
@@ -126,7 +127,7 @@ def test_a_failing_op_fails_alone(database_url: str) -> None:
     pid, run_id = a_run(database_url)
 
     async def work(recorder: Recorder) -> list[Any]:
-        return await asyncio.gather(
+        return await asyncio.gather(  # type: ignore[return-value]
             recorder.write(event_op(pid, "before")),
             recorder.write(failing_op),
             recorder.write(event_op(pid, "after")),
