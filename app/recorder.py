@@ -11,9 +11,9 @@ The rows of the step loop's hot path (steps, credits, key presses, "shown" repor
 per statement per group instead of one ORM flush per row, inserts before updates, so every
 update finds the row it updates. They are committed in their own transaction, ahead of the
 ORM ops (opening and closing runs, connection events), which have their own lane: on
-PostgreSQL the two commit side by side; on SQLite (one writer) they take turns, an ops
-transaction lasting at most about ``op_budget_s``. Either way a burst of participants
-changing phase never holds up everyone's steps.
+PostgreSQL the two commit side by side; on SQLite (one writer) a single lane alternates a
+commit of all pending rows with one ops transaction of at most about ``op_budget_s``.
+Either way a burst of participants changing phase never holds up everyone's steps.
 No writer depends on another writer's pending entry (each awaits its own writes in order),
 so this reordering across writers changes nothing that is stored.
 """
@@ -21,7 +21,6 @@ so this reordering across writers changes nothing that is stored.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import time
 from collections import deque
@@ -86,9 +85,6 @@ class Recorder:
         self._rows_wake: asyncio.Event | None = None
         self._ops_wake: asyncio.Event | None = None
         self._tasks: list[asyncio.Task[None]] = []
-        # SQLite has one writer at a time: the two lanes take turns (FIFO) rather than wait
-        # in SQLite's busy handler; PostgreSQL commits them side by side.
-        self._turns: asyncio.Lock | None = None
         self._stopping = False
         self.commits = 0
         self.ops_written = 0
@@ -96,8 +92,15 @@ class Recorder:
         """How long recent group commits of rows took (for the operator)."""
 
     async def start(self) -> None:
+        if self.db.is_sqlite:
+            # One writer at a time: one lane, alternating a commit of all pending rows with
+            # one ops transaction of about ``op_budget_s`` (measured faster than two lanes
+            # taking turns, and never left waiting in SQLite's busy handler).
+            self._rows_wake = self._ops_wake = asyncio.Event()
+            self._tasks = [asyncio.create_task(self._lane(self._rows_wake, self._flush))]
+            return
+        # PostgreSQL: the two lanes commit side by side, each in its own transaction
         self._rows_wake, self._ops_wake = asyncio.Event(), asyncio.Event()
-        self._turns = asyncio.Lock() if self.db.is_sqlite else None
         self._tasks = [
             asyncio.create_task(self._lane(self._rows_wake, self._flush_rows), name="rows"),
             asyncio.create_task(self._lane(self._ops_wake, self._flush_ops), name="ops"),
@@ -142,29 +145,32 @@ class Recorder:
             wake.clear()
             await flush()
 
-    def _turn(self) -> contextlib.AbstractAsyncContextManager[Any]:
-        return self._turns if self._turns is not None else contextlib.nullcontext()
-
-    async def _flush_rows(self) -> None:
-        while self._rows:
-            rows, self._rows = self._rows, []
-            async with self._turn():
-                results = await asyncio.to_thread(self._commit_group, [e for e, _ in rows])
+    async def _commit_rows_once(self) -> None:
+        rows, self._rows = self._rows, []
+        if rows:
+            results = await asyncio.to_thread(self._commit_group, [e for e, _ in rows])
             _settle(rows, results)
 
-    async def _flush_ops(self) -> None:
-        while self._ops:
-            ops, self._ops = self._ops, []
-            async with self._turn():
-                results = await asyncio.to_thread(self._commit_ops, [e for e, _ in ops])
+    async def _commit_ops_once(self) -> None:
+        ops, self._ops = self._ops, []
+        if ops:
+            results = await asyncio.to_thread(self._commit_ops, [e for e, _ in ops])
             _settle(ops[: len(results)], results)
             self._ops = ops[len(results) :] + self._ops  # over budget: next turn, in order
 
+    async def _flush_rows(self) -> None:
+        while self._rows:
+            await self._commit_rows_once()
+
+    async def _flush_ops(self) -> None:
+        while self._ops:
+            await self._commit_ops_once()
+
     async def _flush(self) -> None:
-        """Commit everything pending (rows first)."""
-        await self._flush_rows()
-        await self._flush_ops()
-        await self._flush_rows()
+        """Commit everything pending, alternating all rows with one budget of ops."""
+        while self._rows or self._ops:
+            await self._commit_rows_once()
+            await self._commit_ops_once()
 
     def _commit_group(self, entries: list[Entry]) -> list[tuple[bool, Any]]:
         began = time.perf_counter()

@@ -18,7 +18,8 @@ from app.main import create_app
 from tests.conftest import fresh_postgres_url
 
 from .conftest import make_settings
-from .factories import create_short_experiment, enter, services, to_control
+from .factories import create_short_experiment, enter, participant, services, to_control
+from .test_live import wait_for_event
 from .ws_driver import Trainer
 
 json_values = st.recursive(
@@ -159,3 +160,56 @@ def test_values_the_database_cannot_store_are_refused_and_the_socket_stays(
     with services(client).db.session() as db:
         keys = db.scalars(select(Feedback.key).where(Feedback.seq == 900_001)).all()
         assert keys == ["/"]
+
+
+def row_counts(client: TestClient) -> dict[str, int]:
+    with services(client).db.session() as db:
+        return {
+            table.__tablename__: db.scalar(select(func.count()).select_from(table)) or 0
+            for table in (Run, Step, Feedback, SessionEvent)
+        }
+
+
+def feedback_by_participant(client: TestClient) -> dict[int, int]:
+    with services(client).db.session() as db:
+        rows = db.execute(
+            select(Run.participant_id, func.count(Feedback.id))
+            .join(Feedback, Feedback.run_id == Run.id)
+            .group_by(Run.participant_id)
+        ).all()
+    return {pid: count for pid, count in rows}
+
+
+def test_a_participant_reaches_only_their_own_run(sqlite_url: str) -> None:
+    with TestClient(create_app(make_settings(sqlite_url, step_ms=20))) as client:
+        create_short_experiment(client, max_steps=400)
+        mine = enter(client, "short", PROLIFIC_PID="me")
+        theirs = enter(client, "short", PROLIFIC_PID="them")
+        to_control(client, mine)
+        to_control(client, theirs)
+        with client.websocket_connect(f"/ws/{theirs}") as ws:
+            trainer = Trainer(ws)
+            trainer.through_practice()
+            trainer.settle()
+        wait_for_event(client, "disconnect")  # their socket's last event is in
+        with services(client).db.session() as db:
+            mine_id, theirs_id = participant(db, mine).id, participant(db, theirs).id
+        before = row_counts(client)
+        # guessed, truncated or altered tokens reach nothing, on every participant route
+        forged = [mine[:-1] + ("A" if mine[-1] != "A" else "B"), mine[:16], "x" * 32]
+        for token in forged:
+            assert client.get(f"/p/{token}").status_code == 404
+            assert client.post(f"/p/{token}/consent", data={"agree": "yes"}).status_code == 404
+            assert client.post(f"/p/{token}/instructions").status_code == 404
+            assert client.post(f"/p/{token}/survey", data={"strategy": "x"}).status_code == 404
+            with client.websocket_connect(f"/ws/{token}") as ws:
+                assert ws.receive_json()["code"] == "unknown-participant"
+        assert row_counts(client) == before
+        theirs_before = feedback_by_participant(client)[theirs_id]
+        # my socket's presses land in my runs only, whatever steps they name
+        with client.websocket_connect(f"/ws/{mine}") as ws:
+            trainer = Trainer(ws)
+            trainer.through_practice()
+            trainer.settle()
+        after = feedback_by_participant(client)
+        assert after[mine_id] > 0 and after[theirs_id] == theirs_before
