@@ -145,9 +145,9 @@ def rebuild(session: Session, run: Run) -> OpenedRun:
     )
 
 
-def credit_rows(run_id: int, finished: tuple[FinishedStep, ...]) -> list[Credit]:
+def credit_rows(run_id: int, finished: tuple[FinishedStep, ...]) -> list[dict[str, Any]]:
     return [
-        Credit(run_id=run_id, feedback_seq=seq, step_index=f.step, share=share)
+        {"run_id": run_id, "feedback_seq": seq, "step_index": f.step, "share": share}
         for f in finished
         for seq, share in f.credits
     ]
@@ -199,10 +199,10 @@ def feedback_row(
 
 # The hot path's statements, written by the recorder as one executemany per group commit.
 # Run.steps and Run.goals are written once, when the run closes: the step rows are the log.
-STEP_INSERT = Rows(insert(Step), ())
-CREDIT_INSERT = Rows(insert(Credit), ())
-FEEDBACK_INSERT = Rows(insert(Feedback), ())
-SHOWN_UPDATE = Rows(
+STEP_INSERT = insert(Step)
+CREDIT_INSERT = insert(Credit)
+FEEDBACK_INSERT = insert(Feedback)
+SHOWN_UPDATE = (
     update(Step)
     .where(
         Step.run_id == bindparam("b_run"),
@@ -213,21 +213,14 @@ SHOWN_UPDATE = Rows(
         shown_time=bindparam("b_time"),
         shown_server_time=bindparam("b_server_time"),
         shown_ordinal=bindparam("b_ordinal"),
-    ),
-    (),
-    order=1,
+    )
 )
 
 
 def step_rows(run_id: int, step: StepTaken, ordinal: int) -> tuple[Rows, ...]:
-    credits = [
-        {"run_id": run_id, "feedback_seq": seq, "step_index": f.step, "share": share}
-        for f in step.finished
-        for seq, share in f.credits
-    ]
     return (
-        Rows(STEP_INSERT.statement, [step_row(run_id, step, ordinal, time.time())]),
-        Rows(CREDIT_INSERT.statement, credits),
+        Rows(STEP_INSERT, [step_row(run_id, step, ordinal, time.time())]),
+        Rows(CREDIT_INSERT, credit_rows(run_id, step.finished)),
     )
 
 
@@ -239,12 +232,12 @@ def shown_rows(run_id: int, step: int, time_shown: float, ordinal: int) -> tuple
         "b_server_time": time.time(),
         "b_ordinal": ordinal,
     }
-    return (Rows(SHOWN_UPDATE.statement, [row], order=1),)
+    return (Rows(SHOWN_UPDATE, [row], order=1),)
 
 
 def feedback_rows(run_id: int, **fields: Any) -> tuple[Rows, ...]:
     row = feedback_row(run_id, server_time=time.time(), **fields)
-    return (Rows(FEEDBACK_INSERT.statement, [row]),)
+    return (Rows(FEEDBACK_INSERT, [row]),)
 
 
 def close_run(
@@ -261,7 +254,9 @@ def close_run(
     advance_stage: bool,
 ) -> str:
     """End the run; move the participant on (or mark them abandoned). Returns the stage."""
-    session.add_all(credit_rows(run_id, finished))
+    credits = credit_rows(run_id, finished)
+    if credits:
+        session.execute(CREDIT_INSERT, credits)
     run = session.get(Run, run_id)
     participant = session.get(Participant, participant_id)
     assert run is not None and participant is not None
