@@ -147,9 +147,14 @@ def test_fuzzed_messages_never_break_the_run(
 def test_values_the_database_cannot_store_are_refused_and_the_socket_stays(
     fuzz_target: tuple[TestClient, str],
 ) -> None:
-    client, token = fuzz_target
+    client, _ = fuzz_target  # a participant of its own: the fuzzed one may be paused or gone
+    token = enter(client, "short", PROLIFIC_PID="nul-key")
+    to_control(client, token)
     with client.websocket_connect(f"/ws/{token}") as ws:
         trainer = Trainer(ws)
+        trainer.through_practice()
+        trainer.until("hello")
+        ws.send_json({"type": "ready"})
         step = trainer.until("step")
         press = {"type": "feedback", "seq": 900_001, "value": 1, "t": 2.0, "step": step["step"]}
         ws.send_json({**press, "key": "\x00"})
@@ -158,7 +163,10 @@ def test_values_the_database_cannot_store_are_refused_and_the_socket_stays(
         while not any(a.get("seq") == 900_001 for a in trainer.acks):
             trainer.receive()
     with services(client).db.session() as db:
-        keys = db.scalars(select(Feedback.key).where(Feedback.seq == 900_001)).all()
+        mine = select(Run.id).where(Run.participant_id == participant(db, token).id)
+        keys = db.scalars(
+            select(Feedback.key).where(Feedback.seq == 900_001, Feedback.run_id.in_(mine))
+        ).all()
         assert keys == ["/"]
 
 
