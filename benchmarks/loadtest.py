@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import secrets
 import subprocess
 import sys
 import tempfile
@@ -26,34 +25,26 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # for tests.live_server
-
-import psycopg
+# for tests.live_server and tests.conftest
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from agent.presets import get_preset
 from app.experiments import create_experiment
 from app.main import prepare_database
 from app.settings import Settings
+from tests.conftest import fresh_postgres_url
 from tests.live_server import free_port, start_server, stop_server, wait_for_port
 
-POSTGRES_ADMIN = "postgresql://postgres@127.0.0.1:5432/test"
 TARGET_P99_MS = 20.0
 
 
 @contextmanager
 def fresh_database(postgres: bool) -> Iterator[str]:
-    if not postgres:
-        with tempfile.TemporaryDirectory() as folder:
-            yield f"sqlite:///{Path(folder) / 'load.db'}"
+    if postgres:
+        yield from fresh_postgres_url()  # a new database on 127.0.0.1:5432, dropped after
         return
-    name = f"kermitbot_load_{secrets.token_hex(4)}"
-    with psycopg.connect(POSTGRES_ADMIN, autocommit=True) as admin:
-        admin.execute(f'CREATE DATABASE "{name}"')
-    try:
-        yield f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
-    finally:
-        with psycopg.connect(POSTGRES_ADMIN, autocommit=True) as admin:
-            admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+    with tempfile.TemporaryDirectory() as folder:
+        yield f"sqlite:///{Path(folder) / 'load.db'}"
 
 
 def prepare(url: str, algorithm: str) -> str:

@@ -46,3 +46,16 @@ def sqlite_url(tmp_path: Path) -> str:
 def postgres_url() -> Iterator[str]:
     """A fresh database on the real PostgreSQL server (for tests that need it alone)."""
     yield from fresh_postgres_url()
+
+
+@pytest.fixture(
+    scope="module", params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)]
+)
+def module_database_url(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[str]:
+    """As ``database_url``, shared by a whole module (for fixtures that are costly to set up)."""
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path_factory.mktemp('module') / 'kermitbot.db'}"
+    else:
+        yield from fresh_postgres_url()

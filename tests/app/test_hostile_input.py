@@ -15,7 +15,6 @@ from sqlalchemy import func, select
 
 from app.db.models import Feedback, Run, SessionEvent, Step
 from app.main import create_app
-from tests.conftest import fresh_postgres_url
 
 from .conftest import make_settings
 from .factories import create_short_experiment, enter, participant, services, to_control
@@ -93,22 +92,10 @@ def test_a_flood_of_presses_is_throttled_recorded_and_not_credited(sqlite_url: s
             assert len(errors) <= 1 + (times[-1] - times[0])  # recorded, at most once a second
 
 
-@pytest.fixture(
-    scope="module", params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)]
-)
-def fuzz_database(
-    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
-) -> Iterator[str]:
-    if request.param == "sqlite":
-        yield f"sqlite:///{tmp_path_factory.mktemp('fuzz') / 'fuzz.db'}"
-    else:
-        yield from fresh_postgres_url()
-
-
 @pytest.fixture(scope="module")
-def fuzz_target(fuzz_database: str) -> Iterator[tuple[TestClient, str]]:
+def fuzz_target(module_database_url: str) -> Iterator[tuple[TestClient, str]]:
     """One participant in a long training run, shared by all fuzzing examples."""
-    with TestClient(create_app(make_settings(fuzz_database, step_ms=20))) as client:
+    with TestClient(create_app(make_settings(module_database_url, step_ms=20))) as client:
         token, _ = in_training(client, max_steps=100_000)
         with client.websocket_connect(f"/ws/{token}") as ws:
             trainer = Trainer(ws)

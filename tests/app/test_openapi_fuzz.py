@@ -11,7 +11,6 @@ from __future__ import annotations
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -22,7 +21,6 @@ from hypothesis import HealthCheck, settings
 from sqlalchemy import text
 
 from app.main import create_app
-from tests.conftest import fresh_postgres_url
 
 from .conftest import make_settings
 from .factories import create_short_experiment, enter, log_in, services, to_control
@@ -35,24 +33,11 @@ class Api:
     token: str
     csrf: str
     calls: int = 0
-    server_errors: int = 0
-
-
-@pytest.fixture(
-    scope="module", params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)]
-)
-def database(
-    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
-) -> Iterator[str]:
-    if request.param == "sqlite":
-        yield f"sqlite:///{Path(tmp_path_factory.mktemp('openapi')) / 'fuzz.db'}"
-    else:
-        yield from fresh_postgres_url()
 
 
 @pytest.fixture(scope="module")
-def api(database: str) -> Iterator[Api]:
-    app = create_app(make_settings(database))
+def api(module_database_url: str) -> Iterator[Api]:
+    app = create_app(make_settings(module_database_url))
     with TestClient(app, raise_server_exceptions=False) as client:
         create_short_experiment(client)
         token = enter(client, "short", PROLIFIC_PID="fuzzed")
