@@ -136,6 +136,8 @@ class Bot:
         while True:
             message = json.loads(await ws.recv())
             kind = message["type"]
+            for ack in message.get("acks", ()):  # "shown" acknowledgements ride on any message
+                self.acknowledge(ack)
             if kind == "hello":
                 await self.on_hello(ws, message)
             elif kind == "ack":
@@ -209,8 +211,10 @@ class Bot:
     def acknowledge(self, ack: dict[str, Any]) -> None:
         if "seq" in ack:
             key = f"feedback:{ack['seq']}"
-        else:
+        elif "shown" in ack:
             key = f"shown:{ack.get('phase')}:{ack.get('shown')}"
+        else:
+            return
         if self.outbox.pop(key, None) is not None:
             self.result.acknowledged.add(key)
 

@@ -5,6 +5,10 @@ kept by the ``SessionManager`` across reconnects. Practice and training step on 
 schedule (step k due at start + k·step), paused while the socket is gone or the page hidden,
 and resumed at the same step with the same agent. A step is committed before it is sent, a
 press before it is acknowledged.
+
+"shown" reports are acknowledged in the ``acks`` field of the next message the participant is
+sent (normally the next step), or by an ``ack`` of their own when none goes out within
+``SHOWN_ACK_WAIT`` steps: one message less per step, a fifth of all messages.
 """
 
 from __future__ import annotations
@@ -44,6 +48,9 @@ log = logging.getLogger(__name__)
 
 NOT_STARTED, DISCONNECTED, HIDDEN = "not-started", "disconnected", "hidden"
 WATCHED = ("hello", "step", "run_end")  # what an admin's live view is sent (and "feedback")
+SHOWN_ACK_WAIT = 1.5
+"""Step periods a "shown" acknowledgement waits for a message to ride on (the next step is
+due within one)."""
 
 
 def grid_description(grid: GridMap, pit: bool) -> dict[str, Any]:
@@ -105,6 +112,9 @@ class ParticipantSession:
         self.closed = False
         self.rtt_ms: float | None = None
         self.watchers: set[asyncio.Queue[dict[str, Any]]] = set()
+        self.shown_acks: list[dict[str, Any]] = []
+        """Committed "shown" reports not yet acknowledged to the page."""
+        self.shown_ack_timer: asyncio.TimerHandle | None = None
 
     def publish(self, message: dict[str, Any]) -> None:
         """Copy a message to every admin watching this session (read-only live view)."""
@@ -216,11 +226,36 @@ class ParticipantSession:
             self.publish(message)
         ws = self.ws
         if ws is None:
-            return
+            return  # pending acknowledgements wait: the page resends its outbox on reconnect
+        if self.shown_acks:
+            message = {**message, "acks": self.shown_acks}
+            self.shown_acks = []
+            if self.shown_ack_timer is not None:
+                self.shown_ack_timer.cancel()
+                self.shown_ack_timer = None
         try:
             await ws.send_json(message)
         except Exception:  # the socket died under us: the receive loop will see it too
             log.debug("send failed for participant %s", self.participant_id)
+
+    def acknowledge_shown(self, phase: str, step: int) -> None:
+        """Acknowledge a committed "shown" report with the next message sent, or on its own
+        after ``SHOWN_ACK_WAIT`` step periods."""
+        self.shown_acks.append({"shown": step, "phase": phase})
+        if self.shown_ack_timer is None:
+            wait = SHOWN_ACK_WAIT * self.settings.step_ms / 1000
+            self.shown_ack_timer = asyncio.get_running_loop().call_later(
+                wait, self._send_shown_acks
+            )
+
+    def _send_shown_acks(self) -> None:
+        self.shown_ack_timer = None
+        if self.shown_acks and self.ws is not None:
+            self.manager.spawn(self._flush_shown_acks())
+
+    async def _flush_shown_acks(self) -> None:
+        if self.shown_acks:  # not already carried by a message sent since
+            await self.send(server_message("ack"))
 
     # --- pause and resume -------------------------------------------------------------------
     def pause(self, reason: str) -> None:
@@ -374,7 +409,7 @@ class ParticipantSession:
             await self.recorder.write_rows(
                 *shown_rows(run.run_id, message.step, message.t, ordinal)
             )
-        await self.send(server_message("ack", shown=message.step, phase=run.phase))
+        self.acknowledge_shown(run.phase, message.step)
 
     async def on_feedback(self, message: FeedbackMsg) -> None:
         run = self.run_for(message.phase)

@@ -9,7 +9,11 @@ its ops are retried one by one, so one bad row never loses the others' data.
 The rows of the step loop's hot path (steps, credits, key presses, "shown" reports) come as
 ``Rows``: plain dicts for one Core statement, sent to the database as a single executemany
 per statement per group instead of one ORM flush per row, inserts before updates, so every
-update finds the row it updates. They are committed in their own transaction, ahead of the
+update finds the row it updates. Each such statement is compiled once for the database's
+dialect and run straight on the driver's cursor (no ORM session, no per-row parameter
+processing: the rows hold only ints, floats, bools, strings and None, which every driver
+takes as they are); at a thousand participants this was a third of the server's CPU time.
+They are committed in their own transaction, ahead of the
 ORM ops (opening and closing runs, connection events), which have their own lane: on
 PostgreSQL the two commit side by side; on SQLite (one writer) a single lane alternates a
 commit of all pending rows with one ops transaction of at most about ``op_budget_s``.
@@ -26,9 +30,10 @@ import time
 from collections import deque
 from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass
+from operator import itemgetter
 from typing import Any
 
-from sqlalchemy import Executable
+from sqlalchemy import Connection, Dialect, Executable
 from sqlalchemy.orm import Session
 
 from app.db.session import Database
@@ -48,6 +53,56 @@ class Rows:
 
 
 Entry = Op | tuple[Rows, ...]
+
+
+class DriverStatements:
+    """The hot path's statements compiled once each for one dialect, executed as one
+    ``executemany`` on the driver's cursor."""
+
+    def __init__(self, dialect: Dialect) -> None:
+        self.dialect = dialect
+        self._compiled: dict[int, tuple[str, Callable[[dict[str, Any]], Any] | None]] = {}
+
+    def _compile(
+        self, statement: Executable, keys: list[str]
+    ) -> tuple[str, Callable[[dict[str, Any]], Any] | None]:
+        compiled = statement.compile(dialect=self.dialect, column_keys=keys)  # type: ignore[attr-defined]
+        order = compiled.positiontup
+        if not order:  # named parameters (psycopg): the dicts go as they are
+            return str(compiled), None
+        getter = itemgetter(*order)
+        if len(order) == 1:
+            return str(compiled), lambda row: (getter(row),)
+        return str(compiled), getter
+
+    def execute(
+        self, connection: Connection, batches: list[tuple[Rows, list[dict[str, Any]]]]
+    ) -> None:
+        cursor = connection.connection.cursor()
+        try:
+            for rows, params in sorted(batches, key=lambda batch: batch[0].order):
+                if not params:
+                    continue
+                key = id(rows.statement)
+                if key not in self._compiled:
+                    # every row of a statement has the same keys (one row builder each)
+                    self._compiled[key] = self._compile(rows.statement, list(params[0]))
+                sql, as_parameters = self._compiled[key]
+                cursor.executemany(
+                    sql, params if as_parameters is None else list(map(as_parameters, params))
+                )
+        finally:
+            cursor.close()
+
+
+def gather_rows(entries: Sequence[Entry]) -> list[tuple[Rows, list[dict[str, Any]]]]:
+    """All rows of a group, joined per statement, in their order of arrival."""
+    batches: dict[int, tuple[Rows, list[dict[str, Any]]]] = {}
+    for entry in entries:
+        assert isinstance(entry, tuple)
+        for rows in entry:
+            batches.setdefault(id(rows.statement), (rows, []))[1].extend(rows.rows)
+    return list(batches.values())
 
 
 def _write_rows(session: Session, batches: dict[int, tuple[Rows, list[dict[str, Any]]]]) -> None:
@@ -78,6 +133,7 @@ class Recorder:
     def __init__(self, db: Database, group_window_s: float = 0.002) -> None:
         self.db = db
         self.group_window_s = group_window_s
+        self._driver = DriverStatements(db.engine.dialect)
         self._rows: list[tuple[Entry, asyncio.Future[Any]]] = []
         self._ops: list[tuple[Entry, asyncio.Future[Any]]] = []
         self.op_budget_s = 0.010
@@ -173,14 +229,15 @@ class Recorder:
             await self._commit_ops_once()
 
     def _commit_group(self, entries: list[Entry]) -> list[tuple[bool, Any]]:
+        """One transaction of rows only, on the driver's cursor."""
         began = time.perf_counter()
         try:
-            with self.db.transaction() as session:
-                values = _apply(session, entries)
+            with self.db.engine.begin() as connection:
+                self._driver.execute(connection, gather_rows(entries))
             self.commit_ms.append((time.perf_counter() - began) * 1000)
             self.commits += 1
             self.ops_written += len(entries)
-            return [(True, v) for v in values]
+            return [(True, None)] * len(entries)
         except Exception:
             log.exception("group commit of %d entries failed; retrying one by one", len(entries))
         return self._each_alone(entries)

@@ -199,9 +199,9 @@ def feedback_row(
 
 # The hot path's statements, written by the recorder as one executemany per group commit.
 # Run.steps and Run.goals are written once, when the run closes: the step rows are the log.
-STEP_INSERT = insert(Step)
-CREDIT_INSERT = insert(Credit)
-FEEDBACK_INSERT = insert(Feedback)
+STEP_INSERT = insert(Step).inline()  # inline: no RETURNING of ids nobody reads
+CREDIT_INSERT = insert(Credit).inline()
+FEEDBACK_INSERT = insert(Feedback).inline()
 SHOWN_UPDATE = (
     update(Step)
     .where(

@@ -24,6 +24,8 @@ export class Connection {
       let message;
       try { message = JSON.parse(event.data); } catch { return; }
       if (message.type === "ack") this.acknowledge(message);
+      // "shown" reports are acknowledged in the acks of whatever message comes next
+      if (Array.isArray(message.acks)) for (const ack of message.acks) this.acknowledge(ack);
       this.onMessage(message);
     });
     socket.addEventListener("close", (event) => {

@@ -67,6 +67,14 @@ def test_whole_journey_is_recorded(client: TestClient) -> None:
                 # kept, not credited.
                 assert shares == []
                 continue
+            if not shares:
+                # The fake trainer fell behind: the run's last step was taken and the run
+                # ended before the next step was reported shown, so this step's interval
+                # closed at the estimated end time, before the press's delay window.
+                assert press.ordinal > steps[-1].ordinal
+                later = steps[press.step_on_screen + 1].shown_ordinal
+                assert later is None or later > press.ordinal
+                continue
             if press.step_on_screen >= 10:
                 # the run's end closes the last steps' intervals at the estimated end time
                 assert sum(shares) <= 1.0 + 1e-9
@@ -349,13 +357,9 @@ def test_late_reports_of_the_previous_phase_land_in_its_own_run(client: TestClie
             "step": late["step"],
         }
         ws.send_json({**press, "phase": "practice"})
-        assert trainer.until("ack") == {
-            "v": 1,
-            "type": "ack",
-            "shown": late["step"],
-            "phase": "practice",
-        }
-        assert trainer.until("ack")["seq"] == 77
+        ack = trainer.until("ack")  # the press's, carrying the late report's
+        assert ack["seq"] == 77
+        assert ack["acks"] == [{"shown": late["step"], "phase": "practice"}]
         assert hello["phase"] == "practice"
     with services(client).db.session() as db:
         practice = db.scalar(select(Run).where(Run.phase == "practice"))

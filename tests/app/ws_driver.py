@@ -24,6 +24,7 @@ class Trainer:
         message: dict[str, Any] = self.ws.receive_json()
         if message["type"] == "ack":
             self.acks.append(message)
+        self.acks += message.get("acks", [])  # "shown" acknowledgements ride on any message
         if message["type"] == "error":
             self.errors.append(message)
         return message
