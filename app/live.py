@@ -22,6 +22,7 @@ from collections.abc import Awaitable, Callable, Iterable
 from functools import partial
 from typing import Any
 
+import orjson
 from fastapi import WebSocket
 from sqlalchemy.orm import Session
 
@@ -234,7 +235,8 @@ class ParticipantSession:
                 self.shown_ack_timer.cancel()
                 self.shown_ack_timer = None
         try:
-            await ws.send_json(message)
+            # orjson: a third of the cost of json.dumps, and one of the hot path's largest
+            await ws.send_text(orjson.dumps(message).decode())
         except Exception:  # the socket died under us: the receive loop will see it too
             log.debug("send failed for participant %s", self.participant_id)
 

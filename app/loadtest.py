@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import asyncio
 import gc
-import json
 import multiprocessing
 import os
 import re
@@ -32,12 +31,18 @@ from typing import Any
 
 import httpx
 import numpy as np
+import orjson
 import uvloop
 import websockets
 
 from agent.gridworld import ACTIONS, TaskSpec, make_task, optimal_actions
 
 PRESS_PROBABILITY = 0.4
+
+
+def _text(message: dict[str, Any]) -> str:
+    """A JSON text frame (orjson: the generator's own CPU time competes with the server's)."""
+    return orjson.dumps(message).decode()
 
 
 @dataclass
@@ -109,14 +114,14 @@ async def participant(
             except TimeoutError:
                 break
             now = time.monotonic()
-            message = json.loads(raw)
+            message = orjson.loads(raw)
             kind = message["type"]
             if kind == "hello":
                 out.step_ms = float(message["step_ms"])
                 task = make_task(
                     TaskSpec(map_name=message["map"]["name"], pit=bool(message["map"]["pit"]))
                 )
-                await ws.send(json.dumps({"type": "ready"}))
+                await ws.send(_text({"type": "ready"}))
                 last_step_at = last_sent_at = None
                 if message["phase"] == "control":
                     await move(ws, task, message["position"])
@@ -133,7 +138,7 @@ async def participant(
                 last_step_at, last_sent_at = now, message["server_time"]
                 t = time.time()
                 await ws.send(
-                    json.dumps(
+                    _text(
                         {
                             "type": "shown",
                             "step": message["step"],
@@ -154,7 +159,7 @@ async def participant(
                         "t": t + 0.3,
                         "step": message["step"],
                     }
-                    await ws.send(json.dumps({**press, "phase": message["phase"]}))
+                    await ws.send(_text({**press, "phase": message["phase"]}))
                     out.sent += 1
             elif kind == "ack" and "seq" in message:
                 number = message["seq"]
@@ -170,7 +175,7 @@ async def participant(
         settle = time.monotonic() + 2.0
         while pending and time.monotonic() < settle:
             try:
-                message = json.loads(
+                message = orjson.loads(
                     await asyncio.wait_for(ws.recv(), timeout=settle - time.monotonic())
                 )
             except TimeoutError:
@@ -186,7 +191,7 @@ async def participant(
 async def move(ws: Any, task: Any, cell: list[int]) -> None:
     best = optimal_actions(task)[task.state_of(tuple(cell))]
     if best:
-        await ws.send(json.dumps({"type": "move", "action": ACTIONS[best[0]]}))
+        await ws.send(_text({"type": "move", "action": ACTIONS[best[0]]}))
 
 
 def worker(args: tuple[list[str], str, list[str], Window, int, int]) -> Measurements:

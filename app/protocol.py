@@ -7,10 +7,10 @@ the run.
 
 from __future__ import annotations
 
-import json
 import math
 from typing import Annotated, Any, Literal
 
+import orjson
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
 
 PROTOCOL_VERSION = 1
@@ -105,7 +105,7 @@ def parse_client_message(raw: str | bytes, max_bytes: int) -> ClientMessage:
     if len(raw) > max_bytes:
         raise ProtocolError("too-large", f"messages are limited to {max_bytes} bytes")
     try:
-        data = json.loads(raw)
+        data = orjson.loads(raw)
     except (ValueError, UnicodeDecodeError) as error:
         raise ProtocolError("bad-json", f"not JSON: {error}") from error
     if not isinstance(data, dict):

@@ -23,7 +23,8 @@ def test_valid_messages_parse_and_integer_times_are_accepted() -> None:
         ('{"type":"feedback","seq":"1","value":1,"key":"/","t":1,"step":0}', "invalid"),
         ('{"type":"shown","step":-3,"t":1}', "invalid"),
         ('{"type":"shown","step":1,"t":1,"extra":true}', "invalid"),
-        ('{"type":"ping","id":1,"t":NaN}', "invalid"),
+        ('{"type":"ping","id":1,"t":NaN}', "bad-json"),  # NaN is not JSON
+        ('{"type":"ping","id":1,"t":1e999}', "bad-json"),  # nor is infinity
         ('{"type":"ready"' + " " * 5000 + "}", "too-large"),
     ],
 )
