@@ -167,7 +167,9 @@ def loadtest(args: argparse.Namespace) -> int:
         cpu, rss = report["server_cpu_percent"], report["server_rss_mb"]
         processes = report["server_processes"]
         print(f"server CPU {cpu:.0f} % of a core, memory {rss:.0f} MB ({processes} processes)")
+        print(f"server CPU per step sent: {report['server_cpu_us_per_step']:.0f} µs")
     print(f"load generator CPU {report['load_generator_cpu_percent']:.0f} % of a core")
+    print(f"CPU stolen by the hypervisor: {report['stolen_cpu_percent']:.0f} % of the machine's")
     if report["failed_participants"]:
         print(f"{report['failed_participants']} failed, e.g. {report['failures'][:3]}")
     if args.json:

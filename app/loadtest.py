@@ -233,6 +233,13 @@ def server_usage(pid: int) -> tuple[float, int]:
     return ticks / os.sysconf("SC_CLK_TCK"), rss_pages * os.sysconf("SC_PAGE_SIZE")
 
 
+def machine_cpu() -> tuple[int, int]:
+    """(all CPU ticks, ticks stolen by the hypervisor) of this machine so far (/proc/stat):
+    on a shared virtual machine the stolen share is CPU the server never got."""
+    fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    return sum(fields[:8]), fields[7]
+
+
 def run_loadtest(
     bases: list[str],
     slug: str,
@@ -242,10 +249,12 @@ def run_loadtest(
     server_pids: list[int],
     run_id: str,
     ramp_s: float | None = None,
-    settle_s: float = 5.0,
+    settle_s: float = 10.0,
 ) -> dict[str, Any]:
     """Participants arrive over ``ramp_s`` (default 20 a second, at most 60 s); timing is
-    measured for ``duration`` seconds from ``settle_s`` after the last has arrived."""
+    measured for ``duration`` seconds from ``settle_s`` after the last has arrived (time for
+    the control period and the 5-step practice the benchmark sets, so all measured are in
+    training)."""
     names = [f"load-{run_id}-{i}" for i in range(participants)]
     processes = max(1, min(processes, participants))
     ramp = ramp_s if ramp_s is not None else min(60.0, participants / 20)
@@ -258,8 +267,10 @@ def run_loadtest(
         )
         time.sleep(max(0.0, window.measure_from - time.monotonic()))
         before = [server_usage(pid) for pid in server_pids]
+        machine_before = machine_cpu()
         time.sleep(max(0.0, window.until - time.monotonic()))
         after = [server_usage(pid) for pid in server_pids]
+        machine_after = machine_cpu()
         parts = pending.get()
     wall = window.until - window.measure_from
     total = Measurements()
@@ -286,6 +297,9 @@ def run_loadtest(
             "max": float(sent.max()),
         },
         "load_generator_cpu_percent": 100.0 * total.cpu_s / wall,
+        "stolen_cpu_percent": 100.0
+        * (machine_after[1] - machine_before[1])
+        / max(1, machine_after[0] - machine_before[0]),
         "feedback_to_commit_ms": {
             "p50": float(np.percentile(acks, 50)),
             "p99": float(np.percentile(acks, 99)),
@@ -300,5 +314,7 @@ def run_loadtest(
         cpu = sum(a[0] - b[0] for a, b in zip(after, before, strict=True))
         report["server_processes"] = len(server_pids)
         report["server_cpu_percent"] = 100.0 * cpu / wall
+        # each interval measured is one step sent: the server's whole CPU cost per step
+        report["server_cpu_us_per_step"] = 1e6 * cpu / max(1, len(total.intervals_ms))
         report["server_rss_mb"] = sum(a[1] for a in after) / 2**20
     return report

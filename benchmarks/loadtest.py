@@ -2,7 +2,8 @@
 
 For each count: a fresh database (SQLite file, or a new PostgreSQL database with ``--postgres``),
 ``--servers`` server processes on it, and ``kermitbot loadtest`` against them (participants
-arrive at 20 a second, then 30 s are measured). Participants train in the VI-TAMER conditions
+arrive at ``--arrivals`` a second, 10 by default; 30 s are measured from 10 s after the last
+arrived). Participants train in the VI-TAMER conditions
 of the continuing-task preset, or with ``--algorithm avi`` in aVI-TAMER conditions (1,000 UCT
 updates a step, the papers' setting). Practice is cut to 5 steps so that everyone measured is
 in training. Prints one line per count and the largest count that meets the target: p99
@@ -10,7 +11,10 @@ step-interval error ≤ 20 ms (as received) and nothing lost.
 
 Run: ``python benchmarks/loadtest.py [--participants 200 400 600] [--postgres] [--algorithm avi]``.
 The load generator shares this machine's cores with the servers (and PostgreSQL), so its own
-scheduling delay is in the "as received" figures; "as sent" leaves it out.
+scheduling delay is in the "as received" figures; "as sent" leaves it out. "stolen %" is the
+share of the machine's CPU time the hypervisor gave to other guests during the measurement
+(``steal`` in /proc/stat): on a shared virtual machine it varies from run to run and is the
+largest source of the figures' spread.
 """
 
 from __future__ import annotations
@@ -73,6 +77,7 @@ def one_run(n: int, args: argparse.Namespace) -> dict[str, Any]:
             command += ["--url", *(f"http://127.0.0.1:{port}" for port in ports)]
             command += ["--participants", str(n), "--duration", str(args.duration)]
             command += ["--server-pid", *(str(s.pid) for s in servers), "--json"]
+            command += ["--ramp", str(n / args.arrivals)]
             result = subprocess.run(command, capture_output=True, text=True, check=False)
         finally:
             for server in servers:
@@ -91,16 +96,20 @@ def main() -> None:
     parser.add_argument("--servers", type=int, default=1, help="server processes, one database")
     parser.add_argument("--postgres", action="store_true", help="PostgreSQL at 127.0.0.1:5432")
     parser.add_argument("--algorithm", choices=["vi", "avi"], default="vi")
+    parser.add_argument(
+        "--arrivals", type=float, default=10.0, help="participants arriving per second"
+    )
     args = parser.parse_args()
     database = "PostgreSQL" if args.postgres else "SQLite"
     print(
         f"{database}, {args.servers} server process(es), "
         f"{'aVI' if args.algorithm == 'avi' else 'VI'}-TAMER "
-        f"conditions, {args.duration:g} s measured after arrivals"
+        f"conditions, {args.arrivals:g} arrivals a second, {args.duration:g} s measured after"
     )
     print(
         "participants | interval error p50 / p99 / max ms (received) | p99 (sent) | "
-        "ack p50 / p99 ms | lost | dup | server CPU % | generator CPU % | meets"
+        "ack p50 / p99 ms | lost | dup | server CPU % | µs/step | generator CPU % | stolen % | "
+        "meets"
     )
     largest = None
     for n in args.participants:
@@ -114,7 +123,8 @@ def main() -> None:
         print(
             f"{n:>12} | {e['p50']:6.1f} / {e['p99']:6.1f} / {e['max']:6.1f} | {s['p99']:6.1f} | "
             f"{a['p50']:6.1f} / {a['p99']:6.1f} | {lost} | {r['presses_duplicated']} | "
-            f"{r.get('server_cpu_percent', 0):4.0f} | {r['load_generator_cpu_percent']:4.0f} | "
+            f"{r.get('server_cpu_percent', 0):4.0f} | {r.get('server_cpu_us_per_step', 0):5.0f} | "
+            f"{r['load_generator_cpu_percent']:4.0f} | {r['stolen_cpu_percent']:3.0f} | "
             f"{'yes' if meets else 'no'}",
             flush=True,
         )
