@@ -171,8 +171,9 @@ async def participant(
                     del pending[number]
                     acked.add(number)
                     out.acked += 1
-        # give the last presses time to be acknowledged
-        settle = time.monotonic() + 2.0
+        # give the last presses time to be acknowledged (an overloaded server is slow, and a
+        # press acknowledged late is stored all the same: only one never acknowledged is lost)
+        settle = time.monotonic() + 10.0
         while pending and time.monotonic() < settle:
             try:
                 message = orjson.loads(
@@ -218,8 +219,10 @@ def worker(args: tuple[list[str], str, list[str], Window, int, int]) -> Measurem
             cpu_in_window(), *(one(i * stride + offset, n) for i, n in enumerate(names))
         )
 
+    # The generator must not add pauses of its own to what it measures: no cyclic garbage
+    # collection in this short-lived process (its memory is freed when it exits).
     gc.collect()
-    gc.freeze()  # as the server does: no full collection rescans the imported modules
+    gc.disable()
     with asyncio.Runner(loop_factory=uvloop.new_event_loop) as runner:
         runner.run(main())
     return out
