@@ -37,10 +37,10 @@ class Settings(BaseSettings):
     max_messages_per_s: float = Field(default=60.0, gt=0)
     """Per connection; a held key auto-repeats about 30 times a second. Beyond this (with a
     burst of twice as many) messages are dropped, counted and recorded, never credited."""
-    group_commit_ms: float = Field(default=8.0, ge=0)
-    """The recorder waits this long to gather rows from many sessions into one commit (each
-    commit has a fixed cost; a step is committed well within ``step_lead_ms``; a press's
-    acknowledgement waits at most this much longer)."""
+    group_commit_ms: float = Field(default=2.0, ge=0)
+    """The recorder waits this long to gather rows from many sessions into one commit (8 ms
+    saved no CPU that could be measured at 1,000 participants, and delays every press's
+    acknowledgement by as much)."""
     lease_ttl_s: float = Field(default=15.0, gt=0)
     """How long a server process's hold on a live session lasts unrenewed: after a process
     dies, its participants can resume on another process sharing the database this much later."""
