@@ -8,7 +8,7 @@ press before it is acknowledged.
 
 "shown" reports are acknowledged in the ``acks`` field of the next message the participant is
 sent (normally the next step), or by an ``ack`` of their own when none goes out within
-``SHOWN_ACK_WAIT`` steps: one message less per step, a fifth of all messages.
+``SHOWN_ACK_WAIT`` steps: one message less per step.
 """
 
 from __future__ import annotations
@@ -235,7 +235,7 @@ class ParticipantSession:
                 self.shown_ack_timer.cancel()
                 self.shown_ack_timer = None
         try:
-            # orjson: a third of the cost of json.dumps, and one of the hot path's largest
+            # orjson: cheaper than json.dumps, on the hottest path there is
             await ws.send_text(orjson.dumps(message).decode())
         except Exception:  # the socket died under us: the receive loop will see it too
             log.debug("send failed for participant %s", self.participant_id)

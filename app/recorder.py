@@ -12,7 +12,7 @@ per statement per group instead of one ORM flush per row, inserts before updates
 update finds the row it updates. Each such statement is compiled once for the database's
 dialect and run straight on the driver's cursor (no ORM session, no per-row parameter
 processing: the rows hold only ints, floats, bools, strings and None, which every driver
-takes as they are); at a thousand participants this was a third of the server's CPU time.
+takes as they are): at 500 participants this took about a third off the server's CPU time.
 They are committed in their own transaction, ahead of the
 ORM ops (opening and closing runs, connection events), which have their own lane: on
 PostgreSQL the two commit side by side; on SQLite (one writer) a single lane alternates a
@@ -61,7 +61,10 @@ class DriverStatements:
 
     def __init__(self, dialect: Dialect) -> None:
         self.dialect = dialect
-        self._compiled: dict[int, tuple[str, Callable[[dict[str, Any]], Any] | None]] = {}
+        # by id, holding the statement so that its id is never reused for another
+        self._compiled: dict[
+            int, tuple[Executable, str, Callable[[dict[str, Any]], Any] | None]
+        ] = {}
 
     def _compile(
         self, statement: Executable, keys: list[str]
@@ -86,8 +89,9 @@ class DriverStatements:
                 key = id(rows.statement)
                 if key not in self._compiled:
                     # every row of a statement has the same keys (one row builder each)
-                    self._compiled[key] = self._compile(rows.statement, list(params[0]))
-                sql, as_parameters = self._compiled[key]
+                    sql, getter = self._compile(rows.statement, list(params[0]))
+                    self._compiled[key] = (rows.statement, sql, getter)
+                _, sql, as_parameters = self._compiled[key]
                 cursor.executemany(
                     sql, params if as_parameters is None else list(map(as_parameters, params))
                 )

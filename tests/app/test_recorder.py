@@ -8,14 +8,14 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
-from sqlalchemy import func, select
+from sqlalchemy import bindparam, delete, func, select
 from sqlalchemy.orm import Session
 
 from agent.engine import StepTaken
 from app.db.models import Run, SessionEvent, Step
 from app.db.session import Database
 from app.main import create_app
-from app.recorder import Recorder
+from app.recorder import Recorder, Rows
 from app.runs import shown_rows, step_rows
 
 from .conftest import make_settings
@@ -149,3 +149,36 @@ def test_a_failing_op_fails_alone(database_url: str) -> None:
 @pytest.fixture(autouse=True)
 def _quiet_failures(caplog: pytest.LogCaptureFixture) -> None:
     caplog.set_level("CRITICAL", logger="app.recorder")  # the failing op is logged, on purpose
+
+
+def test_rows_reach_the_driver_with_every_value_as_given(database_url: str) -> None:
+    """The hot path skips SQLAlchemy's per-row processing: ints, floats, bools and None must
+    still be stored exactly, and a statement with a single parameter works too."""
+    _, run_id = a_run(database_url)
+    taken = StepTaken(
+        step=0, episode=3, cell=(2, 1), action=3, next_cell=(3, 1), goal=True, pit=False,
+        goals=1, steps_left=9, td_updates=4800, participant_now=1_700_000_000.123456,
+        finished=(), end_reason=None,
+    )  # fmt: skip
+    unshown = StepTaken(**{**taken.__dict__, "step": 1, "participant_now": None})
+
+    async def work(recorder: Recorder) -> None:
+        await recorder.write_rows(*step_rows(run_id, taken, ordinal=7))
+        await recorder.write_rows(*step_rows(run_id, unshown, ordinal=8))
+        with_two = select(Step.id).where(Step.run_id == run_id, Step.index == 1)
+        db = recorder.db
+        with db.session() as session:
+            second = session.scalar(with_two)
+        one_parameter = delete(Step).where(Step.id == bindparam("b_id"))
+        await recorder.write_rows(Rows(one_parameter, [{"b_id": second}]))
+
+    asyncio.run(record(database_url, work))
+    db = Database(database_url)
+    with db.session() as session:
+        (kept,) = session.scalars(select(Step).where(Step.run_id == run_id)).all()
+        assert (kept.index, kept.episode, kept.x, kept.y, kept.action) == (0, 3, 2, 1, 3)
+        assert (kept.next_x, kept.next_y, kept.td_updates, kept.ordinal) == (3, 1, 4800, 7)
+        assert kept.goal is True and kept.pit is False
+        assert kept.participant_now == 1_700_000_000.123456
+        assert kept.shown_time is None and kept.shown_ordinal is None
+    db.dispose()
