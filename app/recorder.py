@@ -109,30 +109,6 @@ def gather_rows(entries: Sequence[Entry]) -> list[tuple[Rows, list[dict[str, Any
     return list(batches.values())
 
 
-def _write_rows(session: Session, batches: dict[int, tuple[Rows, list[dict[str, Any]]]]) -> None:
-    connection = session.connection()
-    for rows, params in sorted(batches.values(), key=lambda batch: batch[0].order):
-        if params:
-            connection.execute(rows.statement, params)
-    batches.clear()
-
-
-def _apply(session: Session, entries: Sequence[Entry]) -> list[Any]:
-    """Run a group's entries in order, batching consecutive rows of each statement."""
-    results: list[Any] = []
-    batches: dict[int, tuple[Rows, list[dict[str, Any]]]] = {}
-    for entry in entries:
-        if isinstance(entry, tuple):
-            for rows in entry:
-                batches.setdefault(id(rows.statement), (rows, []))[1].extend(rows.rows)
-            results.append(None)
-        else:
-            _write_rows(session, batches)
-            results.append(entry(session))
-    _write_rows(session, batches)
-    return results
-
-
 class Recorder:
     def __init__(self, db: Database, group_window_s: float = 0.002) -> None:
         self.db = db
@@ -254,8 +230,9 @@ class Recorder:
             with self.db.transaction() as session:
                 values = []
                 for op in ops:
+                    assert not isinstance(op, tuple)  # rows have their own lane
                     taken.append(op)
-                    values.extend(_apply(session, [op]))
+                    values.append(op(session))
                     if time.perf_counter() - began > self.op_budget_s:
                         break
             self.commits += 1
@@ -275,8 +252,13 @@ class Recorder:
         return results
 
     def _run_alone(self, entry: Entry) -> Any:
-        with self.db.transaction() as session:
-            (value,) = _apply(session, [entry])
+        if isinstance(entry, tuple):
+            with self.db.engine.begin() as connection:
+                self._driver.execute(connection, gather_rows([entry]))
+            value = None
+        else:
+            with self.db.transaction() as session:
+                value = entry(session)
         self.commits += 1
         self.ops_written += 1
         return value
