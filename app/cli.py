@@ -61,7 +61,7 @@ def serve(args: argparse.Namespace) -> int:
     )
     print(f"(or without a platform id: {settings.base_url}/study/demo)")
     uvicorn.run(
-        create_app(settings, freeze_heap=True),
+        create_app(settings, manage_collector=True),
         host=settings.host,
         port=settings.port,
         log_level=args.log_level,

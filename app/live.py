@@ -29,6 +29,7 @@ from sqlalchemy.orm import Session
 from agent.engine import ControlEngine, SessionEngine, StepTaken
 from agent.gridworld import ACTIONS, GridMap
 from app import leases
+from app.collector import Pauses
 from app.db.models import Participant
 from app.flow import LIVE_STAGES, record_event, release_assignment
 from app.protocol import (
@@ -545,6 +546,8 @@ class SessionManager:
         self.renewal_task: asyncio.Task[None] | None = None
         self.step_lateness_ms: deque[float] = deque(maxlen=100_000)
         """How late each recent step was sent against its schedule (for the operator)."""
+        self.collector_pauses: Pauses | None = None
+        """Garbage-collection pauses, where the server's collector policy is installed."""
 
     def spawn(self, coro: Awaitable[Any]) -> asyncio.Task[Any]:
         task = asyncio.ensure_future(coro)
@@ -635,9 +638,11 @@ class SessionManager:
         """Recent step lateness against the schedule and group-commit times, for the log."""
         if not self.step_lateness_ms:
             return None
+        pauses = self.collector_pauses
+        collections = f"; garbage collections: {pauses.summary()}" if pauses else ""
         return (
             f"step sends against schedule, last {summary(self.step_lateness_ms)}; "
-            f"group commits, last {summary(self.recorder.commit_ms)}"
+            f"group commits, last {summary(self.recorder.commit_ms)}{collections}"
         )
 
     async def shutdown(self) -> None:

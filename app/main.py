@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import gc
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -19,6 +18,7 @@ from agent.planners.kernels import warm_up
 from app.admin import routes as admin_routes
 from app.admin.auth import LoginLimiter, NotLoggedInError, ensure_first_admin
 from app.admin.jobs import ReportJobs
+from app.collector import CollectorPolicy
 from app.db.session import Database, upgrade_schema
 from app.experiments import ensure_demo_study
 from app.keys import ensure_server_keys
@@ -55,11 +55,10 @@ def prepare_database(settings: Settings) -> Database:
     return db
 
 
-def create_app(settings: Settings | None = None, *, freeze_heap: bool = False) -> FastAPI:
-    """The app. ``freeze_heap`` (for a server process, not for tests that make many apps)
-    moves everything alive after start-up out of the garbage collector's sight: the modules,
-    compiled kernels and caches then cost nothing in its full collections, which otherwise
-    stall every session's step loop for 100 ms or more."""
+def create_app(settings: Settings | None = None, *, manage_collector: bool = False) -> FastAPI:
+    """The app. ``manage_collector`` (for a server process, not for tests that make many apps)
+    installs the server's garbage-collection policy (``app.collector``): CPython's own full
+    collections would stall every session's step loop for 100 ms or more under load."""
     settings = settings or get_settings()
 
     @asynccontextmanager
@@ -73,14 +72,18 @@ def create_app(settings: Settings | None = None, *, freeze_heap: bool = False) -
         app.state.services = Services(settings, db, recorder, manager)
         app.state.login_limiter = LoginLimiter(settings.login_attempts, settings.login_window_s)
         app.state.report_jobs = ReportJobs()
-        if freeze_heap:
-            gc.collect()
-            gc.freeze()
+        collector = CollectorPolicy(settings.gc_full_every_s) if manage_collector else None
+        if collector is not None:
+            collector.install()
+            manager.collector_pauses = collector.pauses
+            manager.spawn(collector.run(lambda: len(manager.sessions)))
         try:
             yield
         finally:
             app.state.report_jobs.shutdown()
             await manager.shutdown()
+            if collector is not None:
+                collector.uninstall()
             await recorder.stop()
             db.dispose()
 
