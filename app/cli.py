@@ -142,12 +142,15 @@ def loadtest(args: argparse.Namespace) -> int:
         args.server_pid,
         run_id,
         args.ramp,
+        args.settle,
     )
     e, a = report["step_interval_error_ms"], report["feedback_to_commit_ms"]
     intervals = report["step_intervals"]
     print(
         f"{args.participants} participants arriving over {report['ramp_s']:g} s, then "
-        f"{args.duration:g} s measured: {intervals} step intervals"
+        f"{args.settle:g} s to settle, {args.duration:g} s measured: {intervals} step intervals; "
+        f"{report['training_when_measured']} participants were in training when the "
+        "measurement began"
     )
     print(
         f"step-interval error vs {report['step_ms']:g} ms, as received: "
@@ -219,6 +222,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--processes", type=int, default=2)
     p.add_argument(
         "--ramp", type=float, help="seconds over which participants arrive (default N/20, ≤ 60)"
+    )
+    p.add_argument(
+        "--settle",
+        type=float,
+        default=10.0,
+        help="seconds after the last arrival before measuring (default 10)",
     )
     p.add_argument(
         "--server-pid",

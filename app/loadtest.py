@@ -58,6 +58,8 @@ class Measurements:
     duplicates: int = 0
     failures: list[str] = field(default_factory=list)
     step_ms: float = 800.0
+    training_when_measured: int = 0
+    """Participants whose training had begun when the measurement window opened."""
 
     def merge(self, other: Measurements) -> None:
         self.intervals_ms += other.intervals_ms
@@ -69,6 +71,7 @@ class Measurements:
         self.duplicates += other.duplicates
         self.failures += other.failures
         self.step_ms = other.step_ms
+        self.training_when_measured += other.training_when_measured
 
 
 @dataclass(frozen=True)
@@ -106,6 +109,7 @@ async def participant(
     seq = 0
     last_step_at: float | None = None
     last_sent_at: float | None = None
+    training_from: float | None = None
     async with websockets.connect(url, max_size=2**20, open_timeout=60, compression=None) as ws:
         task = None
         while time.monotonic() < until:
@@ -130,6 +134,10 @@ async def participant(
                 if message["goals"] < 2:
                     await move(ws, task, cell)
             elif kind == "step":
+                if training_from is None and message["phase"] == "training":
+                    training_from = now
+                    if now <= window.measure_from:
+                        out.training_when_measured += 1
                 measured = last_step_at is not None and last_step_at >= window.measure_from
                 if measured and last_step_at is not None and last_sent_at is not None:
                     out.intervals_ms.append((now - last_step_at) * 1000 - out.step_ms)
@@ -307,6 +315,7 @@ def run_loadtest(
             "p50": float(np.percentile(acks, 50)),
             "p99": float(np.percentile(acks, 99)),
         },
+        "training_when_measured": total.training_when_measured,
         "presses_sent": total.sent,
         "presses_lost": total.sent - total.acked,
         "presses_duplicated": total.duplicates,

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from operator import itemgetter
 from typing import Any
 
-from sqlalchemy import Connection, Dialect, Executable
+from sqlalchemy import Connection, Dialect, Executable, Insert
 from sqlalchemy.orm import Session
 
 from app.db.session import Database
@@ -55,28 +55,42 @@ class Rows:
 Entry = Op | tuple[Rows, ...]
 
 
+def _tuples(order: Sequence[str]) -> Callable[[dict[str, Any]], tuple[Any, ...]]:
+    getter = itemgetter(*order)
+    if len(order) == 1:
+        return lambda row: (getter(row),)
+    return getter
+
+
 class DriverStatements:
     """The hot path's statements compiled once each for one dialect, executed as one
-    ``executemany`` on the driver's cursor."""
+    ``executemany`` on the driver's cursor; on PostgreSQL (psycopg) inserts go as one
+    ``COPY … FROM STDIN`` each instead, which encodes the rows in the driver's C code and
+    costs the server process about a third of the CPU of psycopg's pipelined executemany."""
 
     def __init__(self, dialect: Dialect) -> None:
         self.dialect = dialect
+        self.copies_inserts = dialect.name == "postgresql" and dialect.driver == "psycopg"
         # by id, holding the statement so that its id is never reused for another
         self._compiled: dict[
-            int, tuple[Executable, str, Callable[[dict[str, Any]], Any] | None]
+            int, tuple[Executable, str, Callable[[dict[str, Any]], Any] | None, bool]
         ] = {}
 
     def _compile(
         self, statement: Executable, keys: list[str]
-    ) -> tuple[str, Callable[[dict[str, Any]], Any] | None]:
+    ) -> tuple[str, Callable[[dict[str, Any]], Any] | None, bool]:
+        """(SQL, row to parameters or None for the dicts as they are, whether it is a COPY)."""
+        if self.copies_inserts and isinstance(statement, Insert):
+            quote = self.dialect.identifier_preparer.quote
+            table = statement.table
+            columns = ", ".join(quote(table.c[key].name) for key in keys)
+            name = quote(table.name)
+            return f"COPY {name} ({columns}) FROM STDIN", _tuples(keys), True
         compiled = statement.compile(dialect=self.dialect, column_keys=keys)  # type: ignore[attr-defined]
         order = compiled.positiontup
         if not order:  # named parameters (psycopg): the dicts go as they are
-            return str(compiled), None
-        getter = itemgetter(*order)
-        if len(order) == 1:
-            return str(compiled), lambda row: (getter(row),)
-        return str(compiled), getter
+            return str(compiled), None, False
+        return str(compiled), _tuples(order), False
 
     def execute(
         self, connection: Connection, batches: list[tuple[Rows, list[dict[str, Any]]]]
@@ -89,9 +103,14 @@ class DriverStatements:
                 key = id(rows.statement)
                 if key not in self._compiled:
                     # every row of a statement has the same keys (one row builder each)
-                    sql, getter = self._compile(rows.statement, list(params[0]))
-                    self._compiled[key] = (rows.statement, sql, getter)
-                _, sql, as_parameters = self._compiled[key]
+                    sql, getter, copy = self._compile(rows.statement, list(params[0]))
+                    self._compiled[key] = (rows.statement, sql, getter, copy)
+                _, sql, as_parameters, copy = self._compiled[key]
+                if copy and as_parameters is not None:
+                    with cursor.copy(sql) as rows_in:
+                        for row in params:
+                            rows_in.write_row(as_parameters(row))
+                    continue
                 cursor.executemany(
                     sql, params if as_parameters is None else list(map(as_parameters, params))
                 )

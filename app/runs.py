@@ -88,6 +88,7 @@ def open_run(
         session.add(run)
         session.flush()
         record_event(session, participant, "run-opened", run_id=run.id, detail={"phase": phase})
+        return rebuild(session, run, new=True)
     return rebuild(session, run)
 
 
@@ -115,10 +116,15 @@ def as_row(obj: Any) -> dict[str, Any]:
     return {c.key: getattr(obj, c.key) for c in obj.__mapper__.column_attrs}
 
 
-def rebuild(session: Session, run: Run) -> OpenedRun:
-    """The replay driver: the logged events of ``run``, in their original order."""
-    steps = session.scalars(select(Step).where(Step.run_id == run.id).order_by(Step.index)).all()
-    presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id)).all()
+def rebuild(session: Session, run: Run, *, new: bool = False) -> OpenedRun:
+    """The replay driver: the logged events of ``run``, in their original order (a ``new``
+    run, created in this transaction, has none to read)."""
+    steps: Sequence[Step] = ()
+    presses: Sequence[Feedback] = ()
+    if not new:
+        by_index = select(Step).where(Step.run_id == run.id).order_by(Step.index)
+        steps = session.scalars(by_index).all()
+        presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id)).all()
     engine: SessionEngine | ControlEngine
     outputs: list[StepTaken | RunFinished] = []
     if run.run_spec.get("control"):

@@ -77,7 +77,7 @@ def one_run(n: int, args: argparse.Namespace) -> dict[str, Any]:
             command += ["--url", *(f"http://127.0.0.1:{port}" for port in ports)]
             command += ["--participants", str(n), "--duration", str(args.duration)]
             command += ["--server-pid", *(str(s.pid) for s in servers), "--json"]
-            command += ["--ramp", str(n / args.arrivals)]
+            command += ["--ramp", str(n / args.arrivals), "--settle", str(args.settle)]
             result = subprocess.run(command, capture_output=True, text=True, check=False)
         finally:
             for server in servers:
@@ -99,6 +99,12 @@ def main() -> None:
     parser.add_argument(
         "--arrivals", type=float, default=10.0, help="participants arriving per second"
     )
+    parser.add_argument(
+        "--settle",
+        type=float,
+        default=10.0,
+        help="seconds after the last arrival before measuring",
+    )
     args = parser.parse_args()
     database = "PostgreSQL" if args.postgres else "SQLite"
     print(
@@ -109,7 +115,7 @@ def main() -> None:
     print(
         "participants | interval error p50 / p99 / max ms (received) | p99 (sent) | "
         "ack p50 / p99 ms | lost | dup | server CPU % | µs/step | generator CPU % | stolen % | "
-        "meets"
+        "in training | meets"
     )
     largest = None
     for n in args.participants:
@@ -125,7 +131,7 @@ def main() -> None:
             f"{a['p50']:6.1f} / {a['p99']:6.1f} | {lost} | {r['presses_duplicated']} | "
             f"{r.get('server_cpu_percent', 0):4.0f} | {r.get('server_cpu_us_per_step', 0):5.0f} | "
             f"{r['load_generator_cpu_percent']:4.0f} | {r['stolen_cpu_percent']:3.0f} | "
-            f"{'yes' if meets else 'no'}",
+            f"{r['training_when_measured']:>5} | {'yes' if meets else 'no'}",
             flush=True,
         )
     print(f"largest count meeting p99 ≤ {TARGET_P99_MS:g} ms with nothing lost: {largest}")
