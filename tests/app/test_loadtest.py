@@ -18,3 +18,4 @@ def test_small_load_test_loses_and_duplicates_nothing(sqlite_url: str) -> None:
     assert report["step_intervals"] > 50 * 50  # every participant stepped all through the window
     assert report["presses_sent"] > 50
     assert report["presses_lost"] == 0 and report["presses_duplicated"] == 0
+    assert report["training_when_measured"] == 50  # all measured in training, none arriving
