@@ -109,7 +109,7 @@ async def participant(
     seq = 0
     last_step_at: float | None = None
     last_sent_at: float | None = None
-    training_from: float | None = None
+    in_training = False
     async with websockets.connect(url, max_size=2**20, open_timeout=60, compression=None) as ws:
         task = None
         while time.monotonic() < until:
@@ -134,8 +134,8 @@ async def participant(
                 if message["goals"] < 2:
                     await move(ws, task, cell)
             elif kind == "step":
-                if training_from is None and message["phase"] == "training":
-                    training_from = now
+                if not in_training and message["phase"] == "training":
+                    in_training = True
                     if now <= window.measure_from:
                         out.training_when_measured += 1
                 measured = last_step_at is not None and last_step_at >= window.measure_from

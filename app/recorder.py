@@ -8,8 +8,8 @@ its ops are retried one by one, so one bad row never loses the others' data.
 
 The rows of the step loop's hot path (steps, credits, key presses, "shown" reports) come as
 ``Rows``: plain dicts for one Core statement, sent to the database as a single executemany
-per statement per group instead of one ORM flush per row, inserts before updates, so every
-update finds the row it updates. Each such statement is compiled once for the database's
+(on PostgreSQL, a ``COPY`` for inserts) per statement per group instead of one ORM flush per
+row, inserts before updates, so every update finds the row it updates. Each such statement is compiled once for the database's
 dialect and run straight on the driver's cursor (no ORM session, no per-row parameter
 processing: the rows hold only ints, floats, bools, strings and None, which every driver
 takes as they are): at 500 participants this took about a third off the server's CPU time.
@@ -65,8 +65,8 @@ def _tuples(order: Sequence[str]) -> Callable[[dict[str, Any]], tuple[Any, ...]]
 class DriverStatements:
     """The hot path's statements compiled once each for one dialect, executed as one
     ``executemany`` on the driver's cursor; on PostgreSQL (psycopg) inserts go as one
-    ``COPY … FROM STDIN`` each instead, which encodes the rows in the driver's C code and
-    costs the server process about a third of the CPU of psycopg's pipelined executemany."""
+    ``COPY … FROM STDIN`` each instead, whose rows the driver encodes in its C code (measured
+    at 1,000 participants: the server's CPU per step 1.18 → 0.98 ms against executemany)."""
 
     def __init__(self, dialect: Dialect) -> None:
         self.dialect = dialect
@@ -106,7 +106,8 @@ class DriverStatements:
                     sql, getter, copy = self._compile(rows.statement, list(params[0]))
                     self._compiled[key] = (rows.statement, sql, getter, copy)
                 _, sql, as_parameters, copy = self._compiled[key]
-                if copy and as_parameters is not None:
+                if copy:
+                    assert as_parameters is not None  # a COPY takes rows as tuples
                     with cursor.copy(sql) as rows_in:
                         for row in params:
                             rows_in.write_row(as_parameters(row))
