@@ -110,9 +110,6 @@ def test_a_second_process_refuses_a_live_session_then_takes_it_over(sqlite_url: 
                 assert closed.value.code == 4003
             trainer.settle()
         # the socket is gone: the first process stops renewing, and the lease lapses
-        with services(first).db.session() as session:
-            pid = participant(session, token).id
-            steps_before = len(session.scalars(select(Step.id)).all())
         taken = None
         for _ in range(100):
             with second.websocket_connect(f"/ws/{token}") as ws:
@@ -122,7 +119,12 @@ def test_a_second_process_refuses_a_live_session_then_takes_it_over(sqlite_url: 
                     break
             threading.Event().wait(0.1)
         assert taken is not None and taken["phase"] == "training"
-        assert taken["last_step"]["step"] == steps_before - 1 - 19 * 2 - 4  # training steps
+        # counted only now: the first process may record a step it took as the socket closed
+        # after the socket is gone; the second resumes at the last step stored, whenever that was
+        with services(second).db.session() as session:
+            pid = participant(session, token).id
+            steps_stored = len(session.scalars(select(Step.id)).all())
+        assert taken["last_step"]["step"] == steps_stored - 1 - 19 * 2 - 4  # training steps
         with services(second).db.session() as session:
             lease = session.get(SessionLease, pid)
             assert lease is not None and lease.owner == services(second).sessions.owner
