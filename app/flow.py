@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import json
 import random
 import secrets
 import time
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import func, insert, select
 from sqlalchemy.orm import Session
 
 from app.db.models import (
@@ -27,6 +28,7 @@ from app.db.models import (
     utcnow,
 )
 from app.keys import server_key
+from app.recorder import Rows
 
 STAGES = ("consent", "instructions", "control", "practice", "training", "survey", "complete")
 LIVE_STAGES = ("control", "practice", "training")
@@ -205,6 +207,32 @@ def record_event(
             detail=detail or {},
         )
     )
+
+
+EVENT_INSERT = insert(SessionEvent).inline()
+
+
+def event_rows(
+    participant_id: int,
+    kind: str,
+    *,
+    run_id: int | None = None,
+    participant_time: float | None = None,
+    detail: dict[str, Any] | None = None,
+) -> tuple[Rows, ...]:
+    """The row ``record_event`` adds, for the recorder's hot-path lane (no ORM session, no
+    query for the participant): what the live driver records of a connection. ``detail`` is
+    serialised here as the JSON column would serialise it (``json.dumps``), since the lane
+    hands values to the driver as they are."""
+    row = {
+        "participant_id": participant_id,
+        "run_id": run_id,
+        "kind": kind,
+        "server_time": time.time(),
+        "participant_time": participant_time,
+        "detail": json.dumps(detail or {}),
+    }
+    return (Rows(EVENT_INSERT, [row]),)
 
 
 def advance(session: Session, participant: Participant, to: str) -> None:

@@ -31,7 +31,7 @@ from agent.gridworld import ACTIONS, GridMap
 from app import leases
 from app.collector import Pauses
 from app.db.models import Participant
-from app.flow import LIVE_STAGES, record_event, release_assignment
+from app.flow import LIVE_STAGES, event_rows, record_event, release_assignment
 from app.protocol import (
     FeedbackMsg,
     MoveMsg,
@@ -150,35 +150,32 @@ class ParticipantSession:
         return self.ended_runs.get(phase)
 
     async def event(self, kind: str, t: float | None = None, **detail: Any) -> None:
+        """Record a connection event. Events go in the hot-path lane, in the order they
+        happen; their order against the stage and run events of phase changes (the ops
+        lane) is their ``server_time``, stamped here."""
         run_id = self.run.run_id if self.run else None
-
-        def op(session: Session) -> None:
-            participant = session.get(Participant, self.participant_id)
-            assert participant is not None
-            record_event(
-                session, participant, kind, run_id=run_id, participant_time=t, detail=detail
-            )
-
-        await self.recorder.write(op)
+        await self.recorder.write_rows(
+            *event_rows(self.participant_id, kind, run_id=run_id, participant_time=t, detail=detail)
+        )
 
     # --- opening phases -------------------------------------------------------------------
-    async def open_current_run(self) -> str:
-        """Open (or rebuild) the run of the participant's stage; returns the stage."""
+    def open_in(self, session: Session) -> tuple[str, OpenedRun | None]:
+        """In a transaction: the participant's stage, and its run opened (or rebuilt) if the
+        stage is live. Part of the op that takes the lease or closes the last phase's run, so
+        that a connection or a phase change is one transaction."""
+        participant = session.get(Participant, self.participant_id)
+        assert participant is not None
+        if participant.stage not in LIVE_STAGES:
+            return participant.stage, None
+        return participant.stage, open_run(
+            session, participant, self.settings.control_goals, self.settings.practice_steps
+        )
 
-        def op(session: Session) -> tuple[str, OpenedRun | None]:
-            participant = session.get(Participant, self.participant_id)
-            assert participant is not None
-            if participant.stage not in LIVE_STAGES:
-                return participant.stage, None
-            return participant.stage, open_run(
-                session, participant, self.settings.control_goals, self.settings.practice_steps
-            )
-
-        stage, run = await self.recorder.write(op)
+    def opened(self, run: OpenedRun | None) -> None:
+        """Drive ``run`` (just opened by ``open_in``), from a stop."""
         self.run = run
         self.last_shown = None
         self.pause_reasons.add(NOT_STARTED)
-        return str(stage)
 
     def hello(self) -> dict[str, Any]:
         assert self.run is not None
@@ -508,9 +505,13 @@ class ParticipantSession:
             run = self.run
             assert run is not None
             engine = run.engine
-            stage = await self.recorder.write(
-                self._close(run, reason, end_time, advance_stage=True)
-            )
+            close = self._close(run, reason, end_time, advance_stage=True)
+
+            def close_and_open(session: Session) -> tuple[str, OpenedRun | None]:
+                stage = close(session)
+                return self.open_in(session) if stage in LIVE_STAGES else (stage, None)
+
+            stage, opened = await self.recorder.write(close_and_open)
             self.loop_task = None
             self.ended_runs[run.phase] = run
             ended = server_message(
@@ -522,7 +523,7 @@ class ParticipantSession:
                 next=stage,
             )
             if stage in LIVE_STAGES:
-                await self.open_current_run()
+                self.opened(opened)
                 await self.send(ended)
                 await self.send(self.hello())
             else:
@@ -613,22 +614,42 @@ class SessionManager:
 
     async def session_for(self, participant_id: int, token: str) -> ParticipantSession | None:
         """The participant's live session, opened or rebuilt; None outside live stages.
-        Raises ``LeaseHeldError`` while another live process drives it."""
-        session = self.sessions.get(participant_id)
-        result = await self._acquire(participant_id)
-        if isinstance(result, leases.LeaseHeldError):
-            if session is not None:
-                self.drop(session)  # a stale copy: the session moved on elsewhere
-            raise result
-        if session is not None and not session.closed:
-            return session
-        session = ParticipantSession(self, participant_id, token)
-        stage = await session.open_current_run()
+        Raises ``LeaseHeldError`` while another live process drives it. Taking the lease
+        and opening the run are one transaction."""
+        kept = self.sessions.get(participant_id)
+        fresh = (
+            None
+            if kept is not None and not kept.closed
+            else ParticipantSession(self, participant_id, token)
+        )
+        owner, ttl = self.owner, self.settings.lease_ttl_s
+
+        def take_and_open(
+            session: Session,
+        ) -> tuple[int | leases.LeaseHeldError, tuple[str, OpenedRun | None] | None]:
+            taken = leases.acquire(session, participant_id, owner, ttl, time.time())
+            if isinstance(taken, leases.LeaseHeldError) or fresh is None:
+                return taken, None
+            return taken, fresh.open_in(session)
+
+        taken, opened = await self.recorder.write(take_and_open)
+        if isinstance(taken, leases.LeaseHeldError):
+            stale = self.sessions.get(participant_id)
+            if stale is not None:
+                self.drop(stale)  # a stale copy: the session moved on elsewhere
+            raise taken
+        current = self.sessions.get(participant_id)
+        if current is not None and not current.closed:
+            return current  # kept, or opened by another connection meanwhile
+        if fresh is None or opened is None:  # the kept copy closed meanwhile: open afresh
+            return await self.session_for(participant_id, token)
+        stage, run = opened
         if stage not in LIVE_STAGES:
             await self.let_go(participant_id)
             return None
-        self.sessions[participant_id] = session
-        return session
+        fresh.opened(run)
+        self.sessions[participant_id] = fresh
+        return fresh
 
     def forget(self, session: ParticipantSession) -> None:
         if self.sessions.get(session.participant_id) is session:

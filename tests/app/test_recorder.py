@@ -14,6 +14,7 @@ from sqlalchemy.orm import Session
 from agent.engine import StepTaken
 from app.db.models import Run, SessionEvent, Step
 from app.db.session import Database
+from app.flow import event_rows
 from app.main import create_app
 from app.recorder import Recorder, Rows
 from app.runs import shown_rows, step_rows
@@ -181,4 +182,48 @@ def test_rows_reach_the_driver_with_every_value_as_given(database_url: str) -> N
         assert kept.goal is True and kept.pit is False
         assert kept.participant_now == 1_700_000_000.123456
         assert kept.shown_time is None and kept.shown_ordinal is None
+    db.dispose()
+
+
+def test_an_event_through_the_hot_path_is_stored_as_the_orm_would_store_it(
+    database_url: str,
+) -> None:
+    """Connection events skip the ORM: their JSON detail (serialised before the driver sees
+    it) must read back equal to the same detail written through the ORM, hostile text too."""
+    pid, run_id = a_run(database_url)
+    detail = {
+        "raw": 'he said "hi"\\ \u00e9\u6f22 \U0001f916 \x01 \u2028 </script>',
+        "code": "bad-json",
+        "nested": {"n": [1, 2.5, None, True]},
+    }
+
+    async def work(recorder: Recorder) -> None:
+        rows = event_rows(
+            pid, "protocol-error", run_id=run_id, participant_time=12.5, detail=detail
+        )
+        await recorder.write_rows(*rows)
+        await recorder.write_rows(*event_rows(pid, "connect"))
+
+        def through_the_orm(session: Session) -> None:
+            session.add(
+                SessionEvent(
+                    participant_id=pid, kind="orm", server_time=0.0, detail=detail, run_id=run_id
+                )
+            )
+
+        await recorder.write(through_the_orm)
+
+    began = time.time()
+    asyncio.run(record(database_url, work))
+    db = Database(database_url)
+    with db.session() as session:
+        events = {
+            e.kind: e
+            for e in session.scalars(select(SessionEvent).where(SessionEvent.participant_id == pid))
+        }
+        error, connect, orm = events["protocol-error"], events["connect"], events["orm"]
+        assert error.detail == orm.detail == detail
+        assert (error.run_id, error.participant_time) == (run_id, 12.5)
+        assert began <= error.server_time <= connect.server_time <= time.time()
+        assert connect.detail == {} and connect.run_id is None and connect.participant_time is None
     db.dispose()
