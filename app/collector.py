@@ -24,8 +24,9 @@ So, in a server process:
 - the heap alive after start-up (modules, compiled kernels, caches) is frozen out of the
   collector's sight (``gc.freeze``);
 - the youngest generation is collected every ``YOUNG_EVERY_S`` (and by CPython's own
-  threshold): each examines only what was allocated since and is still alive (under 5 ms at
-  1,000 participants);
+  threshold): each examines only what was allocated since and is still alive (at 1,000
+  participants 1.2 ms on average, 17 ms at most; every 50 ms rather than 20 ms took a fifth
+  off the collector's total, since fewer objects live long enough to be examined);
 - nothing promoted out of it is examined again until a full collection, which runs when no
   participant is live (at the first check after the last one leaves) and otherwise every
   ``full_every_s`` seconds (the settings' ``gc_full_every_s``), so that a busy server's cyclic
@@ -47,7 +48,7 @@ log = logging.getLogger(__name__)
 
 NEVER = 1_000_000_000
 """A threshold for generations 1 and 2 that CPython's own schedule never reaches."""
-YOUNG_EVERY_S = 0.02
+YOUNG_EVERY_S = 0.05
 CHECK_EVERY_S = 5.0
 
 

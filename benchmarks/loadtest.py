@@ -2,12 +2,15 @@
 
 For each count: a fresh database (SQLite file, or a new PostgreSQL database with ``--postgres``),
 ``--servers`` server processes on it, and ``kermitbot loadtest`` against them (participants
-arrive at ``--arrivals`` a second, 10 by default; 30 s are measured from 10 s after the last
-arrived). Participants train in the VI-TAMER conditions
+arrive at ``--arrivals`` a second, 10 by default; 30 s are measured from ``--settle`` seconds
+after the last arrived, 60 by default). Participants train in the VI-TAMER conditions
 of the continuing-task preset, or with ``--algorithm avi`` in aVI-TAMER conditions (1,000 UCT
 updates a step, the papers' setting). Practice is cut to 5 steps so that everyone measured is
-in training. Prints one line per count and the largest count that meets the target: p99
-step-interval error ≤ 20 ms (as received) and nothing lost.
+in training. Prints one line per count and the largest count that meets the target: every
+participant in training throughout the measurement (N concurrent participants), p99
+step-interval error ≤ 20 ms (as received) and nothing lost. With a short ``--settle`` (say 10)
+the measurement overlaps the last arrivals' phase changes instead: a figure of a burst of
+arrivals, not of N concurrent participants (who are then fewer than N).
 
 Run: ``python benchmarks/loadtest.py [--participants 200 400 600] [--postgres] [--algorithm avi]``.
 The load generator shares this machine's cores with the servers (and PostgreSQL), so its own
@@ -102,8 +105,8 @@ def main() -> None:
     parser.add_argument(
         "--settle",
         type=float,
-        default=10.0,
-        help="seconds after the last arrival before measuring",
+        default=60.0,
+        help="seconds after the last arrival before measuring (time to reach training)",
     )
     args = parser.parse_args()
     database = "PostgreSQL" if args.postgres else "SQLite"
@@ -123,7 +126,8 @@ def main() -> None:
         e, s = r["step_interval_error_ms"], r["sent_interval_error_ms"]
         a = r["feedback_to_commit_ms"]
         lost, failed = r["presses_lost"], r["failed_participants"]
-        meets = e["p99"] <= TARGET_P99_MS and lost == 0 and not failed
+        concurrent = r["training_when_measured"] == n
+        meets = e["p99"] <= TARGET_P99_MS and lost == 0 and not failed and concurrent
         if meets:
             largest = n
         print(
@@ -134,7 +138,10 @@ def main() -> None:
             f"{r['training_when_measured']:>5} | {'yes' if meets else 'no'}",
             flush=True,
         )
-    print(f"largest count meeting p99 ≤ {TARGET_P99_MS:g} ms with nothing lost: {largest}")
+    print(
+        f"largest count meeting p99 ≤ {TARGET_P99_MS:g} ms with nothing lost, all in training: "
+        f"{largest}"
+    )
 
 
 if __name__ == "__main__":
