@@ -172,7 +172,8 @@ class ParticipantSession:
         )
 
     def opened(self, run: OpenedRun | None) -> None:
-        """Drive ``run`` (just opened by ``open_in``), from a stop."""
+        """Take over ``run`` (just opened by ``open_in``): paused until the page says it is
+        ready."""
         self.run = run
         self.last_shown = None
         self.pause_reasons.add(NOT_STARTED)
