@@ -159,7 +159,9 @@ class ParticipantSession:
         )
 
     # --- opening phases -------------------------------------------------------------------
-    def open_in(self, session: Session) -> tuple[str, OpenedRun | None]:
+    def open_in(
+        self, session: Session, *, stage_just_begun: bool = False
+    ) -> tuple[str, OpenedRun | None]:
         """In a transaction: the participant's stage, and its run opened (or rebuilt) if the
         stage is live. Part of the op that takes the lease or closes the last phase's run, so
         that a connection or a phase change is one transaction."""
@@ -168,7 +170,11 @@ class ParticipantSession:
         if participant.stage not in LIVE_STAGES:
             return participant.stage, None
         return participant.stage, open_run(
-            session, participant, self.settings.control_goals, self.settings.practice_steps
+            session,
+            participant,
+            self.settings.control_goals,
+            self.settings.practice_steps,
+            stage_just_begun=stage_just_begun,
         )
 
     def opened(self, run: OpenedRun | None) -> None:
@@ -510,7 +516,9 @@ class ParticipantSession:
 
             def close_and_open(session: Session) -> tuple[str, OpenedRun | None]:
                 stage = close(session)
-                return self.open_in(session) if stage in LIVE_STAGES else (stage, None)
+                if stage not in LIVE_STAGES:
+                    return stage, None
+                return self.open_in(session, stage_just_begun=True)
 
             stage, opened = await self.recorder.write(close_and_open)
             self.loop_task = None

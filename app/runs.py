@@ -65,13 +65,22 @@ def phase_spec(
 
 
 def open_run(
-    session: Session, participant: Participant, control_goals: int, practice_steps: int
+    session: Session,
+    participant: Participant,
+    control_goals: int,
+    practice_steps: int,
+    *,
+    stage_just_begun: bool = False,
 ) -> OpenedRun:
-    """The run of the participant's current stage: resumed from the log if it exists."""
+    """The run of the participant's current stage: resumed from the log if it exists. A
+    stage that has ``just begun`` (in this transaction) has no run yet to look for; were one
+    there, the unique (participant, phase) constraint would refuse a second."""
     phase = participant.stage
-    run = session.scalar(
-        select(Run).where(Run.participant_id == participant.id, Run.phase == phase)
-    )
+    run = None
+    if not stage_just_begun:
+        run = session.scalar(
+            select(Run).where(Run.participant_id == participant.id, Run.phase == phase)
+        )
     if run is None:
         spec, condition_id = phase_spec(session, participant, phase)
         if phase == "practice":
@@ -263,16 +272,23 @@ def close_run(
     credits = credit_rows(run_id, finished)
     if credits:
         session.execute(CREDIT_INSERT, credits)
-    run = session.get(Run, run_id)
+    ended = (
+        update(Run)
+        .where(Run.id == run_id)
+        .values(
+            ended_at=utcnow(),
+            end_reason=reason,
+            steps=steps,
+            goals=goals,
+            final_snapshot=snapshot,
+            end_participant_time=end_time,
+        )
+        .returning(Run.phase)
+    )
+    phase = session.execute(ended).scalar_one()  # one statement, no load of the run first
     participant = session.get(Participant, participant_id)
-    assert run is not None and participant is not None
-    run.ended_at = utcnow()
-    run.end_reason = reason
-    run.steps = steps
-    run.goals = goals
-    run.final_snapshot = snapshot
-    run.end_participant_time = end_time
+    assert participant is not None
     record_event(session, participant, "run-ended", run_id=run_id, detail={"reason": reason})
     if advance_stage:
-        advance(session, participant, NEXT_STAGE[run.phase])
+        advance(session, participant, NEXT_STAGE[phase])
     return participant.stage
