@@ -6,21 +6,21 @@ a step before sending it and a key press before acknowledging it, while a server
 sessions pays for one commit per few milliseconds rather than one per row. If a group fails,
 its ops are retried one by one, so one bad row never loses the others' data.
 
-The rows of the step loop's hot path (steps, credits, key presses, "shown" reports) come as
-``Rows``: plain dicts for one Core statement, sent to the database as a single executemany
-(on PostgreSQL, a ``COPY`` for inserts) per statement per group instead of one ORM flush per
-row, inserts before updates, so every update finds the row it updates. Each such statement
-is compiled once for the database's dialect and run straight on the driver's cursor (no ORM
-session, no per-row parameter processing: the rows hold only ints, floats, bools, strings
-and None, which every driver takes as they are): at 500 participants this took about a third
-off the server's CPU time.
-They are committed in their own transaction, ahead of the
-ORM ops (opening and closing runs, connection events), which have their own lane: on
-PostgreSQL the two commit side by side; on SQLite (one writer) a single lane alternates a
-commit of all pending rows with one ops transaction of at most about ``op_budget_s``.
-Either way a burst of participants changing phase never holds up everyone's steps.
-No writer depends on another writer's pending entry (each awaits its own writes in order),
-so this reordering across writers changes nothing that is stored.
+The rows of the step loop's hot path (steps, credits, key presses, "shown" reports and
+connection events) come as ``Rows``: plain dicts for one Core statement, sent to the
+database as a single executemany (on PostgreSQL, a ``COPY`` for inserts) per statement per
+group instead of one ORM flush per row, inserts before updates, so every update finds the
+row it updates. Each such statement is compiled once for the database's dialect and run
+straight on the driver's cursor (no ORM session, no per-row parameter processing: the rows
+hold only ints, floats, bools, strings and None, which every driver takes as they are): at
+500 participants this took about a third off the server's CPU time. They are committed in
+their own transaction, ahead of the ORM ops (taking a lease and opening a run; a phase
+change), which have their own lane: on PostgreSQL the two commit side by side; on SQLite
+(one writer) a single lane alternates a commit of all pending rows with one ops transaction
+of at most about ``op_budget_s``. Either way a burst of participants changing phase never
+holds up everyone's steps. No writer depends on another writer's pending entry (each awaits
+its own writes in order), and each lane commits in the order written, so this reordering
+across writers changes nothing that is stored (events carry the time they happened).
 """
 
 from __future__ import annotations
