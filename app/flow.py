@@ -188,50 +188,40 @@ def resume(
     return Entry(participant)
 
 
-def record_event(
-    session: Session,
-    participant: Participant,
-    kind: str,
-    *,
-    run_id: int | None = None,
-    participant_time: float | None = None,
-    detail: dict[str, Any] | None = None,
-) -> None:
-    session.add(
-        SessionEvent(
-            participant_id=participant.id,
-            run_id=run_id,
-            kind=kind,
-            server_time=time.time(),
-            participant_time=participant_time,
-            detail=detail or {},
-        )
-    )
-
-
-EVENT_INSERT = insert(SessionEvent).inline()
-
-
-def event_rows(
+def event_row(
     participant_id: int,
     kind: str,
     *,
     run_id: int | None = None,
     participant_time: float | None = None,
     detail: dict[str, Any] | None = None,
-) -> tuple[Rows, ...]:
-    """The row ``record_event`` adds, for the recorder's hot-path lane (no ORM session, no
-    query for the participant): what the live driver records of a connection. ``detail`` is
-    serialised here as the JSON column would serialise it (``json.dumps``), since the lane
-    hands values to the driver as they are."""
-    row = {
+) -> dict[str, Any]:
+    """A session event's column values, stamped now."""
+    return {
         "participant_id": participant_id,
         "run_id": run_id,
         "kind": kind,
         "server_time": time.time(),
         "participant_time": participant_time,
-        "detail": json.dumps(detail or {}),
+        "detail": detail or {},
     }
+
+
+def record_event(session: Session, participant: Participant, kind: str, **fields: Any) -> None:
+    """Add a session event to the transaction (``fields`` as for ``event_row``)."""
+    session.add(SessionEvent(**event_row(participant.id, kind, **fields)))
+
+
+EVENT_INSERT = insert(SessionEvent).inline()
+
+
+def event_rows(participant_id: int, kind: str, **fields: Any) -> tuple[Rows, ...]:
+    """The same row for the recorder's hot-path lane (no ORM session, no query for the
+    participant): what the live driver records of a connection. ``detail`` is serialised
+    here as the JSON column would serialise it (``json.dumps``), since the lane hands values
+    to the driver as they are."""
+    row = event_row(participant_id, kind, **fields)
+    row["detail"] = json.dumps(row["detail"])
     return (Rows(EVENT_INSERT, [row]),)
 
 
