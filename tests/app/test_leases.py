@@ -119,13 +119,12 @@ def test_a_second_process_refuses_a_live_session_then_takes_it_over(sqlite_url: 
                     break
             threading.Event().wait(0.1)
         assert taken is not None and taken["phase"] == "training"
-        # counted only now: the first process may record a step it took as the socket closed
+        # counted only now: a step the first process took as the socket closed may be stored
         # after the socket is gone; the second resumes at the last step stored, whenever that was
         with services(second).db.session() as session:
             pid = participant(session, token).id
             steps_stored = len(session.scalars(select(Step.id)).all())
-        assert taken["last_step"]["step"] == steps_stored - 1 - 19 * 2 - 4  # training steps
-        with services(second).db.session() as session:
+            assert taken["last_step"]["step"] == steps_stored - 1 - 19 * 2 - 4  # training steps
             lease = session.get(SessionLease, pid)
             assert lease is not None and lease.owner == services(second).sessions.owner
             assert lease.epoch == 2
