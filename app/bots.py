@@ -169,10 +169,13 @@ class Bot:
             if phase != "control":
                 self.trainer = SimulatedTrainer(self.task, self.population.draw(self.rng), self.rng)
         self.goals_needed = message["goals_needed"] or 0
+        # as the page does: what is on screen is now this phase's last step, or nothing yet
+        # (a press reacting to the last phase's step must not name that step in this phase)
+        last = message.get("last_step")
+        self.on_screen = last["step"] if last is not None else -1
         await self.send(ws, {"type": "ready"})
         for queued in list(self.outbox.values()):
             await self.send(ws, queued)
-        last = message.get("last_step")
         if phase == "control" and self.task is not None:
             await self.drive(ws, self.task, message["position"])
         elif last is not None and (phase, last["step"]) not in self.shown_sent:
@@ -227,6 +230,8 @@ class Bot:
 
     async def press(self, at: float, value: float) -> None:
         await asyncio.sleep(max(0.0, at - time.time()))
+        if self.on_screen < 0:
+            return  # the page takes no presses before a step is on screen
         self.seq += 1
         self.result.presses += 1
         message = {
