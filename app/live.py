@@ -4,7 +4,8 @@ One ``ParticipantSession`` per participant in a live stage (control, practice, t
 kept by the ``SessionManager`` across reconnects. Practice and training step on a drift-free
 schedule (step k due at start + k·step), paused while the socket is gone or the page hidden,
 and resumed at the same step with the same agent. A step is committed before it is sent, a
-press before it is acknowledged.
+press before it is acknowledged. Every session's timed moments are entries in the manager's
+one ``Ticker`` (``app.ticker``), run as callbacks, not coroutines sleeping per session.
 
 "shown" reports are acknowledged in the ``acks`` field of the next message the participant is
 sent (normally the next step), or by an ``ack`` of their own when none goes out within
@@ -45,6 +46,7 @@ from app.protocol import (
 from app.recorder import Recorder
 from app.runs import OpenedRun, close_run, feedback_rows, open_run, shown_rows, step_rows
 from app.settings import Settings
+from app.ticker import Ticker, start_eagerly
 
 log = logging.getLogger(__name__)
 
@@ -106,8 +108,6 @@ class ParticipantSession:
         self.ended_runs: dict[str, OpenedRun] = {}  # late reports still land in their own run
         self.pause_reasons: set[str] = {NOT_STARTED, DISCONNECTED}
         self.pauses = 0  # how many times the session was paused, ever
-        self.changed = asyncio.Event()
-        self.loop_task: asyncio.Task[None] | None = None
         self.abandon_task: asyncio.Task[None] | None = None
         self.last_shown: tuple[float, float] | None = None  # (participant t, monotonic)
         self.lock = asyncio.Lock()
@@ -116,7 +116,18 @@ class ParticipantSession:
         self.watchers: set[asyncio.Queue[dict[str, Any]]] = set()
         self.shown_acks: list[dict[str, Any]] = []
         """Committed "shown" reports not yet acknowledged to the page."""
-        self.shown_ack_timer: asyncio.TimerHandle | None = None
+        self.acks_due = 0.0  # when the oldest of them must be acknowledged, at the latest
+        self.ack_planned = False  # the ticker holds a deadline check for them
+        self.backlog: tuple[WebSocket, deque[str], asyncio.Future[None]] | None = None
+        """Messages waiting behind a send the socket could not take at once, in order."""
+        # the step schedule (see "the step schedule" below)
+        self.stepping = False  # from the page's "ready" until the stepping phase has ended
+        self.step_generation = 0  # bumped to disown every moment already in the ticker
+        self.next_due = 0.0  # when the next step is to be sent (monotonic seconds)
+        self.pauses_seen = 0  # ``pauses`` when the last step was sent
+        self.waiting_for_resume = False
+        self.pending_step: tuple[StepTaken, asyncio.Future[None]] | None = None
+        self.finish_task: asyncio.Task[None] | None = None
 
     def publish(self, message: dict[str, Any]) -> None:
         """Copy a message to every admin watching this session (read-only live view)."""
@@ -228,6 +239,15 @@ class ParticipantSession:
         await self.event("disconnect")
 
     async def send(self, message: dict[str, Any]) -> None:
+        """Send, and wait while the socket is not taking what it was sent (so that a page
+        that stops reading holds up its own messages, never unboundedly)."""
+        self.send_nowait(message)
+        backlog = self.backlog
+        if backlog is not None:
+            await asyncio.wait((backlog[2],))
+
+    def send_nowait(self, message: dict[str, Any]) -> None:
+        """Send now, in order with everything sent before; a timed callback's way to send."""
         if message["type"] in WATCHED:
             self.publish(message)
         ws = self.ws
@@ -236,40 +256,58 @@ class ParticipantSession:
         if self.shown_acks:
             message = {**message, "acks": self.shown_acks}
             self.shown_acks = []
-            if self.shown_ack_timer is not None:
-                self.shown_ack_timer.cancel()
-                self.shown_ack_timer = None
+        # orjson: cheaper than json.dumps, on the hottest path there is
+        text = orjson.dumps(message).decode()
+        backlog = self.backlog
+        if backlog is not None and backlog[0] is ws:
+            backlog[1].append(text)
+            return
         try:
-            # orjson: cheaper than json.dumps, on the hottest path there is
-            await ws.send_text(orjson.dumps(message).decode())
+            rest = start_eagerly(ws.send_text(text))
         except Exception:  # the socket died under us: the receive loop will see it too
             log.debug("send failed for participant %s", self.participant_id)
+            return
+        if rest is not None:
+            queue: deque[str] = deque()
+            self.backlog = (ws, queue, self.manager.spawn(self._drain(ws, queue, rest)))
+
+    async def _drain(self, ws: WebSocket, queue: deque[str], first: asyncio.Task[None]) -> None:
+        try:
+            await first
+            while queue:
+                await ws.send_text(queue.popleft())
+        except Exception:  # the socket died: what it missed, the page asks for on reconnect
+            log.debug("send failed for participant %s", self.participant_id)
+        finally:
+            if self.backlog is not None and self.backlog[0] is ws:
+                self.backlog = None
 
     def acknowledge_shown(self, phase: str, step: int) -> None:
         """Acknowledge a committed "shown" report with the next message sent, or on its own
         after ``SHOWN_ACK_WAIT`` step periods."""
+        if not self.shown_acks:
+            self.acks_due = time.monotonic() + SHOWN_ACK_WAIT * self.manager.step_s
         self.shown_acks.append({"shown": step, "phase": phase})
-        if self.shown_ack_timer is None:
-            wait = SHOWN_ACK_WAIT * self.settings.step_ms / 1000
-            self.shown_ack_timer = asyncio.get_running_loop().call_later(
-                wait, self._send_shown_acks
-            )
+        if not self.ack_planned:
+            self.ack_planned = True
+            self.manager.ticker.call_at(self.acks_due, self._acknowledge_if_due)
 
-    def _send_shown_acks(self) -> None:
-        self.shown_ack_timer = None
-        if self.shown_acks and self.ws is not None:
-            self.manager.spawn(self._flush_shown_acks())
-
-    async def _flush_shown_acks(self) -> None:
-        if self.shown_acks:  # not already carried by a message sent since
-            await self.send(server_message("ack"))
+    def _acknowledge_if_due(self, _: object) -> None:
+        self.ack_planned = False
+        if not self.shown_acks or self.ws is None:
+            return  # carried by a message sent since, or kept for the page's reconnection
+        if self.acks_due > time.monotonic() + self.manager.ticker.slack_s:
+            # acknowledgements made after the deadline checked for were carried
+            self.ack_planned = True
+            self.manager.ticker.call_at(self.acks_due, self._acknowledge_if_due)
+            return
+        self.send_nowait(server_message("ack"))
 
     # --- pause and resume -------------------------------------------------------------------
     def pause(self, reason: str) -> None:
         was_running = not self.pause_reasons
         self.pause_reasons.add(reason)
         self.pauses += 1
-        self.changed.set()
         if was_running:
             self.manager.spawn(self.event("pause", reason=reason))
         if reason in (DISCONNECTED, HIDDEN) and self.abandon_task is None:
@@ -279,9 +317,10 @@ class ParticipantSession:
         if reason not in self.pause_reasons:
             return
         self.pause_reasons.discard(reason)
-        self.changed.set()
         if not self.pause_reasons:
             self.manager.spawn(self.event("resume", reason=reason))
+            if self.waiting_for_resume:
+                self._resume_stepping()
         if not self.pause_reasons & {DISCONNECTED, HIDDEN} and self.abandon_task is not None:
             self.abandon_task.cancel()
             self.abandon_task = None
@@ -300,8 +339,7 @@ class ParticipantSession:
                 self.manager.drop(self)  # the participant came back through another process
                 return
             self.closed = True
-            if self.loop_task is not None:
-                self.loop_task.cancel()
+            self.stop_stepping()
             run = self.run
 
             def op(session: Session) -> None:
@@ -371,8 +409,8 @@ class ParticipantSession:
         if self.run is None:
             raise ProtocolError("out-of-phase", "no live stage")
         self.resume(NOT_STARTED)
-        if self.phase != "control" and self.loop_task is None:
-            self.loop_task = self.manager.spawn(self._step_loop())
+        if self.phase != "control" and not self.stepping:
+            self.start_stepping()
 
     async def on_ping(self, message: PingMsg) -> None:
         if message.rtt_ms is not None:
@@ -459,53 +497,114 @@ class ParticipantSession:
         t, received = self.last_shown
         return t + (time.monotonic() - received)
 
-    async def _sleep_until(self, deadline: float) -> None:
-        """A plain timer (no task per wait: the loop runs one per step per participant);
-        pauses in the meantime are noticed afterwards through ``pauses``."""
-        remaining = deadline - time.monotonic()
-        if remaining > 0:
-            await asyncio.sleep(remaining)
+    # --- the step schedule ------------------------------------------------------------------
+    # Each step is chosen and committed ``lead_s`` before it is due and sent at its due time,
+    # so commit latency never lands in the interval the participant sees. A pause at any
+    # moment between a step's send and the next step's choice skips that choice; once the
+    # pause is over, the step on screen gets a fresh interval. Each moment is an entry in the
+    # manager's ticker carrying the schedule's generation: a stopped schedule's entries find
+    # a newer generation and do nothing.
+    def start_stepping(self) -> None:
+        self.stepping = True
+        self.step_generation += 1
+        self.next_due = time.monotonic()
+        self.pauses_seen = self.pauses
+        self._plan_choice()
 
-    async def _wait_unpaused(self) -> None:
-        while self.pause_reasons:
-            self.changed.clear()
-            await self.changed.wait()
+    def stop_stepping(self) -> None:
+        """No more steps, nor the end of the phase, from this schedule."""
+        self.step_generation += 1
+        self.waiting_for_resume = False
+        self.pending_step = None
+        if self.finish_task is not None:
+            self.finish_task.cancel()
 
-    async def _step_loop(self) -> None:
+    def _plan_choice(self) -> None:
+        manager = self.manager
+        manager.ticker.call_at(
+            self.next_due - manager.lead_s, self._choose_step, self.step_generation
+        )
+
+    def _resume_stepping(self) -> None:
+        self.waiting_for_resume = False
+        self.next_due = time.monotonic() + self.manager.step_s
+        self.pauses_seen = self.pauses
+        self._plan_choice()
+
+    def _choose_step(self, generation: int) -> None:
+        if generation != self.step_generation:
+            return
+        if self.pause_reasons or self.pauses != self.pauses_seen:  # paused at any time since
+            if self.pause_reasons:
+                self.waiting_for_resume = True  # ``resume`` plans the next choice
+            else:
+                self._resume_stepping()
+            return
+        if self.backlog is not None:  # the page is not taking its messages: no step for now
+            self.next_due = time.monotonic() + self.manager.step_s
+            self._plan_choice()
+            return
         run = self.run
         assert run is not None and isinstance(run.engine, SessionEngine)
-        engine = run.engine
-        step_s = self.settings.step_ms / 1000
-        # Each step is chosen and committed ``step_lead_ms`` before it is due and sent at its
-        # due time, so commit latency never lands in the interval the participant sees.
-        lead_s = min(self.settings.step_lead_ms / 1000, step_s / 2)
-        next_due = time.monotonic()
         try:
-            while engine.end_reason is None:
-                pauses = self.pauses
-                await self._sleep_until(next_due - lead_s)
-                if self.pause_reasons or self.pauses != pauses:  # paused at any time meanwhile
-                    await self._wait_unpaused()
-                    next_due = time.monotonic() + step_s  # the step on screen gets a fresh interval
-                    continue
-                step = engine.step_due(self.participant_now())
-                await self.recorder.write_rows(*step_rows(run.run_id, step, self._ordinal()))
-                run.last_step = step
-                await self._sleep_until(next_due)
-                self.manager.step_lateness_ms.append((time.monotonic() - next_due) * 1000)
-                await self.send(step_message(step, run.phase))
-                next_due += step_s
-                if time.monotonic() - next_due > step_s:  # fell a whole step behind: no burst
-                    next_due = time.monotonic()
-            await self._sleep_until(next_due)  # the last step's interval
-            await self._finish_phase(engine.end_reason, self.participant_now())
+            step = run.engine.step_due(self.participant_now())
+            committed = self.recorder.submit_rows(*step_rows(run.run_id, step, self._ordinal()))
+        except Exception as error:
+            self._step_failed(error)
+            return
+        run.last_step = step
+        self.pending_step = (step, committed)
+        self.manager.ticker.call_at(self.next_due, self._send_step, generation)
+
+    def _send_step(self, generation: int) -> None:
+        if generation != self.step_generation or self.pending_step is None:
+            return
+        step, committed = self.pending_step
+        if not committed.done():  # the commit is late: send the step the moment it is in
+            committed.add_done_callback(lambda _: self._send_step(generation))
+            return
+        self.pending_step = None
+        error = committed.exception() if not committed.cancelled() else asyncio.CancelledError()
+        if error is not None:
+            self._step_failed(error)
+            return
+        run = self.run
+        assert run is not None and isinstance(run.engine, SessionEngine)
+        manager = self.manager
+        now = time.monotonic()
+        manager.step_lateness_ms.append((now - self.next_due) * 1000)
+        self.send_nowait(step_message(step, run.phase))
+        self.next_due += manager.step_s
+        if now - self.next_due > manager.step_s:  # fell a whole step behind: no burst
+            self.next_due = now
+        self.pauses_seen = self.pauses
+        if run.engine.end_reason is None:
+            self._plan_choice()
+        else:  # the last step gets its interval too
+            manager.ticker.call_at(self.next_due, self._end_stepping, generation)
+
+    def _end_stepping(self, generation: int) -> None:
+        if generation != self.step_generation:
+            return
+        run = self.run
+        assert run is not None and isinstance(run.engine, SessionEngine)
+        reason = run.engine.end_reason
+        assert reason is not None
+        self.finish_task = self.manager.spawn(self._finish_stepping(reason))
+
+    async def _finish_stepping(self, reason: str) -> None:
+        try:
+            await self._finish_phase(reason, self.participant_now())
         except asyncio.CancelledError:
             raise
-        except Exception:
-            log.exception("step loop of participant %s failed", self.participant_id)
-            await self.send(
-                server_message("error", code="server", message="a server error occurred")
-            )
+        except Exception as error:
+            self._step_failed(error)
+
+    def _step_failed(self, error: BaseException) -> None:
+        """A step could not be taken or stored: say so; this schedule takes no more steps."""
+        self.step_generation += 1
+        log.error("step loop of participant %s failed", self.participant_id, exc_info=error)
+        self.send_nowait(server_message("error", code="server", message="a server error occurred"))
 
     async def _finish_phase(self, reason: str, end_time: float | None) -> None:
         async with self.lock:
@@ -521,7 +620,8 @@ class ParticipantSession:
                 return self.open_in(session, stage_just_begun=True)
 
             stage, opened = await self.recorder.write(close_and_open)
-            self.loop_task = None
+            self.stepping = False
+            self.finish_task = None
             self.ended_runs[run.phase] = run
             ended = server_message(
                 "run_end",
@@ -554,6 +654,10 @@ class SessionManager:
         self.sessions: dict[int, ParticipantSession] = {}
         self.tasks: set[asyncio.Task[Any]] = set()
         self.renewal_task: asyncio.Task[None] | None = None
+        self.ticker = Ticker()
+        self.step_s = settings.step_ms / 1000
+        self.lead_s = min(settings.step_lead_ms / 1000, self.step_s / 2)
+        """A step is chosen and committed this long before it is due."""
         self.step_lateness_ms: deque[float] = deque(maxlen=100_000)
         """How late each recent step was sent against its schedule (for the operator)."""
         self.collector_pauses: Pauses | None = None
@@ -616,9 +720,9 @@ class SessionManager:
     def drop(self, session: ParticipantSession) -> None:
         """Forget a session another process now drives (nothing more is written for it)."""
         session.closed = True
-        for task in (session.loop_task, session.abandon_task):
-            if task is not None:
-                task.cancel()
+        session.stop_stepping()
+        if session.abandon_task is not None:
+            session.abandon_task.cancel()
         self.forget(session)
 
     async def session_for(self, participant_id: int, token: str) -> ParticipantSession | None:
@@ -681,6 +785,7 @@ class SessionManager:
         timing = self.timing_summary()
         if timing:
             log.info(timing)
+        self.ticker.close()
         for task in list(self.tasks):
             task.cancel()
         for task in list(self.tasks):

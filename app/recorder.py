@@ -176,15 +176,20 @@ class Recorder:
 
     async def write(self, op: Op) -> Any:
         """Run ``op(session)`` in the next group commit; returns its result once committed."""
-        return await self._enqueue(op)
+        return await self._submit(op)
 
     async def write_rows(self, *rows: Rows) -> None:
         """Write the rows in the next group commit; returns once committed."""
-        await self._enqueue(rows)
+        await self._submit(rows)
 
-    async def _enqueue(self, entry: Entry) -> Any:
+    def submit_rows(self, *rows: Rows) -> asyncio.Future[None]:
+        """``write_rows`` for a caller that cannot await (a timed callback): the rows go in
+        the next group commit; the future is done once they are committed (or failed)."""
+        return self._submit(rows)
+
+    def _submit(self, entry: Entry) -> asyncio.Future[Any]:
         if not self._tasks or self._rows_wake is None or self._ops_wake is None:
-            return await asyncio.to_thread(self._run_alone, entry)
+            return asyncio.ensure_future(asyncio.to_thread(self._run_alone, entry))
         future: asyncio.Future[Any] = asyncio.get_running_loop().create_future()
         if isinstance(entry, tuple):
             self._rows.append((entry, future))
@@ -192,7 +197,7 @@ class Recorder:
         else:
             self._ops.append((entry, future))
             self._ops_wake.set()
-        return await future
+        return future
 
     async def _lane(self, wake: asyncio.Event, flush: Callable[[], Awaitable[None]]) -> None:
         while not self._stopping:

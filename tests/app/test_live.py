@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import asyncio
 import time
+from collections import deque
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -233,6 +236,57 @@ def test_hidden_page_pauses_stepping(client: TestClient) -> None:
             )
         ws.send_json({"type": "visibility", "hidden": False, "t": 3.5})
         assert trainer.until("step")["step"] == count
+
+
+def training_steps_stored(client: TestClient) -> int:
+    with services(client).db.session() as db:
+        count = db.scalar(
+            select(func.count()).select_from(Step).join(Run).where(Run.phase == "training")
+        )
+    assert count is not None
+    return count
+
+
+def test_steps_keep_to_a_drift_free_schedule(database_url: str) -> None:
+    """Step k is sent at start + k·step: the typical interval is the step period itself, not
+    the period plus the time a step takes to be chosen and committed (a loop sleeping one
+    period after each step would be late by that much more at every step)."""
+    with TestClient(create_app(make_settings(database_url, step_ms=40))) as client:
+        token = start(client, max_steps=60)
+        with client.websocket_connect(f"/ws/{token}") as ws:
+            trainer = Trainer(ws)
+            trainer.through_practice()
+            trainer.train()
+    sent = [m["server_time"] for m in trainer.steps if m["phase"] == "training"]
+    intervals_ms = np.diff(sent) * 1000
+    assert len(intervals_ms) == 59
+    assert abs(float(np.median(intervals_ms)) - 40.0) < 0.7
+
+
+async def new_future() -> asyncio.Future[None]:
+    return asyncio.get_running_loop().create_future()
+
+
+def test_no_step_is_taken_while_the_page_is_not_taking_its_messages(client: TestClient) -> None:
+    token = start(client, max_steps=200)
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        trainer.through_practice()
+        trainer.train(max_steps=3)
+        session = next(iter(services(client).sessions.sessions.values()))
+        assert client.portal is not None
+        draining = client.portal.call(new_future)
+        # what a send the socket could not take leaves behind (see ParticipantSession.send)
+        session.backlog = (cast(Any, session.ws), deque(), draining)
+        time.sleep(0.05)
+        count = training_steps_stored(client)
+        time.sleep(0.2)  # 20 steps' worth
+        assert training_steps_stored(client) == count
+        session.backlog = None  # drained
+        client.portal.call(draining.set_result, None)
+        while (step := trainer.until("step"))["step"] < count:
+            pass
+        assert step["step"] == count
 
 
 def test_a_restarted_server_rebuilds_the_run_from_the_log(settings: Settings) -> None:

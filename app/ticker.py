@@ -1,0 +1,123 @@
+"""One event-loop timer for every live session's timed work.
+
+At 1,000 participants the server takes 1,250 steps a second, and each step is two timed
+moments (chosen and committed a little before it is due, sent when due) plus a deadline for
+acknowledging "shown" reports. As one coroutine per session with ``asyncio.sleep`` for each,
+every moment cost a coroutine resumption, a future, a timer handle and a libuv timer (about a
+third of the young objects the collector had to trace). Here each moment is one tuple in a
+heap, and one timer wakes the loop for everything due, which runs as plain callbacks in due
+order, in a batch: steps chosen in one tick go to the database in one group commit.
+
+Callbacks must not block or await; the little work that must (a phase change) they hand to a
+task. A callback that raises is logged and does not stop the others.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import heapq
+import itertools
+import logging
+import time
+from collections.abc import Callable, Coroutine
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+Callback = Callable[[Any], None]
+
+
+class Ticker:
+    """A heap of ``(due, order, callback, argument)`` on ``time.monotonic()``'s clock, served
+    by one ``call_later`` timer armed for the earliest entry.
+
+    ``slack_s``: an entry due within this much of now runs in the current tick (the event
+    loop's timers have millisecond resolution anyway)."""
+
+    def __init__(self, slack_s: float = 0.001) -> None:
+        self.slack_s = slack_s
+        self._heap: list[tuple[float, int, Callback, Any]] = []
+        self._order = itertools.count()  # ties run in the order scheduled
+        self._timer: asyncio.TimerHandle | None = None
+        self._armed_for = float("inf")
+        self._closed = False
+        self.ticks = 0
+
+    def __len__(self) -> int:
+        return len(self._heap)
+
+    def call_at(self, due: float, callback: Callback, argument: Any = None) -> None:
+        """Run ``callback(argument)`` at ``due`` (monotonic seconds) or as soon after as the
+        loop allows. Entries cannot be cancelled: a callback checks that it is still wanted."""
+        if self._closed:
+            return
+        heapq.heappush(self._heap, (due, next(self._order), callback, argument))
+        if due < self._armed_for - self.slack_s:
+            self._arm(due)
+
+    def _arm(self, due: float) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+        self._armed_for = due
+        self._timer = asyncio.get_running_loop().call_later(
+            max(0.0, due - time.monotonic()), self._tick
+        )
+
+    def _tick(self) -> None:
+        self._timer, self._armed_for = None, float("inf")
+        self.ticks += 1
+        heap = self._heap
+        while heap and heap[0][0] <= time.monotonic() + self.slack_s:
+            _, _, callback, argument = heapq.heappop(heap)
+            try:
+                callback(argument)
+            except Exception:
+                log.exception("timed callback %r failed", callback)
+        if heap and not self._closed:
+            self._arm(heap[0][0])
+
+    def close(self) -> None:
+        """Drop everything scheduled; later ``call_at``s do nothing."""
+        self._closed = True
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+        self._heap.clear()
+
+
+def start_eagerly(coroutine: Coroutine[Any, Any, None]) -> asyncio.Task[None] | None:
+    """Run ``coroutine`` now, up to its first suspension: None if it finished (an open
+    socket's send does, having nothing to wait for), else a task that runs the rest.
+
+    A timed callback cannot await, and a task per message would bring back the cost the
+    ticker removes; but a socket whose peer stops reading must hold up only its own
+    messages, so the rare send that has to wait goes on in a task of its own. Raises what
+    the coroutine raises before suspending."""
+    try:
+        waiting_on = coroutine.send(None)
+    except StopIteration:
+        return None
+    return asyncio.ensure_future(_resume(coroutine, waiting_on))
+
+
+async def _resume(coroutine: Coroutine[Any, Any, None], waiting_on: Any) -> None:
+    """What a task does for a coroutine that suspended: resume it whenever the future it
+    waits on is done (it reads that future's result itself), pass a cancellation in."""
+    while True:
+        try:
+            if isinstance(waiting_on, asyncio.Future):
+                await asyncio.wait((waiting_on,))
+            else:  # a bare yield: let the loop run once
+                await asyncio.sleep(0)
+        except asyncio.CancelledError as cancelled:
+            if isinstance(waiting_on, asyncio.Future):
+                waiting_on.cancel()
+            try:
+                waiting_on = coroutine.throw(cancelled)
+            except StopIteration:
+                return
+            continue
+        try:
+            waiting_on = coroutine.send(None)
+        except StopIteration:
+            return
