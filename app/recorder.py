@@ -26,6 +26,7 @@ across writers changes nothing that is stored (events carry the time they happen
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import time
 from collections import deque
@@ -139,6 +140,8 @@ class Recorder:
         self._ops: list[tuple[Entry, asyncio.Future[Any]]] = []
         self.op_budget_s = 0.010
         """An ops transaction stops taking ops after this long; the rest go in the next."""
+        self._rows_connection: Connection | None = None
+        """The rows lane's own connection, held from one group to the next."""
         self._rows_wake: asyncio.Event | None = None
         self._ops_wake: asyncio.Event | None = None
         self._tasks: list[asyncio.Task[None]] = []
@@ -173,6 +176,9 @@ class Recorder:
         await asyncio.gather(*self._tasks)
         self._tasks = []
         await self._flush()
+        if self._rows_connection is not None:
+            await asyncio.to_thread(self._rows_connection.close)
+            self._rows_connection = None
 
     async def write(self, op: Op) -> Any:
         """Run ``op(session)`` in the next group commit; returns its result once committed."""
@@ -238,8 +244,7 @@ class Recorder:
         """One transaction of rows only, on the driver's cursor."""
         began = time.perf_counter()
         try:
-            with self.db.engine.begin() as connection:
-                self._driver.execute(connection, gather_rows(entries))
+            self._commit_on_held_connection(gather_rows(entries))
             self.commit_ms.append((time.perf_counter() - began) * 1000)
             self.commits += 1
             self.ops_written += len(entries)
@@ -247,6 +252,23 @@ class Recorder:
         except Exception:
             log.exception("group commit of %d entries failed; retrying one by one", len(entries))
         return self._each_alone(entries)
+
+    def _commit_on_held_connection(self, batches: list[tuple[Rows, list[dict[str, Any]]]]) -> None:
+        """One transaction on the lane's held connection: a group pays for no pool checkout,
+        liveness ping or reset, which at hundreds of groups a second is CPU the event loop
+        wants. A failed group drops the connection (it may be broken): the entries are
+        retried alone on pooled connections, and the next group opens a fresh one."""
+        connection = self._rows_connection
+        if connection is None:
+            connection = self._rows_connection = self.db.engine.connect()
+        try:
+            with connection.begin():
+                self._driver.execute(connection, batches)
+        except Exception:
+            self._rows_connection = None
+            with contextlib.suppress(Exception):
+                connection.invalidate()
+            raise
 
     def _commit_ops(self, ops: list[Entry]) -> list[tuple[bool, Any]]:
         """Run ops in one transaction until the budget is spent; results of those run."""

@@ -147,6 +147,32 @@ def test_a_failing_op_fails_alone(database_url: str) -> None:
     db.dispose()
 
 
+def test_a_broken_connection_or_a_bad_row_loses_no_other_row(database_url: str) -> None:
+    """The rows lane holds its connection between groups; when that connection breaks (the
+    database restarted, say), the group is retried entry by entry and a fresh connection
+    takes over; a row the database refuses fails for its own writer only."""
+    _, run_id = a_run(database_url)
+
+    async def work(recorder: Recorder) -> tuple[object, object, list[Any]]:
+        await recorder.write_rows(*step_rows(run_id, step(0), ordinal=0))
+        held = recorder._rows_connection
+        assert held is not None
+        held.connection.dbapi_connection.close()  # type: ignore[union-attr]
+        writes = [recorder.write_rows(*step_rows(run_id, step(i), ordinal=i)) for i in (1, 2)]
+        writes.append(recorder.write_rows(*step_rows(run_id + 1000, step(3), ordinal=3)))
+        results = await asyncio.gather(*writes, return_exceptions=True)
+        await recorder.write_rows(*step_rows(run_id, step(4), ordinal=4))
+        return held, recorder._rows_connection, results
+
+    (held, fresh, results), _ = asyncio.run(record(database_url, work))
+    assert fresh is not None and fresh is not held
+    assert results[:2] == [None, None] and isinstance(results[2], Exception)  # no such run
+    db = Database(database_url)
+    with db.session() as session:
+        assert sorted(session.scalars(select(Step.index)).all()) == [0, 1, 2, 4]
+    db.dispose()
+
+
 @pytest.fixture(autouse=True)
 def _quiet_failures(caplog: pytest.LogCaptureFixture) -> None:
     caplog.set_level("CRITICAL", logger="app.recorder")  # the failing op is logged, on purpose
