@@ -290,7 +290,7 @@ class ParticipantSession:
         self.shown_acks.append({"shown": step, "phase": phase})
         if not self.ack_planned:
             self.ack_planned = True
-            self.manager.ticker.call_at(self.acks_due, self._acknowledge_if_due)
+            self.manager.ticker.call_at(self.acks_due, self._acknowledge_if_due, urgent=True)
 
     def _acknowledge_if_due(self, _: object) -> None:
         self.ack_planned = False
@@ -299,7 +299,7 @@ class ParticipantSession:
         if self.acks_due > time.monotonic() + self.manager.ticker.slack_s:
             # acknowledgements made after the deadline checked for were carried
             self.ack_planned = True
-            self.manager.ticker.call_at(self.acks_due, self._acknowledge_if_due)
+            self.manager.ticker.call_at(self.acks_due, self._acknowledge_if_due, urgent=True)
             return
         self.send_nowait(server_message("ack"))
 
@@ -489,7 +489,7 @@ class ParticipantSession:
             )
         await self.send(server_message("ack", seq=message.seq))
 
-    # --- the step loop ----------------------------------------------------------------------
+    # --- the step schedule ------------------------------------------------------------------
     def participant_now(self) -> float | None:
         """The participant's clock now, extrapolated from the last "shown" report."""
         if self.last_shown is None:
@@ -497,13 +497,12 @@ class ParticipantSession:
         t, received = self.last_shown
         return t + (time.monotonic() - received)
 
-    # --- the step schedule ------------------------------------------------------------------
     # Each step is chosen and committed ``lead_s`` before it is due and sent at its due time,
     # so commit latency never lands in the interval the participant sees. A pause at any
     # moment between a step's send and the next step's choice skips that choice; once the
     # pause is over, the step on screen gets a fresh interval. Each moment is an entry in the
     # manager's ticker carrying the schedule's generation: a stopped schedule's entries find
-    # a newer generation and do nothing.
+    # a newer generation and do nothing. Sends are urgent entries, choices are not.
     def start_stepping(self) -> None:
         self.stepping = True
         self.step_generation += 1
@@ -554,7 +553,7 @@ class ParticipantSession:
             return
         run.last_step = step
         self.pending_step = (step, committed)
-        self.manager.ticker.call_at(self.next_due, self._send_step, generation)
+        self.manager.ticker.call_at(self.next_due, self._send_step, generation, urgent=True)
 
     def _send_step(self, generation: int) -> None:
         if generation != self.step_generation or self.pending_step is None:

@@ -6,7 +6,8 @@ acknowledging "shown" reports. As one coroutine per session with ``asyncio.sleep
 every moment cost a coroutine resumption, a future, a timer handle and a libuv timer (about a
 third of the young objects the collector had to trace). Here each moment is one tuple in a
 heap, and one timer wakes the loop for everything due, which runs as plain callbacks in due
-order, in a batch: steps chosen in one tick go to the database in one group commit.
+order (sends first when the loop is behind), in a batch: steps chosen in one tick go to the
+database in one group commit.
 
 Callbacks must not block or await; the little work that must (a phase change) they hand to a
 task. A callback that raises is logged and does not stop the others.
@@ -28,15 +29,21 @@ Callback = Callable[[Any], None]
 
 
 class Ticker:
-    """A heap of ``(due, order, callback, argument)`` on ``time.monotonic()``'s clock, served
-    by one ``call_later`` timer armed for the earliest entry.
+    """Two heaps of ``(due, order, callback, argument)`` on ``time.monotonic()``'s clock,
+    served by one ``call_later`` timer armed for the earliest entry.
+
+    Entries are urgent (a step's send: lateness there is what the participant sees) or not
+    (choosing the next step, which has ``step_lead_ms`` of slack before its send is due).
+    When the loop falls behind, every urgent entry that is due runs before any other that is
+    due, so a burst of late work delays the choices, not the sends.
 
     ``slack_s``: an entry due within this much of now runs in the current tick (the event
     loop's timers have millisecond resolution anyway)."""
 
     def __init__(self, slack_s: float = 0.001) -> None:
         self.slack_s = slack_s
-        self._heap: list[tuple[float, int, Callback, Any]] = []
+        self._urgent: list[tuple[float, int, Callback, Any]] = []
+        self._relaxed: list[tuple[float, int, Callback, Any]] = []
         self._order = itertools.count()  # ties run in the order scheduled
         self._timer: asyncio.TimerHandle | None = None
         self._armed_for = float("inf")
@@ -44,14 +51,17 @@ class Ticker:
         self.ticks = 0
 
     def __len__(self) -> int:
-        return len(self._heap)
+        return len(self._urgent) + len(self._relaxed)
 
-    def call_at(self, due: float, callback: Callback, argument: Any = None) -> None:
+    def call_at(
+        self, due: float, callback: Callback, argument: Any = None, *, urgent: bool = False
+    ) -> None:
         """Run ``callback(argument)`` at ``due`` (monotonic seconds) or as soon after as the
         loop allows. Entries cannot be cancelled: a callback checks that it is still wanted."""
         if self._closed:
             return
-        heapq.heappush(self._heap, (due, next(self._order), callback, argument))
+        heap = self._urgent if urgent else self._relaxed
+        heapq.heappush(heap, (due, next(self._order), callback, argument))
         if due < self._armed_for - self.slack_s:
             self._arm(due)
 
@@ -66,15 +76,21 @@ class Ticker:
     def _tick(self) -> None:
         self._timer, self._armed_for = None, float("inf")
         self.ticks += 1
-        heap = self._heap
-        while heap and heap[0][0] <= time.monotonic() + self.slack_s:
-            _, _, callback, argument = heapq.heappop(heap)
+        urgent, relaxed = self._urgent, self._relaxed
+        while True:
+            now = time.monotonic() + self.slack_s
+            if urgent and urgent[0][0] <= now:
+                _, _, callback, argument = heapq.heappop(urgent)
+            elif relaxed and relaxed[0][0] <= now:
+                _, _, callback, argument = heapq.heappop(relaxed)
+            else:
+                break
             try:
                 callback(argument)
             except Exception:
                 log.exception("timed callback %r failed", callback)
-        if heap and not self._closed:
-            self._arm(heap[0][0])
+        if not self._closed and (urgent or relaxed):
+            self._arm(min(heap[0][0] for heap in (urgent, relaxed) if heap))
 
     def close(self) -> None:
         """Drop everything scheduled; later ``call_at``s do nothing."""
@@ -82,7 +98,8 @@ class Ticker:
         if self._timer is not None:
             self._timer.cancel()
             self._timer = None
-        self._heap.clear()
+        self._urgent.clear()
+        self._relaxed.clear()
 
 
 def start_eagerly(coroutine: Coroutine[Any, Any, None]) -> asyncio.Task[None] | None:

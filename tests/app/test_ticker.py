@@ -34,6 +34,24 @@ def test_callbacks_run_in_due_order_not_before_they_are_due() -> None:
     assert [name for name, _ in ran] == ["a", "a2", "b", "c"]  # ties in the order scheduled
 
 
+def test_when_the_loop_is_behind_urgent_entries_run_before_other_due_ones() -> None:
+    order: list[str] = []
+
+    async def main() -> None:
+        ticker = Ticker()
+        now = time.monotonic()
+        ticker.call_at(now + 0.01, order.append, "choose")
+        ticker.call_at(now + 0.02, order.append, "send", urgent=True)
+        ticker.call_at(now + 0.03, order.append, "choose later")
+        ticker.call_at(now + 0.5, order.append, "not yet", urgent=True)
+        time.sleep(0.05)  # the loop is held up: all but the last are overdue when it is back
+        await asyncio.sleep(0.1)
+        ticker.close()
+
+    run(main())
+    assert order == ["send", "choose", "choose later"]
+
+
 def test_an_earlier_entry_rearms_the_timer() -> None:
     ran: list[float] = []
 
