@@ -212,6 +212,15 @@ def test_disconnect_pauses_and_reconnect_resumes_at_the_same_step(client: TestCl
         assert "pause" in kinds and "resume" in kinds
 
 
+def training_steps_stored(client: TestClient) -> int:
+    with services(client).db.session() as db:
+        count = db.scalar(
+            select(func.count()).select_from(Step).join(Run).where(Run.phase == "training")
+        )
+    assert count is not None
+    return count
+
+
 def test_hidden_page_pauses_stepping(client: TestClient) -> None:
     token = start(client, max_steps=200)
     with client.websocket_connect(f"/ws/{token}") as ws:
@@ -222,29 +231,11 @@ def test_hidden_page_pauses_stepping(client: TestClient) -> None:
         time.sleep(0.2)
         ws.send_json({"type": "ping", "id": 1, "t": 3.1})
         trainer.until("pong")
-        with services(client).db.session() as db:
-            count = db.scalar(
-                select(func.count()).select_from(Step).join(Run).where(Run.phase == "training")
-            )
+        count = training_steps_stored(client)
         time.sleep(0.2)
-        with services(client).db.session() as db:
-            assert (
-                db.scalar(
-                    select(func.count()).select_from(Step).join(Run).where(Run.phase == "training")
-                )
-                == count
-            )
+        assert training_steps_stored(client) == count
         ws.send_json({"type": "visibility", "hidden": False, "t": 3.5})
         assert trainer.until("step")["step"] == count
-
-
-def training_steps_stored(client: TestClient) -> int:
-    with services(client).db.session() as db:
-        count = db.scalar(
-            select(func.count()).select_from(Step).join(Run).where(Run.phase == "training")
-        )
-    assert count is not None
-    return count
 
 
 def test_steps_keep_to_a_drift_free_schedule(database_url: str) -> None:
