@@ -10,14 +10,14 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     NUMBA_CACHE_DIR=/tmp/numba
 
 WORKDIR /srv/kermitbot
-COPY pyproject.toml README.md alembic.ini ./
+COPY pyproject.toml constraints.txt README.md alembic.ini ./
 COPY agent ./agent
 COPY app ./app
 COPY analysis ./analysis
 COPY migrations ./migrations
 COPY templates ./templates
 COPY static ./static
-RUN pip install --no-cache-dir -e . && mkdir -p /data && useradd --system kermitbot && chown kermitbot /data
+RUN pip install --no-cache-dir -c constraints.txt -e . && mkdir -p /data && useradd --system kermitbot && chown kermitbot /data
 USER kermitbot
 VOLUME ["/data"]
 EXPOSE 8000

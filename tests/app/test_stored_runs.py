@@ -1,0 +1,57 @@
+"""Runs stored by an earlier schema replay exactly as they ran.
+
+``tests/fixtures/avi_runs_schema_0003.sql.gz`` is a SQLite dump made by the code of schema
+revision 0003 (simulated ``local-bias`` sessions: two aVI-TAMER runs whose budget was
+``avi_updates_per_step``, and one VI-TAMER run). Its stored steps and final snapshots are what
+that code did live; replaying them with today's code must give the same actions, TD-update
+counts and final models.
+"""
+
+from __future__ import annotations
+
+import gzip
+import sqlite3
+from pathlib import Path
+
+from sqlalchemy import select
+
+from agent.engine import RunSpec, StepTaken, replay_run
+from app.db.models import Feedback, Run, Step
+from app.db.session import Database, upgrade_schema
+from app.runs import as_row, logged_engine_events
+
+FIXTURE = Path(__file__).resolve().parent.parent / "fixtures" / "avi_runs_schema_0003.sql.gz"
+
+
+def restore_dump(path: Path) -> str:
+    connection = sqlite3.connect(path)
+    with gzip.open(FIXTURE, "rt") as dump:
+        connection.executescript(dump.read())
+    connection.close()
+    return f"sqlite:///{path}"
+
+
+def test_runs_stored_with_an_update_budget_replay_as_they_ran(tmp_path: Path) -> None:
+    url = restore_dump(tmp_path / "stored.db")
+    upgrade_schema(url)
+    db = Database(url)
+    algorithms = []
+    with db.session() as session:
+        for run in session.scalars(select(Run).order_by(Run.id)).all():
+            algorithms.append(run.run_spec["learner"]["algorithm"])
+            steps = session.scalars(
+                select(Step).where(Step.run_id == run.id).order_by(Step.index)
+            ).all()
+            presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id)).all()
+            events = logged_engine_events([as_row(s) for s in steps], [as_row(f) for f in presses])
+            engine, outputs = replay_run(RunSpec.from_dict(run.run_spec), run.seed, events)
+            replayed = [o for o in outputs if isinstance(o, StepTaken)]
+            assert [s.action for s in replayed] == [s.action for s in steps]
+            assert [s.td_updates for s in replayed] == [s.td_updates for s in steps]
+            engine.end(run.end_participant_time)
+            assert run.final_snapshot is not None
+            snapshot = engine.learner.snapshot()
+            assert snapshot["weights"] == run.final_snapshot["weights"]
+            assert snapshot["planner"] == run.final_snapshot["planner"]
+    db.dispose()
+    assert algorithms.count("avi") == 2
