@@ -59,12 +59,21 @@ class LearnerConfig:
     delay: DelayConfig = field(default_factory=DelayConfig)
     vi_sweeps_per_step: int = 40
     """VI-TAMER / RVI-TAMER: full sweeps per step (one per 20 ms of an 800 ms step)."""
-    avi_updates_per_step: int = 1000
-    """aVI-TAMER: TD updates per step (a count, so replays are exact; Figure 11 used 1,000)."""
+    avi_trajectories_per_step: int | None = 1000
+    """aVI-TAMER: planning trajectories per step, each of ``avi_depth`` TD updates at most.
+
+    A count, not a time, so replays are exact. The authors' code counts planning samples the
+    same way (``AsynchDPAgent.numMCSamples``); Figure 11 of the main paper used 1,000, and
+    the study's per-subject medians were 589 (aVI-cont) and 1,004 (aVI-epis) a step."""
+    avi_updates_per_step: int | None = None
+    """aVI-TAMER, runs stored before the budget was counted in trajectories: their budget in
+    TD updates (the last trajectory of a step cut short at it). Set only by those runs'
+    stored configuration, which leaves ``avi_trajectories_per_step`` unset."""
     avi_depth: int = 40
-    """aVI-TAMER: length of each planning trajectory."""
-    ucb_constant: UcbConstant = "paper"
-    """aVI-TAMER: ``paper`` (1, default), ``code`` (2·10/(1−γ)) or a number."""
+    """aVI-TAMER: length of each planning trajectory (the code's PLANNING_DEPTH in the study)."""
+    ucb_constant: UcbConstant = "code"
+    """aVI-TAMER: ``code`` (default: the authors' code, 2·10/(1−γ), 2,000 at γ = 0.99, the limit
+    c → ∞ at γ = 1, see ``agent.planners.uct``), ``paper`` (1, as the paper states) or a number."""
     rvi_step_size: float = 0.5
     """RVI-TAMER: aperiodicity-transform step size τ in (0, 1]."""
     tie_tolerance: float = 1e-9
@@ -78,8 +87,15 @@ class LearnerConfig:
         if self.learning_rate <= 0:
             raise ValueError("learning rate must be positive")
         rbf_width_value(self.rbf_width)
-        if self.algorithm == "avi":
-            ucb_constant_value(self.ucb_constant, self.gamma)
+        if (self.avi_trajectories_per_step is None) == (self.avi_updates_per_step is None):
+            raise ValueError(
+                "give the aVI-TAMER budget as avi_trajectories_per_step (or, for a stored "
+                "run, avi_updates_per_step), not both"
+            )
+        budget = self.avi_trajectories_per_step or self.avi_updates_per_step or 0
+        if budget < 0 or self.avi_depth < 1:
+            raise ValueError("the aVI-TAMER budget must be >= 0 and its depth >= 1")
+        ucb_constant_value(self.ucb_constant, self.gamma)
         self.delay.build()
 
     def to_dict(self) -> dict[str, Any]:
@@ -89,6 +105,9 @@ class LearnerConfig:
     def from_dict(cls, data: dict[str, Any]) -> LearnerConfig:
         values = dict(data)
         values["delay"] = DelayConfig(**values.get("delay", {}))
+        if values.get("avi_updates_per_step") is not None:
+            # stored before the budget was counted in trajectories: the budget it ran with
+            values.setdefault("avi_trajectories_per_step", None)
         known = set(cls.__dataclass_fields__)
         unknown = set(values) - known
         if unknown:

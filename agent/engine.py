@@ -128,11 +128,13 @@ class SessionEngine:
     def steps_left(self) -> int:
         return self.spec.stop.max_steps - self.steps
 
-    def step_due(self, participant_now: float | None = None) -> StepTaken:
+    def step_due(self, participant_now: float | None = None, *, plan: bool = True) -> StepTaken:
+        """The next step. With ``plan=False`` its planning is left pending (``td_updates``
+        is 0 until the driver runs ``learner.run_pending_plan``; see ``Learner.act``)."""
         if self.end_reason is not None:
             raise RuntimeError("the run is over")
         state = self.position
-        decision = self.learner.act(state, participant_now)
+        decision = self.learner.act(state, participant_now, plan=plan)
         landed = int(self.task.env_next[state, decision.action])
         goal = landed == self.task.goal
         pit = self.task.pit is not None and landed == self.task.pit

@@ -45,7 +45,12 @@ def build_planner(task: Task, config: LearnerConfig) -> Planner:
         return ValueIteration(task, config.gamma, config.vi_sweeps_per_step)
     if config.algorithm == "avi":
         return UctValueIteration(
-            task, config.gamma, config.avi_updates_per_step, config.avi_depth, config.ucb_constant
+            task,
+            config.gamma,
+            config.avi_trajectories_per_step,
+            config.avi_depth,
+            config.ucb_constant,
+            updates_per_step=config.avi_updates_per_step,
         )
     return RelativeValueIteration(task, config.vi_sweeps_per_step, config.rvi_step_size)
 
@@ -63,6 +68,8 @@ class Learner:
         self.H: FloatArray = self.model.table()
         self.steps_taken = 0
         self.td_updates_total = 0
+        self.pending_plan: tuple[int, FloatArray, FloatArray] | None = None
+        """The planning a step left for the driver to run: (from state, Ĥ, priorities)."""
 
     # --- events -------------------------------------------------------------------------
     def step_shown(self, step: int, participant_time: float) -> None:
@@ -76,25 +83,49 @@ class Learner:
         self.credit.add_press(Press(seq, value, participant_time, step_on_screen))
 
     def act(
-        self, state: int, participant_now: float | None = None, forced: int | None = None
+        self,
+        state: int,
+        participant_now: float | None = None,
+        forced: int | None = None,
+        *,
+        plan: bool = True,
     ) -> Decision:
         """The next action is due at ``state``; ``participant_now`` is the driver's best
         knowledge of the participant's clock (it lets steps finish without waiting for the
         next message). Returns the action and the samples learned from.
 
         ``forced`` makes the learner take a given action instead of its own choice: analysis
-        uses it to put another planner through a logged trajectory (the heat maps)."""
+        uses it to put another planner through a logged trajectory (the heat maps).
+
+        With ``plan=False`` the step's planning is left pending (the decision's
+        ``td_updates`` is 0) for the driver to run with ``run_pending_plan``, on another
+        thread if it likes: planning reads only Ĥ and the random priorities drawn here, and
+        writes only the planner's values, so presses and "shown" reports may be given to the
+        learner meanwhile and the result is the same as planning at once. Nothing else may
+        be asked of the learner until the plan has run."""
+        self._no_plan_pending()
         self.credit.advance_clock(participant_now)
         finished = self._learn(self.credit.finish_ready())
         action = self._greedy_action(state) if forced is None else forced
         step = self.steps_taken
         self.credit.add_step(step, state, action)
         self.steps_taken += 1
-        td_updates = self._plan(self.task.position_after(state, action))
+        self.pending_plan = (self.task.position_after(state, action), self.H, self._priority())
+        td_updates = self.run_pending_plan() if plan else 0
         return Decision(step, state, action, tuple(finished), td_updates)
+
+    def run_pending_plan(self) -> int:
+        """The planning left pending by ``act(plan=False)``; returns its TD updates."""
+        assert self.pending_plan is not None, "no planning is pending"
+        state, H, priority = self.pending_plan
+        updates = self.planner.plan(H, state, priority)
+        self.td_updates_total += updates
+        self.pending_plan = None
+        return updates
 
     def finish(self, participant_end: float | None = None) -> tuple[FinishedStep, ...]:
         """The run ended: the last step stayed on screen until ``participant_end``."""
+        self._no_plan_pending()
         self.credit.advance_clock(participant_end)
         return tuple(self._learn(self.credit.finish_all(participant_end)))
 
@@ -112,19 +143,25 @@ class Learner:
             return tied[0]
         return tied[int(self.rng.integers(len(tied)))]
 
-    def _plan(self, state: int) -> int:
-        priority: FloatArray
+    def _priority(self) -> FloatArray:
+        """This step's random tie-breaking priorities for the planner (drawn in step order)."""
         if isinstance(self.planner, UctValueIteration):
-            priority = self.rng.random(self.H.shape)
-        else:
-            priority = self.H  # unused by full sweeps
-        updates = self.planner.plan(self.H, state, priority)
-        self.td_updates_total += updates
-        return updates
+            return self.rng.random(self.H.shape)
+        return self.H  # unused by full sweeps
+
+    def _no_plan_pending(self) -> None:
+        if self.pending_plan is not None:
+            raise RuntimeError("the last step's planning has not run yet")
+
+    @property
+    def plans_off_loop(self) -> bool:
+        """Whether a step's planning is heavy enough to run on a planning thread."""
+        return self.planner.heavy
 
     # --- read access for analysis --------------------------------------------------------
     def greedy_actions(self, state: int) -> list[int]:
         """All actions whose value is within the tie tolerance of the best."""
+        self._no_plan_pending()
         values = self.planner.action_values(self.H, state)
         best = float(values.max())
         tolerance = self.config.tie_tolerance * max(1.0, abs(best))
@@ -134,6 +171,7 @@ class Learner:
         return self.H.copy()
 
     def state_values(self) -> FloatArray:
+        self._no_plan_pending()
         return self.planner.state_values(self.H)
 
     def action_value_table(self) -> FloatArray:
@@ -149,6 +187,7 @@ class Learner:
 
     # --- snapshots ----------------------------------------------------------------------
     def snapshot(self) -> dict[str, Any]:
+        self._no_plan_pending()
         return {
             "version": SNAPSHOT_VERSION,
             "task": self.task.spec.to_dict(),

@@ -23,7 +23,9 @@ OFF_PATH_STATES: tuple[Cell, ...] = (
 )  # fmt: skip
 BLOCKED_CELL: Cell = (5, 2)
 INTO_BLOCKED: tuple[tuple[Cell, int], ...] = (((5, 1), DOWN), ((5, 3), UP))
-MAX_TEST_STEPS = 100
+STEP_LIMIT = 100
+"""A test passes if the agent reaches the water in fewer than this many steps (000: "in less
+than 100 time steps"): on step 99 it passes, on step 100 it fails."""
 
 
 @dataclass(frozen=True)
@@ -66,12 +68,12 @@ class TrainedAgent:
 
 
 def walk_to_goal(
-    task: Task, H: FloatArray, planner: Planner, start: int, max_steps: int = MAX_TEST_STEPS
+    task: Task, H: FloatArray, planner: Planner, start: int, limit: int = STEP_LIMIT
 ) -> int | None:
-    """Steps the agent needs from ``start`` to the water (None: not within ``max_steps``)."""
+    """Steps the agent needs from ``start`` to the water (None: not in fewer than ``limit``)."""
     state = start
     priority = np.zeros(H.shape)  # no randomness: ties go to the lowest action
-    for step in range(1, max_steps + 1):
+    for step in range(1, limit):
         values = planner.action_values(H, state)
         action = int(np.argmax(values))
         landed = int(task.env_next[state, action])

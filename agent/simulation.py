@@ -3,7 +3,8 @@
 The trainer sees exactly what a participant would: each step drawn a few milliseconds after
 it is due, then presses at simulated times. Events reach the engine in the order a live
 server would apply them: presses made before a step is due are delivered before that step.
-A 450-step session costs milliseconds; nothing sleeps.
+Steps follow the study's timing (``agent.timing``: a move into the water or the pit stays
+creditable 2.6 s). A 450-step session costs milliseconds; nothing sleeps.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 
 from agent.engine import EngineEvent, RunFinished, RunSpec, SessionEngine, StepDue, StepTaken
 from agent.replay import KeyPress, RunEnded, Shown
+from agent.timing import EPISODE_END_PAUSE_S, STEP_S, seconds_to_next_step
 from agent.trainers import SeenStep, SimulatedTrainer, TrainerProfile
 
 DISPLAY_LATENCY = (0.004, 0.030)
@@ -40,7 +42,8 @@ def simulate_session(
     profile: TrainerProfile,
     trainer_rng: np.random.Generator,
     *,
-    step_s: float = 0.8,
+    step_s: float = STEP_S,
+    pause_s: float = EPISODE_END_PAUSE_S,
     start_time: float = 0.0,
 ) -> SimulatedSession:
     engine = SessionEngine(spec, engine_seed)
@@ -73,7 +76,7 @@ def simulate_session(
         for t, value in trainer.react(seen, shown):
             seq += 1
             heapq.heappush(pending, (t, seq, value))
-        now += step_s
+        now += seconds_to_next_step(step.goal or step.pit, step_s, pause_s)
     deliver_until(now)  # the last step stays on screen for its interval
     session.events.append(RunEnded(now))
     session.finished = engine.end(now)

@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
+from agent.config import LearnerConfig
 from agent.engine import RunSpec, StepDue
 from agent.gridworld import Cell, make_task, shortest_path_lengths
 from agent.learner import Learner
@@ -16,6 +17,7 @@ from app.runs import logged_engine_events
 
 VI_SWEEPS = 2000
 AVI_TRAJECTORIES = 1000
+"""Planning trajectories per step of the aVI-TAMER value function (Figure 11: 1,000)."""
 
 
 @dataclass
@@ -38,11 +40,15 @@ def heat_map(
     task = make_task(spec.task)
     optimal = int(shortest_path_lengths(task, task.goal)[task.start])
     vi_config = replace(spec.learner, algorithm="vi", vi_sweeps_per_step=VI_SWEEPS)
+    # an aVI-TAMER run keeps its own UCB constant and depth; others take the defaults
+    avi_settings = spec.learner if spec.learner.algorithm == "avi" else LearnerConfig()
     avi_config = replace(
         spec.learner,
         algorithm="avi",
-        avi_updates_per_step=AVI_TRAJECTORIES * spec.learner.avi_depth,
-        ucb_constant="paper" if spec.learner.gamma >= 1 else spec.learner.ucb_constant,
+        avi_trajectories_per_step=AVI_TRAJECTORIES,
+        avi_updates_per_step=None,
+        avi_depth=avi_settings.avi_depth,
+        ucb_constant=avi_settings.ucb_constant,
     )
     learners = [Learner(task, vi_config, run["seed"]), Learner(task, avi_config, run["seed"])]
     by_index = {s["index"]: s for s in steps}

@@ -85,6 +85,10 @@ class ParticipantMetrics:
     relapses: int = 0
     pits: int = 0
     td_updates_per_step: float = 0.0
+    planning_trajectories_per_step: int | None = None
+    """aVI-TAMER: the run's planning budget, trajectories per step (the unit of the study's
+    medians, 589 aVI-cont and 1,004 aVI-epis); ``None`` for other planners, and for runs
+    stored with a budget in TD updates (``td_updates_per_step`` is their measure)."""
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -209,6 +213,8 @@ def measure(
     )
     m.pits = sum(1 for s in steps[:end] if s["pit"])
     m.td_updates_per_step = float(np.median([s["td_updates"] for s in steps])) if steps else 0.0
+    if spec.learner.algorithm == "avi":
+        m.planning_trajectories_per_step = spec.learner.avi_trajectories_per_step
 
 
 def exclusion(

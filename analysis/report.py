@@ -20,7 +20,7 @@ PARTICIPANT_COLUMNS = (
     "participant_id", "condition", "algorithm", "gamma", "episodic", "simulated", "excluded",
     "run_id", "steps", "window_steps", "episodes_finished", "time_to_first_goal", "reached_goal",
     "success", "positive", "negative", "ratio", "feedback_per_100_steps", "had_optimal_episode",
-    "relapses", "pits", "td_updates_per_step", "positive_circuit", "off_path_successes", "blocked_path",
+    "relapses", "pits", "td_updates_per_step", "planning_trajectories_per_step", "positive_circuit", "off_path_successes", "blocked_path",
 )  # fmt: skip
 
 

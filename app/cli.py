@@ -10,6 +10,7 @@ from agent.config import LearnerConfig
 from agent.gridworld import ACTIONS, TaskSpec, make_task, optimal_actions
 from agent.learner import Learner
 from agent.presets import PRESETS
+from agent.timing import seconds_to_next_step
 from agent.trainers import POPULATIONS
 
 
@@ -23,13 +24,14 @@ def demo(args: argparse.Namespace) -> int:
         decision = learner.act(state, now)
         learner.step_shown(step, now)
         value = 1.0 if decision.action in good[state] else -1.0
-        learner.key_press(step, value, now + 0.3, step)  # reacts 0.3 s after seeing the move
+        # 0.6 s after the move is drawn: with the 0.15–0.40 s delay, all credit is this move's
+        learner.key_press(step, value, now + 0.6, step)
         reached = int(task.env_next[state, decision.action]) == task.goal
         goals += reached
         if reached or step % 50 == 0:
             print(f"step {step:3}  {ACTIONS[decision.action]:5}  goals {goals}")
         state = task.position_after(state, decision.action)
-        now += 0.8
+        now += seconds_to_next_step(reached)
     learner.finish(now)
     print(f"{goals} goals in {args.steps} steps; Ĥ updates {learner.reward_updates}")
     return 0

@@ -2,8 +2,9 @@
 
 One ``ParticipantSession`` per participant in a live stage (control, practice, training),
 kept by the ``SessionManager`` across reconnects. Practice and training step on a drift-free
-schedule (step k due at start + k·step), paused while the socket is gone or the page hidden,
-and resumed at the same step with the same agent. A step is committed before it is sent, a
+schedule (each step due one period after the last, longer after the water: ``agent.timing``),
+paused while the socket is gone or the page hidden, and resumed at the same step with the same
+agent. A step is committed before it is sent, a
 press before it is acknowledged. Every session's timed moments are entries in the manager's
 one ``Ticker`` (``app.ticker``), run as callbacks, not coroutines sleeping per session.
 
@@ -20,6 +21,8 @@ import logging
 import time
 from collections import deque
 from collections.abc import Awaitable, Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from functools import partial
 from typing import Any
 
@@ -29,6 +32,7 @@ from sqlalchemy.orm import Session
 
 from agent.engine import ControlEngine, SessionEngine, StepTaken
 from agent.gridworld import ACTIONS, GridMap
+from agent.timing import seconds_to_next_step, seconds_to_start_drawn
 from app import leases
 from app.collector import Pauses
 from app.db.models import Participant
@@ -70,7 +74,11 @@ def grid_description(grid: GridMap, pit: bool) -> dict[str, Any]:
     }
 
 
-def step_message(step: StepTaken, phase: str) -> dict[str, Any]:
+def step_message(step: StepTaken, phase: str, step_s: float, pause_s: float) -> dict[str, Any]:
+    """A move as the page draws it. After a move into the water or the pit the page draws the
+    robot at the start ``start_drawn_after_ms`` later, as the study's loop did
+    (``agent.timing``)."""
+    reached_end = step.goal or step.pit
     return server_message(
         "step",
         phase=phase,
@@ -83,6 +91,9 @@ def step_message(step: StepTaken, phase: str) -> dict[str, Any]:
         pit=step.pit,
         goals=step.goals,
         steps_left=step.steps_left,
+        start_drawn_after_ms=(
+            round(1000 * seconds_to_start_drawn(step_s, pause_s)) if reached_end else None
+        ),
         server_time=time.time(),
     )
 
@@ -127,6 +138,8 @@ class ParticipantSession:
         self.pauses_seen = 0  # ``pauses`` when the last step was sent
         self.waiting_for_resume = False
         self.pending_step: tuple[StepTaken, asyncio.Future[None]] | None = None
+        self.planning: asyncio.Future[int] | None = None
+        """A step's planning running on a planning thread (``_choose_step``)."""
         self.finish_task: asyncio.Task[None] | None = None
 
     def publish(self, message: dict[str, Any]) -> None:
@@ -209,11 +222,12 @@ class ParticipantSession:
             phase=self.phase,
             map=grid_description(engine.task.grid, engine.task.pit is not None),
             position=list(position),
-            last_step=step_message(last, self.phase) if last else None,
+            last_step=self.manager.step_message(last, self.phase) if last else None,
             goals=goals,
             goals_needed=engine.goals_needed if isinstance(engine, ControlEngine) else None,
             steps_left=steps_left,
             step_ms=self.settings.step_ms,
+            episode_end_pause_ms=self.settings.episode_end_pause_ms,
             started=NOT_STARTED not in self.pause_reasons,
             next_seq=max(self.run.feedback_seqs, default=0) + 1,
         )
@@ -340,6 +354,7 @@ class ParticipantSession:
                 return
             self.closed = True
             self.stop_stepping()
+            await self.planned()
             run = self.run
 
             def op(session: Session) -> None:
@@ -435,7 +450,7 @@ class ParticipantSession:
         step = run.engine.move(ACTIONS.index(message.action))
         await self.recorder.write_rows(*step_rows(run.run_id, step, self._ordinal()))
         run.last_step = step
-        await self.send(step_message(step, "control"))
+        await self.send(self.manager.step_message(step, "control"))
         if run.engine.done:
             await self._finish_phase(step.end_reason or "goals", None)
 
@@ -526,7 +541,8 @@ class ParticipantSession:
 
     def _resume_stepping(self) -> None:
         self.waiting_for_resume = False
-        self.next_due = time.monotonic() + self.manager.step_s
+        last = self.run.last_step if self.run is not None else None
+        self.next_due = time.monotonic() + self.manager.seconds_to_next_step(last)
         self.pauses_seen = self.pauses
         self._plan_choice()
 
@@ -539,21 +555,72 @@ class ParticipantSession:
             else:
                 self._resume_stepping()
             return
-        if self.backlog is not None:  # the page is not taking its messages: no step for now
+        if self.backlog is not None or self.planning is not None:
+            # the page is not taking its messages, or the last step is still being planned
+            # (an earlier schedule's): no step for now
             self.next_due = time.monotonic() + self.manager.step_s
             self._plan_choice()
             return
         run = self.run
         assert run is not None and isinstance(run.engine, SessionEngine)
+        engine = run.engine
+        # A heavy planner (aVI-TAMER) plans on the manager's planning threads, off the event
+        # loop. The step's ordinal is taken now, so the replay applies every press and report
+        # that reaches the learner during the planning after this step, as it happened.
+        off_loop = engine.learner.plans_off_loop
         try:
-            step = run.engine.step_due(self.participant_now())
-            committed = self.recorder.submit_rows(*step_rows(run.run_id, step, self._ordinal()))
+            ordinal = self._ordinal()
+            step = engine.step_due(self.participant_now(), plan=not off_loop)
+        except Exception as error:
+            self._step_failed(error)
+            return
+        if not off_loop:
+            self._commit_step(generation, run, step, ordinal, None)
+            return
+        planning = asyncio.get_running_loop().run_in_executor(
+            self.manager.planners, engine.learner.run_pending_plan
+        )
+        self.planning = planning
+        planning.add_done_callback(
+            lambda done: self._commit_step(generation, run, step, ordinal, done)
+        )
+
+    def _commit_step(
+        self,
+        generation: int,
+        run: OpenedRun,
+        step: StepTaken,
+        ordinal: int,
+        planning: asyncio.Future[int] | None,
+    ) -> None:
+        """Record a step the engine has taken (its planning done), then plan its send. A step
+        taken is always recorded, even if the schedule was stopped while it was planned."""
+        if planning is not None:
+            self.planning = None
+            if planning.cancelled():  # the server is shutting down
+                return
+            error = planning.exception()
+            if error is not None:
+                self._step_failed(error)
+                return
+            step = replace(step, td_updates=planning.result())
+        try:
+            committed = self.recorder.submit_rows(*step_rows(run.run_id, step, ordinal))
         except Exception as error:
             self._step_failed(error)
             return
         run.last_step = step
+        if generation != self.step_generation:
+            return
         self.pending_step = (step, committed)
         self.manager.ticker.call_at(self.next_due, self._send_step, generation, urgent=True)
+
+    async def planned(self) -> None:
+        """Wait for a step's planning in flight, before anything reads the learner's values."""
+        while self.planning is not None:
+            with contextlib.suppress(Exception):
+                await asyncio.shield(self.planning)
+            await asyncio.sleep(0)  # its done callback runs first and clears it
 
     def _send_step(self, generation: int) -> None:
         if generation != self.step_generation or self.pending_step is None:
@@ -572,8 +639,8 @@ class ParticipantSession:
         manager = self.manager
         now = time.monotonic()
         manager.step_lateness_ms.append((now - self.next_due) * 1000)
-        self.send_nowait(step_message(step, run.phase))
-        self.next_due += manager.step_s
+        self.send_nowait(manager.step_message(step, run.phase))
+        self.next_due += manager.seconds_to_next_step(step)
         if now - self.next_due > manager.step_s:  # fell a whole step behind: no burst
             self.next_due = now
         self.pauses_seen = self.pauses
@@ -607,6 +674,7 @@ class ParticipantSession:
 
     async def _finish_phase(self, reason: str, end_time: float | None) -> None:
         async with self.lock:
+            await self.planned()
             run = self.run
             assert run is not None
             engine = run.engine
@@ -654,13 +722,25 @@ class SessionManager:
         self.tasks: set[asyncio.Task[Any]] = set()
         self.renewal_task: asyncio.Task[None] | None = None
         self.ticker = Ticker()
+        self.planners = ThreadPoolExecutor(settings.planner_threads, "planner")
+        """Threads for heavy planning (its kernels release the GIL): every core serves."""
         self.step_s = settings.step_ms / 1000
         self.lead_s = min(settings.step_lead_ms / 1000, self.step_s / 2)
         """A step is chosen and committed this long before it is due."""
+        self.pause_s = settings.episode_end_pause_ms / 1000
+        """The pause after a move into the water or the pit (``agent.timing``)."""
         self.step_lateness_ms: deque[float] = deque(maxlen=100_000)
         """How late each recent step was sent against its schedule (for the operator)."""
         self.collector_pauses: Pauses | None = None
         """Garbage-collection pauses, where the server's collector policy is installed."""
+
+    def seconds_to_next_step(self, shown: StepTaken | None) -> float:
+        """How long the step ``shown`` stays on screen before the next is due."""
+        reached_end = shown is not None and (shown.goal or shown.pit)
+        return seconds_to_next_step(reached_end, self.step_s, self.pause_s)
+
+    def step_message(self, step: StepTaken, phase: str) -> dict[str, Any]:
+        return step_message(step, phase, self.step_s, self.pause_s)
 
     def spawn(self, coro: Awaitable[Any]) -> asyncio.Task[Any]:
         task = asyncio.ensure_future(coro)
@@ -785,6 +865,7 @@ class SessionManager:
         if timing:
             log.info(timing)
         self.ticker.close()
+        self.planners.shutdown(wait=False, cancel_futures=True)
         for task in list(self.tasks):
             task.cancel()
         for task in list(self.tasks):

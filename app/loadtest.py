@@ -36,6 +36,7 @@ import uvloop
 import websockets
 
 from agent.gridworld import ACTIONS, TaskSpec, make_task, optimal_actions
+from agent.timing import seconds_to_next_step
 
 PRESS_PROBABILITY = 0.4
 
@@ -109,6 +110,7 @@ async def participant(
     seq = 0
     last_step_at: float | None = None
     last_sent_at: float | None = None
+    expected_ms = 0.0  # the interval the last step was due to last (longer after the water)
     in_training = False
     async with websockets.connect(url, max_size=2**20, open_timeout=60, compression=None) as ws:
         task = None
@@ -140,10 +142,12 @@ async def participant(
                         out.training_when_measured += 1
                 measured = last_step_at is not None and last_step_at >= window.measure_from
                 if measured and last_step_at is not None and last_sent_at is not None:
-                    out.intervals_ms.append((now - last_step_at) * 1000 - out.step_ms)
-                    sent = (message["server_time"] - last_sent_at) * 1000 - out.step_ms
+                    out.intervals_ms.append((now - last_step_at) * 1000 - expected_ms)
+                    sent = (message["server_time"] - last_sent_at) * 1000 - expected_ms
                     out.sent_intervals_ms.append(sent)
                 last_step_at, last_sent_at = now, message["server_time"]
+                reached_end = bool(message["goal"] or message["pit"])
+                expected_ms = 1000 * seconds_to_next_step(reached_end, out.step_ms / 1000)
                 t = time.time()
                 await ws.send(
                     _text(

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import os
 from functools import lru_cache
 from pathlib import Path
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from agent.timing import EPISODE_END_PAUSE_S, STEP_S
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -22,14 +25,21 @@ class Settings(BaseSettings):
     """Base URL participants reach (for printed and copied links); default http://host:port."""
     secret_key: str = ""
     """Keys the worker-id hash. Empty: a random key is made once and kept in the database."""
-    step_ms: int = Field(default=800, ge=1)
-    """The agent takes one step every ``step_ms`` milliseconds (the papers: 800)."""
+    step_ms: int = Field(default=round(1000 * STEP_S), ge=1)
+    """The agent takes one step every ``step_ms`` milliseconds (the papers: 800). After a move
+    into the water or the pit the next follows two periods and a 1 s pause later
+    (``agent.timing``)."""
+    episode_end_pause_ms: float = Field(default=1000 * EPISODE_END_PAUSE_S, ge=0)
+    """The pause after a move into the water or the pit, besides its two ticks (the study's
+    code: 1,000 ms; ``agent.timing``)."""
     abandon_after_s: float = Field(default=300.0, gt=0)
     """A run paused this long (socket gone or page hidden) is abandoned, its slot released."""
     step_lead_ms: float = Field(default=60.0, ge=0)
     """Each step is chosen and committed this long before it is due, then sent exactly when
     due (at most half a step). A key press arriving in that window counts from the next step
     on, as if the network were this much slower; it is never lost or mis-credited."""
+    planner_threads: int = Field(default_factory=lambda: os.cpu_count() or 2, ge=1)
+    """Threads that run aVI-TAMER's planning off the event loop (default: one per core)."""
     practice_steps: int = Field(default=60, ge=1)
     control_goals: int = Field(default=2, ge=1)
     max_message_bytes: int = Field(default=4096, ge=256)

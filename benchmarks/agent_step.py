@@ -1,7 +1,8 @@
 """Microseconds per agent step (credit + Ĥ update + planning + action) on Loop-Maze.
 
 Run: ``python benchmarks/agent_step.py [--steps N]``. Prints median and p99 per planner at
-its default budget, and aVI-TAMER at 1,000 and 4,800 TD updates per step. Each step feeds
+its default budget, and aVI-TAMER at the study's median 589 and the default 1,000 planning
+trajectories (of depth 40) per step, continuing and episodic. Each step feeds
 the learner what a live session would: the action due, the "shown" report, and a key press
 on about half the steps.
 """
@@ -17,17 +18,22 @@ from agent.config import LearnerConfig
 from agent.gridworld import TaskSpec, make_task
 from agent.learner import Learner
 
-CASES: list[tuple[str, LearnerConfig]] = [
-    ("VI-TAMER (40 sweeps = 4,800 backups)", LearnerConfig(algorithm="vi", gamma=0.99)),
-    ("TAMER (VI, gamma 0)", LearnerConfig(algorithm="vi", gamma=0.0)),
-    ("RVI-TAMER (40 sweeps)", LearnerConfig(algorithm="rvi")),
-    ("aVI-TAMER (1,000 TD updates)", LearnerConfig(algorithm="avi", avi_updates_per_step=1000)),
-    ("aVI-TAMER (4,800 TD updates)", LearnerConfig(algorithm="avi", avi_updates_per_step=4800)),
+CASES: list[tuple[str, LearnerConfig, TaskSpec]] = [
+    ("VI-TAMER (40 sweeps = 4,800 backups)", LearnerConfig(algorithm="vi", gamma=0.99), TaskSpec()),
+    ("TAMER (VI, gamma 0)", LearnerConfig(algorithm="vi", gamma=0.0), TaskSpec()),
+    ("RVI-TAMER (40 sweeps)", LearnerConfig(algorithm="rvi"), TaskSpec()),
+    (
+        "aVI-TAMER (589 trajectories)",
+        LearnerConfig(algorithm="avi", avi_trajectories_per_step=589),
+        TaskSpec(),
+    ),
+    ("aVI-TAMER (1,000 trajectories)", LearnerConfig(algorithm="avi"), TaskSpec()),
+    ("aVI-TAMER episodic (1,000 traj.)", LearnerConfig(algorithm="avi"), TaskSpec(episodic=True)),
 ]
 
 
-def measure(config: LearnerConfig, steps: int, seed: int = 0) -> np.ndarray:
-    task = make_task(TaskSpec())
+def measure(config: LearnerConfig, spec: TaskSpec, steps: int, seed: int = 0) -> np.ndarray:
+    task = make_task(spec)
     learner = Learner(task, config, seed)
     rng = np.random.default_rng(seed)
     state, now, seq = task.start, 0.0, 0
@@ -54,8 +60,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000)
     args = parser.parse_args()
     print(f"{'planner':40} {'median µs':>10} {'p99 µs':>10}   ({args.steps} steps each)")
-    for name, config in CASES:
-        t = measure(config, args.steps)
+    for name, config, spec in CASES:
+        t = measure(config, spec, args.steps)
         print(f"{name:40} {np.median(t):10.1f} {np.percentile(t, 99):10.1f}")
 
 

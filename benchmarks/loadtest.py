@@ -4,8 +4,9 @@ For each count: a fresh database (SQLite file, or a new PostgreSQL database with
 ``--servers`` server processes on it, and ``kermitbot loadtest`` against them (participants
 arrive at ``--arrivals`` a second, 10 by default; 30 s are measured from ``--settle`` seconds
 after the last arrived, 60 by default). Participants train in the VI-TAMER conditions
-of the continuing-task preset, or with ``--algorithm avi`` in aVI-TAMER conditions (1,000 UCT
-updates a step, the papers' setting). Practice is cut to 5 steps so that everyone measured is
+of the continuing-task preset, with ``--algorithm avi`` in aVI-TAMER conditions (1,000 planning
+trajectories a step, the default), or with ``--algorithm failure-state`` in that preset's four
+conditions (half of them aVI-TAMER). Practice is cut to 5 steps so that everyone measured is
 in training. Prints one line per count and the largest count that meets the target: every
 participant in training throughout the measurement (N concurrent participants), p99
 step-interval error ≤ 20 ms (as received) and nothing lost. With a short ``--settle`` (say 10)
@@ -43,6 +44,11 @@ from tests.conftest import fresh_postgres_url
 from tests.live_server import free_port, start_server, stop_server, wait_for_port
 
 TARGET_P99_MS = 20.0
+CONDITIONS = {
+    "vi": "VI-TAMER conditions",
+    "avi": "aVI-TAMER conditions (1,000 trajectories a step)",
+    "failure-state": "the failure-state preset (half VI-TAMER, half aVI-TAMER)",
+}
 
 
 @contextmanager
@@ -60,12 +66,15 @@ def prepare(url: str, algorithm: str) -> str:
     if algorithm == "vi":
         db.dispose()
         return "demo"  # the continuing-task preset: VI-TAMER at five discount factors
-    preset = get_preset("local-bias")
-    conditions = [c for c in preset.conditions if c.run.learner.algorithm == "avi"]
+    if algorithm == "failure-state":
+        conditions = list(get_preset("failure-state").conditions)  # half VI, half aVI
+    else:
+        preset = get_preset("local-bias")
+        conditions = [c for c in preset.conditions if c.run.learner.algorithm == "avi"]
     with db.transaction() as session:
-        create_experiment(session, "load-avi", conditions, name="Load: aVI-TAMER")
+        create_experiment(session, "load", conditions, name=f"Load: {algorithm}")
     db.dispose()
-    return "load-avi"
+    return "load"
 
 
 def one_run(n: int, args: argparse.Namespace) -> dict[str, Any]:
@@ -98,7 +107,12 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=30.0)
     parser.add_argument("--servers", type=int, default=1, help="server processes, one database")
     parser.add_argument("--postgres", action="store_true", help="PostgreSQL at 127.0.0.1:5432")
-    parser.add_argument("--algorithm", choices=["vi", "avi"], default="vi")
+    parser.add_argument(
+        "--algorithm",
+        choices=["vi", "avi", "failure-state"],
+        default="vi",
+        help="VI-TAMER conditions, aVI-TAMER conditions, or the failure-state preset's mix",
+    )
     parser.add_argument(
         "--arrivals", type=float, default=10.0, help="participants arriving per second"
     )
@@ -112,8 +126,8 @@ def main() -> None:
     database = "PostgreSQL" if args.postgres else "SQLite"
     print(
         f"{database}, {args.servers} server process(es), "
-        f"{'aVI' if args.algorithm == 'avi' else 'VI'}-TAMER "
-        f"conditions, {args.arrivals:g} arrivals a second, {args.duration:g} s measured after"
+        f"{CONDITIONS[args.algorithm]}, {args.arrivals:g} arrivals a second, "
+        f"{args.duration:g} s measured after"
     )
     print(
         "participants | interval error p50 / p99 / max ms (received) | p99 (sent) | "

@@ -12,6 +12,8 @@ from agent.gridworld import Task
 
 class Planner(Protocol):
     kind: ClassVar[str]
+    heavy: ClassVar[bool]
+    """A step's planning takes long enough (milliseconds) to be worth another thread."""
 
     def plan(self, H: FloatArray, state: int, priority: FloatArray) -> int:
         """One step's worth of planning from ``state``; returns the TD updates performed."""

@@ -1,7 +1,8 @@
 """Compiled inner loops of the planners (numba, ``nopython``).
 
 These are the only hot loops of a live session: VI-TAMER's default is 4,800 state–action
-backups per 800 ms step, aVI-TAMER's 1,000–4,800 tree-guided TD updates. Each kernel is a
+backups per 800 ms step, aVI-TAMER's 1,000 depth-40 trajectories (up to 40,000 tree-guided TD
+updates). They release the GIL (``nogil``), so a server can plan on every core. Each kernel is a
 plain function of arrays so it stays readable next to the maths it implements, and it draws
 no random numbers itself: tie-breaking priorities come from the learner's seeded generator.
 """
@@ -14,7 +15,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def value_iteration_sweeps(V, H, T, absorbing, gamma, n_sweeps):  # type: ignore[no-untyped-def]
     """In-place (Gauss–Seidel) sweeps: V(s) = max_a H(s,a) + γ V(T(s,a)); V = 0 if absorbing.
 
@@ -35,7 +36,7 @@ def value_iteration_sweeps(V, H, T, absorbing, gamma, n_sweeps):  # type: ignore
     return n_sweeps * n_states * n_actions
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def relative_value_iteration_sweeps(V, H, T, absorbing, reference, step_size, n_sweeps):  # type: ignore[no-untyped-def]
     """Relative value iteration (White; seed 004), synchronous sweeps, no discounting.
 
@@ -69,10 +70,27 @@ def relative_value_iteration_sweeps(V, H, T, absorbing, reference, step_size, n_
     return gain
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _best_action(Q, s, priority, candidates_mask, bonus_numerator, counts, c):  # type: ignore[no-untyped-def]
-    """argmax over candidate actions of Q(s,a) (+ UCB bonus when ``c`` > 0); ties by priority."""
+    """argmax over candidate actions of Q(s,a) (+ UCB bonus when ``c`` > 0); ties by priority.
+
+    ``c`` = ∞ is the limit of UCB as the constant grows: the least-tried action, ties by Q,
+    then by priority (the code's 2·10/(1−γ) at γ = 1).
+    """
     best_a = -1
+    if math.isinf(c):
+        fewest = np.inf
+        best_q = -np.inf
+        best_p = -1.0
+        for a in range(Q.shape[1]):
+            if not candidates_mask[a]:
+                continue
+            n = counts[a]
+            q = Q[s, a]
+            p = priority[s, a]
+            if n < fewest or (n == fewest and (q > best_q or (q == best_q and p > best_p))):
+                best_a, fewest, best_q, best_p = a, n, q, p
+        return best_a
     best_v = -np.inf
     best_p = -1.0
     for a in range(Q.shape[1]):
@@ -87,58 +105,91 @@ def _best_action(Q, s, priority, candidates_mask, bonus_numerator, counts, c):  
     return best_a
 
 
-@njit(cache=True)
-def uct_planning(Q, H, T, absorbing, gamma, root, budget, depth, c, priority):  # type: ignore[no-untyped-def]
+@njit(cache=True, nogil=True)
+def uct_planning(  # type: ignore[no-untyped-def]
+    Q, H, T, absorbing, gamma, root, max_trajectories, max_updates, depth, c, priority, work
+):
     """aVI-TAMER's planning for one step: UCT-chosen trajectories from ``root``.
 
     A fresh tree (the previous step's is discarded, since Ĥ changed). At a node, untried
     actions come first, the best by Q (the greedy roll-out that extends a trajectory to full
     depth); once all are tried, UCB: Q(s,a) + c·sqrt(ln n(node) / n(node,a)). On the way back
     each transition gets Q(s,a) ← Ĥ(s,a) + γ max_a' Q(s',a'), 0 beyond an absorbing state
-    (step size 1: transitions and the policy are deterministic). Stops after exactly
-    ``budget`` TD updates (the last trajectory is cut short if needed) and returns the count.
+    (step size 1: transitions and the policy are deterministic). A trajectory ends at depth
+    ``depth`` or at an absorbing state.
+
+    Stops after ``max_trajectories`` trajectories or ``max_updates`` TD updates, whichever
+    comes first (a trajectory is cut short to stay within ``max_updates``), and returns
+    ``(updates, trajectories)``. ``work`` is a scratch ``uct_workspace`` whose capacity covers
+    the budget; the tree lives in it and only the nodes this call creates are initialised, so
+    a step costs what its trajectories cost, not what the workspace holds.
     """
+    node_state, child, n_node, n_edge, n_tried, log_count, path_s, path_a = work
     n_actions = H.shape[1]
-    max_nodes = budget + 1
-    node_state = np.empty(max_nodes, dtype=np.int64)
-    child = np.full((max_nodes, n_actions), -1, dtype=np.int64)
-    n_node = np.zeros(max_nodes, dtype=np.float64)
-    n_edge = np.zeros((max_nodes, n_actions), dtype=np.float64)
     untried = np.empty(n_actions, dtype=np.bool_)
     all_true = np.ones(n_actions, dtype=np.bool_)
-    path_s = np.empty(depth, dtype=np.int64)
-    path_a = np.empty(depth, dtype=np.int64)
+    if absorbing[root] or max_trajectories <= 0 or max_updates <= 0:
+        return 0, 0
     node_state[0] = root
+    n_node[0] = 0
+    n_tried[0] = 0
+    for a in range(n_actions):
+        child[0, a] = -1
+        n_edge[0, a] = 0
     n_nodes = 1
     updates = 0
-    if absorbing[root]:
-        return 0
-    while updates < budget:
+    trajectories = 0
+    greedy_stamp = np.full(Q.shape[0], -1, dtype=np.int64)
+    greedy_action = np.zeros(Q.shape[0], dtype=np.int64)
+    while updates < max_updates and trajectories < max_trajectories:
         node = 0
         length = 0
-        limit = min(depth, budget - updates)
+        limit = min(depth, max_updates - updates)
         while length < limit:
             s = node_state[node]
             if absorbing[s]:
                 break
-            any_untried = False
-            for a in range(n_actions):
-                untried[a] = n_edge[node, a] == 0.0
-                any_untried = any_untried or untried[a]
-            if any_untried:
+            if n_tried[node] == 0:  # a new node (the roll-out): the best action by Q
+                # Q is fixed during a descent, so each state's best action is found once
+                if greedy_stamp[s] == trajectories:
+                    a = greedy_action[s]
+                else:
+                    a = 0
+                    best_q = Q[s, 0]
+                    best_p = priority[s, 0]
+                    for b in range(1, n_actions):
+                        q = Q[s, b]
+                        p = priority[s, b]
+                        if q > best_q or (q == best_q and p > best_p):
+                            a, best_q, best_p = b, q, p
+                    greedy_stamp[s] = trajectories
+                    greedy_action[s] = a
+            elif n_tried[node] < n_actions:  # the best untried action by Q
+                for b in range(n_actions):
+                    untried[b] = n_edge[node, b] == 0
                 a = _best_action(Q, s, priority, untried, 0.0, n_edge[node], 0.0)
             else:
-                a = _best_action(Q, s, priority, all_true, math.log(n_node[node]), n_edge[node], c)
-            if child[node, a] == -1:
-                child[node, a] = n_nodes
-                node_state[n_nodes] = T[s, a]
+                bonus_numerator = log_count[n_node[node]]
+                a = _best_action(Q, s, priority, all_true, bonus_numerator, n_edge[node], c)
+            next_node = child[node, a]
+            if next_node == -1:
+                next_node = n_nodes
+                child[node, a] = next_node
+                node_state[next_node] = T[s, a]
+                n_node[next_node] = 0
+                n_tried[next_node] = 0
+                for b in range(n_actions):
+                    child[next_node, b] = -1
+                    n_edge[next_node, b] = 0
                 n_nodes += 1
-            n_node[node] += 1.0
-            n_edge[node, a] += 1.0
+            if n_edge[node, a] == 0:
+                n_tried[node] += 1
+            n_node[node] += 1
+            n_edge[node, a] += 1
             path_s[length] = s
             path_a[length] = a
             length += 1
-            node = child[node, a]
+            node = next_node
         for i in range(length - 1, -1, -1):
             s = path_s[i]
             a = path_a[i]
@@ -147,13 +198,38 @@ def uct_planning(Q, H, T, absorbing, gamma, root, budget, depth, c, priority):  
             if not absorbing[s2]:
                 future = Q[s2, 0]
                 for a2 in range(1, n_actions):
-                    if Q[s2, a2] > future:
-                        future = Q[s2, a2]
+                    future = max(future, Q[s2, a2])
             Q[s, a] = H[s, a] + gamma * future
             updates += 1
         if length == 0:
             break
-    return updates
+        trajectories += 1
+    return updates, trajectories
+
+
+@njit(cache=True, nogil=True)
+def fill_log_table(log_count):  # type: ignore[no-untyped-def]
+    """log_count[n] = ln n (n ≥ 1), with the same libm call UCB would make at each node."""
+    log_count[0] = -np.inf
+    for n in range(1, log_count.shape[0]):
+        log_count[n] = math.log(float(n))
+
+
+def uct_workspace(nodes: int, depth: int, n_actions: int) -> tuple[np.ndarray, ...]:
+    """Scratch arrays for ``uct_planning``: room for ``nodes`` tree nodes, paths of ``depth``."""
+    log_count = np.empty(nodes + 1)
+    fill_log_table(log_count)
+    # 32-bit counts and links keep a step's tree (up to 40,000 nodes) in the cache
+    return (
+        np.empty(nodes, dtype=np.int32),  # node_state
+        np.empty((nodes, n_actions), dtype=np.int32),  # child
+        np.empty(nodes, dtype=np.int32),  # n_node: visits of the node
+        np.empty((nodes, n_actions), dtype=np.int32),  # n_edge: tries of each action there
+        np.empty(nodes, dtype=np.int32),  # n_tried: actions tried at least once
+        log_count,
+        np.empty(depth, dtype=np.int64),  # path_s
+        np.empty(depth, dtype=np.int64),  # path_a
+    )
 
 
 def warm_up() -> None:
@@ -164,4 +240,5 @@ def warm_up() -> None:
     absorbing = np.zeros(2, dtype=np.bool_)
     value_iteration_sweeps(np.zeros(2), H, T, absorbing, 0.9, 1)
     relative_value_iteration_sweeps(np.zeros(2), H, T, absorbing, 0, 0.5, 1)
-    uct_planning(np.zeros((2, 4)), H, T, absorbing, 0.9, 0, 4, 2, 1.0, np.zeros((2, 4)))
+    work = uct_workspace(5, 2, 4)
+    uct_planning(np.zeros((2, 4)), H, T, absorbing, 0.9, 0, 2, 4, 2, 1.0, np.zeros((2, 4)), work)

@@ -25,6 +25,7 @@ from agent.planners.kernels import relative_value_iteration_sweeps
 
 class RelativeValueIteration:
     kind: ClassVar[str] = "rvi"
+    heavy: ClassVar[bool] = False
 
     def __init__(self, task: Task, sweeps_per_step: int = 40, step_size: float = 0.5) -> None:
         if not 0.0 < step_size <= 1.0:

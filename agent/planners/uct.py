@@ -3,14 +3,25 @@
 A tabular Q, initialised to 0 and kept across steps; the agent acts greedily on Q at its
 current state. During each step, planning runs depth-40 trajectories from the current state
 chosen by UCT with a fresh tree, backing up each transition on the way back (see
-``kernels.uct_planning``). The budget is a count of TD updates, so a replay is exact.
+``kernels.uct_planning``).
 
-UCB constant: the paper says "the confidence value for UCT is 1" (default); the authors'
-code effectively used 2·10/(1−γ) (2,000 at γ = 0.99), selectable as ``"code"``.
+**Budget.** A count of planning trajectories per step, as the authors' code counted its
+planning samples (``AsynchDPAgent.numMCSamples``, one per ``createTreePathSample``); a count,
+not a time, so a replay is exact. Runs stored before the budget was counted in trajectories
+give a count of TD updates instead (``updates_per_step``): it is read as what it was and
+replayed with the same cut-off (the last trajectory of a step cut short at the budget).
+
+**UCB constant.** The authors' code overrides the paper's "the confidence value for UCT is
+1" with 2·10/(1−γ) (2,000 at γ = 0.99; ``"code"``, the default, since the published results
+came from that code); the paper's 1 is ``"paper"``. At γ = 1 the code's formula divides by
+zero: we take the limit c → ∞, in which UCB tries the least-tried action at a node (ties by
+Q, then by the step's random priority). (Java's doubles would instead make every bonus
+infinite and pick uniformly at random; the study never ran aVI-TAMER at γ = 1.)
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -18,65 +29,81 @@ import numpy as np
 from agent.features import FloatArray
 from agent.gridworld import Task
 from agent.planners.base import as_float_array
-from agent.planners.kernels import uct_planning
+from agent.planners.kernels import uct_planning, uct_workspace
 
 UcbConstant = Literal["paper", "code"] | float
 
 
 def ucb_constant_value(constant: UcbConstant, gamma: float) -> float:
+    """The constant c of UCB's bonus c·sqrt(ln n(s) / n(s,a)); ∞ for ``code`` at γ = 1."""
     if constant == "paper":
         return 1.0
     if constant == "code":
         if gamma >= 1.0:
-            raise ValueError(
-                "the code's UCB constant 2·10/(1−γ) is infinite at γ = 1; give a number"
-            )
+            return math.inf
         return 2.0 * 10.0 / (1.0 - gamma)
-    if isinstance(constant, str) or constant < 0:
+    if isinstance(constant, str) or not constant >= 0:
         raise ValueError("UCB constant must be 'paper', 'code' or a number >= 0")
     return float(constant)
 
 
 class UctValueIteration:
     kind: ClassVar[str] = "avi"
+    heavy: ClassVar[bool] = True
 
     def __init__(
         self,
         task: Task,
         gamma: float,
-        updates_per_step: int = 1000,
+        trajectories_per_step: int | None = 1000,
         depth: int = 40,
-        ucb_constant: UcbConstant = "paper",
+        ucb_constant: UcbConstant = "code",
+        *,
+        updates_per_step: int | None = None,
     ) -> None:
+        """Give the budget as ``trajectories_per_step`` or, for a run stored with the earlier
+        budget, as ``updates_per_step`` (then ``trajectories_per_step`` must be ``None``)."""
         if not 0.0 <= gamma <= 1.0:
             raise ValueError("γ must be in [0, 1]")
-        if updates_per_step < 0 or depth < 1:
-            raise ValueError("need updates per step >= 0 and depth >= 1")
+        if (trajectories_per_step is None) == (updates_per_step is None):
+            raise ValueError("give the budget in trajectories or in TD updates, not both")
+        budget = trajectories_per_step if updates_per_step is None else updates_per_step
+        if budget is None or budget < 0 or depth < 1:
+            raise ValueError("need a budget >= 0 and depth >= 1")
         self.task = task
         self.gamma = float(gamma)
+        self.trajectories_per_step = trajectories_per_step
         self.updates_per_step = updates_per_step
         self.depth = depth
         self.ucb_constant = ucb_constant
         self.c = ucb_constant_value(ucb_constant, gamma)
         self.Q: FloatArray = np.zeros((task.n_states, task.env_next.shape[1]))
+        most_updates = budget if updates_per_step is not None else budget * depth
+        self._work = uct_workspace(most_updates + 1, depth, task.env_next.shape[1])
+        self.last_trajectories = 0
 
     def plan(self, H: FloatArray, state: int, priority: FloatArray) -> int:
-        if self.updates_per_step == 0:
-            return 0
-        return int(
-            uct_planning(
-                self.Q,
-                H,
-                self.task.model_next,
-                self.task.absorbing,
-                self.gamma,
-                state,
-                self.updates_per_step,
-                self.depth,
-                self.c,
-                priority,
-            )
+        if self.trajectories_per_step is not None:
+            most_trajectories, most_updates = self.trajectories_per_step, np.iinfo(np.int64).max
+        else:
+            assert self.updates_per_step is not None
+            most_trajectories, most_updates = np.iinfo(np.int64).max, self.updates_per_step
+        updates, trajectories = uct_planning(
+            self.Q,
+            H,
+            self.task.model_next,
+            self.task.absorbing,
+            self.gamma,
+            state,
+            most_trajectories,
+            most_updates,
+            self.depth,
+            self.c,
+            priority,
+            self._work,
         )
+        self.last_trajectories = int(trajectories)
+        return int(updates)
 
     def action_values(self, H: FloatArray, state: int) -> FloatArray:
         del H
@@ -90,10 +117,15 @@ class UctValueIteration:
         return values
 
     def to_dict(self) -> dict[str, Any]:
+        budget: dict[str, int] = (
+            {"updates_per_step": self.updates_per_step}
+            if self.updates_per_step is not None
+            else {"trajectories_per_step": self.trajectories_per_step or 0}
+        )
         return {
             "kind": self.kind,
             "gamma": self.gamma,
-            "updates_per_step": self.updates_per_step,
+            **budget,
             "depth": self.depth,
             "ucb_constant": self.ucb_constant,
             "Q": self.Q.tolist(),
@@ -102,7 +134,12 @@ class UctValueIteration:
     @classmethod
     def from_dict(cls, task: Task, data: dict[str, Any]) -> UctValueIteration:
         planner = cls(
-            task, data["gamma"], data["updates_per_step"], data["depth"], data["ucb_constant"]
+            task,
+            data["gamma"],
+            data.get("trajectories_per_step"),
+            data["depth"],
+            data["ucb_constant"],
+            updates_per_step=data.get("updates_per_step"),
         )
         planner.Q = as_float_array(data["Q"])
         return planner

@@ -19,6 +19,7 @@ from agent.planners.kernels import value_iteration_sweeps
 
 class ValueIteration:
     kind: ClassVar[str] = "vi"
+    heavy: ClassVar[bool] = False
 
     def __init__(self, task: Task, gamma: float, sweeps_per_step: int = 40) -> None:
         if not 0.0 <= gamma <= 1.0:

@@ -148,6 +148,8 @@ def index(request: Request, admin: CurrentAdmin, db: SessionDep) -> HTMLResponse
             "experiments": experiments,
             "presets": PRESETS,
             "rows": range(CUSTOM_ROWS),
+            "learner": LearnerConfig(),
+            "stop": StopRule(),
         },
     )
 
@@ -209,18 +211,24 @@ def custom_condition(form: Any, i: int) -> tuple[ConditionSpec, int] | None:
         return None
     try:
         max_goals = str(form.get(f"max_goals_{i}", "")).strip()
+        default, stop = LearnerConfig(), StopRule()
         learner = LearnerConfig(
-            algorithm=str(form.get(f"algorithm_{i}", "vi")),  # type: ignore[arg-type]
-            gamma=float(form.get(f"gamma_{i}", 0.99)),
-            vi_sweeps_per_step=int(form.get(f"sweeps_{i}", 40)),
-            avi_updates_per_step=int(form.get(f"updates_{i}", 1000)),
-            ucb_constant=ucb_value(str(form.get(f"ucb_{i}", "paper"))),
+            algorithm=str(form.get(f"algorithm_{i}", default.algorithm)),  # type: ignore[arg-type]
+            gamma=float(form.get(f"gamma_{i}", default.gamma)),
+            vi_sweeps_per_step=int(form.get(f"sweeps_{i}", default.vi_sweeps_per_step)),
+            avi_trajectories_per_step=int(
+                form.get(f"trajectories_{i}", default.avi_trajectories_per_step)
+            ),
+            ucb_constant=ucb_value(str(form.get(f"ucb_{i}", default.ucb_constant))),
         )
         pit = form.get(f"pit_{i}") == "on"
         spec = RunSpec(
             TaskSpec(map_name="loop_maze", episodic=form.get(f"episodic_{i}") == "on", pit=pit),
             learner,
-            StopRule(int(form.get(f"max_steps_{i}", 450)), int(max_goals) if max_goals else None),
+            StopRule(
+                int(form.get(f"max_steps_{i}", stop.max_steps)),
+                int(max_goals) if max_goals else None,
+            ),
         )
         target = int(form.get(f"target_{i}", 25))
     except (TypeError, ValueError) as error:

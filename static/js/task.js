@@ -35,7 +35,19 @@ const PHASES = {
   },
 };
 
-const state = { phase: null, started: false, step: -1, seq: 0, goalsNeeded: null, ended: false, lastMove: 0 };
+const state = { phase: null, started: false, step: -1, seq: 0, goalsNeeded: null, ended: false, lastMove: 0, start: null, restart: null };
+
+// After a move into the water (or the pit) the robot stays there, then is drawn at the start
+// before its next move, as in the original study (the server says when: start_drawn_after_ms).
+function drawStartLater(message) {
+  clearTimeout(state.restart);
+  state.restart = null;
+  if (message.start_drawn_after_ms == null || state.start == null) return;
+  state.restart = setTimeout(() => {
+    state.restart = null;
+    grid.show(state.start, null, null);
+  }, message.start_drawn_after_ms);
+}
 
 function showOverlay(title, text, withStart) {
   overlayTitle.textContent = title;
@@ -54,6 +66,7 @@ function drawStep(message) {
   // Draw in the next animation frame and report that frame's time as when it was shown.
   requestAnimationFrame((frameTime) => {
     grid.show(message.cell, message.prev, message.action);
+    drawStartLater(message);
     state.step = message.step;
     showCounts(message.goals, message.steps_left);
     if (message.phase !== "control") {
@@ -70,8 +83,13 @@ function onHello(message) {
   state.ended = false;
   state.seq = Math.max(state.seq, message.next_seq || 0);
   grid.setMap(message.map);
+  state.start = message.map.start;
+  clearTimeout(state.restart);
   const last = message.last_step;
-  if (last) {
+  if (last && (last.goal || last.pit)) {  // back at the start by now
+    grid.show(message.position, null, null);
+    state.step = last.step;
+  } else if (last) {
     grid.show(last.cell, last.prev, last.action);
     state.step = last.step;
   } else {

@@ -19,10 +19,21 @@ CONFIGS = {
     "vi-epis-pit": (TaskSpec(episodic=True, pit=True), LearnerConfig(algorithm="vi", gamma=0.9)),
     "tamer": (TaskSpec(episodic=True), LearnerConfig(algorithm="vi", gamma=0.0, rbf_width="paper")),
     "avi-cont": (TaskSpec(), LearnerConfig(algorithm="avi", gamma=0.99)),
-    "avi-epis-code-c": (
+    "avi-epis-small-budget": (
         TaskSpec(episodic=True),
-        LearnerConfig(algorithm="avi", gamma=0.99, ucb_constant="code", avi_updates_per_step=300),
+        LearnerConfig(algorithm="avi", gamma=0.99, avi_trajectories_per_step=8),
     ),
+    "avi-stored-update-budget": (
+        TaskSpec(),
+        LearnerConfig(
+            algorithm="avi",
+            gamma=0.99,
+            ucb_constant="paper",
+            avi_trajectories_per_step=None,
+            avi_updates_per_step=300,
+        ),
+    ),
+    "avi-gamma-1": (TaskSpec(), LearnerConfig(algorithm="avi", gamma=1.0)),
     "rvi-cont": (TaskSpec(), LearnerConfig(algorithm="rvi")),
     "vi-gamma-delay": (TaskSpec(), LearnerConfig(gamma=1.0, delay=DelayConfig(name="gamma"))),
 }
@@ -127,3 +138,47 @@ def test_config_round_trip_and_validation() -> None:
         LearnerConfig(gamma=1.5)
     with pytest.raises(ValueError):
         LearnerConfig.from_dict({"algorithm": "vi", "warp": 9})
+
+
+@pytest.mark.parametrize("name", ["avi-cont", "avi-stored-update-budget", "vi-cont"])
+def test_planning_left_pending_while_presses_arrive_equals_planning_at_once(name: str) -> None:
+    """The live driver plans on a thread: the step is decided, presses and "shown" reports
+    reach the learner while its planning runs, then the plan completes. The outcome must be
+    the one the replay computes by planning at once."""
+    spec, config = CONFIGS[name]
+    task = make_task(spec)
+    events, _ = drive(Learner(task, config, seed=2), task, steps=300, seed=4)
+    at_once, logged = replay(task, config, 2, events)
+    deferred = Learner(task, config, seed=2)
+    decisions = []
+    for event in events:
+        if isinstance(event, ActionDue):
+            if deferred.pending_plan is not None:
+                deferred.run_pending_plan()  # ran on its thread while the step was on screen
+            decisions.append(deferred.act(event.state, event.now, plan=False))
+        elif isinstance(event, Shown):
+            deferred.step_shown(event.step, event.time)
+        elif isinstance(event, KeyPress):
+            deferred.key_press(event.seq, event.value, event.time, event.step_on_screen)
+        else:
+            deferred.run_pending_plan()
+            deferred.finish(event.time)
+    assert [d.action for d in decisions] == [d.action for d in logged.decisions]
+    same_state(at_once, deferred)
+
+
+def test_a_pending_plan_must_run_before_the_learner_is_asked_anything_else(
+    loop_maze: Task,
+) -> None:
+    learner = Learner(loop_maze, LearnerConfig(algorithm="avi"), seed=1)
+    learner.act(loop_maze.start, 0.0, plan=False)
+    learner.key_press(1, 1.0, 0.5, 0)  # presses may arrive meanwhile
+    for ask in (
+        lambda: learner.act(loop_maze.start, 0.8),
+        lambda: learner.finish(1.0),
+        learner.snapshot,
+    ):
+        with pytest.raises(RuntimeError):
+            ask()
+    assert learner.run_pending_plan() == 40 * 1000
+    learner.snapshot()

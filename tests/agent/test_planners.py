@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -10,6 +11,8 @@ import pytest
 from agent.features import FloatArray
 from agent.gridworld import DOWN, LEFT, RIGHT, UP, Task, TaskSpec, make_task
 from agent.planners import RelativeValueIteration, UctValueIteration, ValueIteration
+from agent.planners.kernels import uct_planning, uct_workspace
+from agent.planners.uct import UcbConstant, ucb_constant_value
 
 from .conftest import tiny_task
 
@@ -124,27 +127,58 @@ def test_avi_with_a_large_budget_matches_vi_at_the_root() -> None:
     H = np.random.default_rng(4).normal(size=(task.n_states, 4))
     vi = ValueIteration(task, 0.9, sweeps_per_step=2000)
     vi.plan(H, task.start, H)
-    avi = UctValueIteration(task, 0.9, updates_per_step=5000)
+    avi = UctValueIteration(task, 0.9, trajectories_per_step=125, ucb_constant="paper")
     priority = np.random.default_rng(5).random(H.shape)
     for _ in range(40):
-        assert avi.plan(H, task.start, priority) == 5000
+        avi.plan(H, task.start, priority)
+        assert avi.last_trajectories == 125
     np.testing.assert_allclose(avi.Q[task.start], vi.action_values(H, task.start), atol=1e-8)
     assert avi.state_values(H)[task.start] == pytest.approx(vi.V[task.start], abs=1e-8)
 
 
+@pytest.mark.parametrize("budget", [1, 7, 40, 589, 1000])
+def test_avi_runs_exactly_its_budget_of_full_depth_trajectories(budget: int) -> None:
+    task = make_task(TaskSpec())  # continuing: no absorbing state, every trajectory is 40 long
+    assert not task.absorbing.any()
+    H = np.random.default_rng(6).normal(size=(30, 4))
+    avi = UctValueIteration(task, 0.99, trajectories_per_step=budget)
+    assert avi.plan(H, task.start, np.random.default_rng(7).random(H.shape)) == 40 * budget
+    assert avi.last_trajectories == budget
+
+
+def test_avi_trajectories_end_at_an_absorbing_state() -> None:
+    task = tiny_task(episodic=True)
+    next_to_water = task.state_of((1, 0))
+    H = np.zeros((task.n_states, 4))
+    priority = np.zeros(H.shape)
+    priority[:, RIGHT] = 1.0  # untried actions tie at Q = 0: the roll-out goes right, to water
+    avi = UctValueIteration(task, 0.5, trajectories_per_step=1, depth=10)
+    assert avi.plan(H, next_to_water, priority) == 1
+    assert avi.last_trajectories == 1
+
+
 @pytest.mark.parametrize("budget", [1, 7, 40, 41, 1000, 4800])
-def test_avi_performs_exactly_its_budget_of_td_updates(budget: int) -> None:
+def test_a_stored_update_budget_performs_exactly_that_many_td_updates(budget: int) -> None:
     task = make_task(TaskSpec())
     H = np.random.default_rng(6).normal(size=(30, 4))
-    avi = UctValueIteration(task, 0.99, updates_per_step=budget)
+    avi = UctValueIteration(task, 0.99, None, ucb_constant="paper", updates_per_step=budget)
     assert avi.plan(H, task.start, np.random.default_rng(7).random(H.shape)) == budget
+    assert avi.last_trajectories == -(-budget // 40)  # the last one cut short
+
+
+def test_a_planner_takes_one_budget() -> None:
+    task = make_task(TaskSpec())
+    with pytest.raises(ValueError):
+        UctValueIteration(task, 0.99, 10, updates_per_step=400)
+    with pytest.raises(ValueError):
+        UctValueIteration(task, 0.99, None)
 
 
 def test_avi_backup_is_reward_plus_discounted_max_and_zero_beyond_absorbing() -> None:
     task = tiny_task(episodic=True)
     H = np.zeros((task.n_states, 4))
     H[task.state_of((1, 0)), RIGHT] = 2.0  # into the water
-    avi = UctValueIteration(task, 0.5, updates_per_step=1, depth=1)
+    avi = UctValueIteration(task, 0.5, trajectories_per_step=1, depth=1)
     priority = np.zeros(H.shape)
     priority[task.state_of((1, 0)), RIGHT] = 1.0  # untried actions tie at Q = 0
     avi.plan(H, task.state_of((1, 0)), priority)
@@ -156,18 +190,63 @@ def test_avi_tries_untried_actions_first() -> None:
     task = make_task(TaskSpec())
     H = np.zeros((30, 4))
     H[task.start] = [1.0, 2.0, 3.0, 4.0]
-    avi = UctValueIteration(task, 0.0, updates_per_step=4, depth=1)
+    avi = UctValueIteration(task, 0.0, trajectories_per_step=4, depth=1)
     avi.plan(H, task.start, np.random.default_rng(0).random(H.shape))
     # four one-step trajectories from the root: every action once (UCB alone would repeat 4)
     np.testing.assert_array_equal(avi.Q[task.start], [1.0, 2.0, 3.0, 4.0])
 
 
-def test_code_ucb_constant_is_2_10_over_1_minus_gamma() -> None:
+def test_code_ucb_constant_is_2_10_over_1_minus_gamma_and_the_default() -> None:
     task = make_task(TaskSpec())
-    assert UctValueIteration(task, 0.99, ucb_constant="code").c == pytest.approx(2000.0)
-    assert UctValueIteration(task, 0.99).c == 1.0
+    assert UctValueIteration(task, 0.99).c == pytest.approx(2000.0)
+    assert UctValueIteration(task, 0.9, ucb_constant="code").c == pytest.approx(200.0)
+    assert UctValueIteration(task, 0.99, ucb_constant="paper").c == 1.0
+    assert UctValueIteration(task, 1.0).c == math.inf
     with pytest.raises(ValueError):
-        UctValueIteration(task, 1.0, ucb_constant="code")
+        UctValueIteration(task, 0.99, ucb_constant=-1.0)
+
+
+def root_visits(gamma: float, ucb_constant: UcbConstant, trajectories: int) -> list[float]:
+    """How often each action was taken at the root by depth-1 trajectories, where action
+    ``right`` has by far the best Ĥ."""
+    task = make_task(TaskSpec())
+    H = np.zeros((30, 4))
+    H[task.start, RIGHT] = 10.0
+    work = uct_workspace(trajectories + 1, 1, 4)
+    c = ucb_constant_value(ucb_constant, gamma)
+    Q = np.zeros((30, 4))
+    uct_planning(
+        Q,
+        H,
+        task.model_next,
+        task.absorbing,
+        gamma,
+        task.start,
+        trajectories,
+        10**9,
+        1,
+        c,
+        np.zeros((30, 4)),
+        work,
+    )
+    n_edge = work[3]
+    return [float(n) for n in n_edge[0]]
+
+
+def test_at_gamma_1_the_code_constant_tries_the_least_tried_action() -> None:
+    # c → ∞: after each action once, every round gives each action one more try
+    assert root_visits(1.0, "code", 12) == [3.0, 3.0, 3.0, 3.0]
+    # c = 1: the best action (Q = 10 after its first try) takes nearly every later trajectory
+    visits = root_visits(1.0, "paper", 12)
+    assert visits[RIGHT] == 9.0 and sum(visits) == 12.0
+
+
+def test_a_large_ucb_constant_spreads_trajectories_over_actions() -> None:
+    # γ = 0 keeps Q = Ĥ; bonuses 2,000·sqrt(ln n / n_a) (the code's c at γ = 0.99) change by
+    # about 2.5 a visit near n_a = 100, so a Q gap of 10 is worth about 4 visits
+    visits = root_visits(0.0, 2000.0, 400)
+    assert max(visits) - min(visits) <= 0.05 * 400
+    assert root_visits(0.0, "paper", 400)[RIGHT] > 390
 
 
 def best_average_reward(task: Task, H: FloatArray) -> float:

@@ -12,6 +12,7 @@ from agent.posttraining import (
     greedy_reward_path_is_optimal,
     has_positive_circuit,
     off_path_test,
+    walk_to_goal,
 )
 
 
@@ -75,3 +76,32 @@ def test_myopic_agent_fails_the_blocked_path_but_a_planner_passes() -> None:
     assert blocked_path_test(agent_with_reward(H, TaskSpec(), gamma=0.0)) is None
     steps = blocked_path_test(agent_with_reward(H, TaskSpec(), gamma=0.9))
     assert steps is not None and 25 <= steps < 100
+
+
+class WaitThenGo:
+    """A stand-in planner: from (5, 1), below the water, bumps into the right-hand border
+    (RIGHT stays put) until its ``go_on``-th step, then moves UP, into the water."""
+
+    kind = "stub"
+    heavy = False
+
+    def __init__(self, go_on: int) -> None:
+        self.go_on = go_on
+        self.asked = 0
+
+    def action_values(self, H: np.ndarray, state: int) -> np.ndarray:
+        self.asked += 1
+        preferred: np.ndarray = np.eye(4)[UP if self.asked >= self.go_on else RIGHT]
+        return preferred
+
+    def plan(self, H: np.ndarray, state: int, priority: np.ndarray) -> int:
+        return 0
+
+
+def test_reaching_the_water_on_step_99_passes_and_on_step_100_fails(loop_maze: Task) -> None:
+    # 000: "reach the goal in less than 100 time steps"
+    H = np.zeros((30, 4))
+    below_water = loop_maze.state_of((5, 1))
+    assert walk_to_goal(loop_maze, H, WaitThenGo(1), below_water) == 1  # type: ignore[arg-type]
+    assert walk_to_goal(loop_maze, H, WaitThenGo(99), below_water) == 99  # type: ignore[arg-type]
+    assert walk_to_goal(loop_maze, H, WaitThenGo(100), below_water) is None  # type: ignore[arg-type]

@@ -6,6 +6,7 @@ from agent.engine import StepDue, replay_run
 from agent.presets import get_preset
 from agent.replay import KeyPress, RunEnded, Shown
 from agent.simulation import simulate_session
+from agent.timing import seconds_to_next_step
 from agent.trainers import get_population
 
 
@@ -40,17 +41,21 @@ def test_events_come_in_a_live_servers_order() -> None:
     session = run(5)
     assert isinstance(session.events[-1], RunEnded)
     last_time = -1.0
+    interval = 0.8  # how long the step on screen stays there (longer after the water)
     shown: dict[int, float] = {}
+    steps = iter(session.steps)
     for event in session.events:
         if isinstance(event, StepDue):
             assert event.now is not None and event.now >= last_time
             last_time = event.now
+            step = next(steps)
+            interval = seconds_to_next_step(step.goal or step.pit)
         elif isinstance(event, Shown):
             shown[event.step] = event.time
             assert 0.004 <= event.time - last_time <= 0.030
         elif isinstance(event, KeyPress):
             # delivered before the next step is due, naming the step on screen at the time
-            assert event.time < last_time + 0.8 + 1e-9
+            assert event.time < last_time + interval + 1e-9
             assert shown[event.step_on_screen] <= event.time
             later = shown.get(event.step_on_screen + 1)
             assert later is None or event.time < later

@@ -13,6 +13,7 @@ def make_settings(database_url: str, **overrides: object) -> Settings:
     values: dict[str, object] = {
         "database_url": database_url,
         "step_ms": 10,
+        "episode_end_pause_ms": 12.5,  # the study's 1 s is 1.25 steps of 0.8 s
         "practice_steps": 4,
         "abandon_after_s": 30.0,
         "secret_key": "test-key",

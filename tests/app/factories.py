@@ -29,7 +29,7 @@ def short_conditions(max_steps: int = 12, pit: bool = False) -> list[ConditionSp
             "avi-0.99",
             RunSpec(
                 TaskSpec(pit=pit),
-                LearnerConfig(algorithm="avi", gamma=0.99, avi_updates_per_step=200),
+                LearnerConfig(algorithm="avi", gamma=0.99, avi_trajectories_per_step=5),
                 StopRule(max_steps, 10),
             ),
             variant,

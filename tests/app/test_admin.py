@@ -167,7 +167,7 @@ def test_custom_experiment(client: TestClient) -> None:
         "algorithm_1": "avi",
         "gamma_1": "0.9",
         "episodic_1": "on",
-        "updates_1": "500",
+        "trajectories_1": "500",
         "ucb_1": "2.5",
         "max_steps_1": "300",
         "max_goals_1": "5",
@@ -185,7 +185,8 @@ def test_custom_experiment(client: TestClient) -> None:
             ("rvi", "rvi", False, None, 7),
             ("avi", "avi", True, 5, 8),
         ]
-        assert conditions[1].run_spec["learner"]["avi_updates_per_step"] == 500
+        assert conditions[1].run_spec["learner"]["avi_trajectories_per_step"] == 500
+        assert conditions[1].run_spec["learner"]["avi_updates_per_step"] is None
         assert conditions[1].run_spec["learner"]["ucb_constant"] == 2.5
     bad = {**form, "slug": "mine2", "pit_1": "on"}  # pit in one condition only
     assert client.post("/admin/experiments/custom", data=bad).status_code == 400

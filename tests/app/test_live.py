@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import asyncio
+import itertools
 import time
 from collections import deque
+from collections.abc import Callable
 from typing import Any, cast
 
 import numpy as np
@@ -12,8 +14,12 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
-from agent.engine import RunSpec, SessionEngine
+from agent.config import LearnerConfig
+from agent.engine import RunSpec, SessionEngine, StopRule
+from agent.gridworld import ACTIONS, Task, TaskSpec, make_task, optimal_actions
+from agent.presets import ConditionSpec
 from app.db.models import Assignment, Credit, Feedback, Run, SessionEvent, Step
+from app.experiments import create_experiment
 from app.main import create_app
 from app.runs import rebuild
 from app.settings import Settings
@@ -252,6 +258,51 @@ def test_steps_keep_to_a_drift_free_schedule(database_url: str) -> None:
     intervals_ms = np.diff(sent) * 1000
     assert len(intervals_ms) == 59
     assert abs(float(np.median(intervals_ms)) - 40.0) < 0.7
+
+
+def shortest_path_judge(task: Task) -> Callable[[dict[str, Any]], int]:
+    """+1 for a move along a shortest path to the water, -1 for any other."""
+    best = optimal_actions(task)
+
+    def judge(step: dict[str, Any]) -> int:
+        state = task.state_of(tuple(step["prev"]))
+        return 1 if ACTIONS.index(step["action"]) in best[state] else -1
+
+    return judge
+
+
+def test_after_the_water_the_robot_rests_then_restarts_as_in_the_study(database_url: str) -> None:
+    """After a move into the water: the page is told to draw the start after one period and the
+    pause, and the next move is sent two periods and the pause after it (``agent.timing``)."""
+    settings = make_settings(database_url, step_ms=20, episode_end_pause_ms=100)
+    small = TaskSpec(map_name="practice")  # the water is 6 moves away: reached within steps
+    greedy_on_reward = LearnerConfig(gamma=0.0)
+    with TestClient(create_app(settings)) as client:
+        with services(client).db.transaction() as session:
+            condition = ConditionSpec("tamer", RunSpec(small, greedy_on_reward, StopRule(120, 3)))
+            create_experiment(session, "water", [condition], name="Water", completion_code="W")
+        token = enter(client, "water", PROLIFIC_PID="p1", STUDY_ID="s", SESSION_ID="x")
+        to_control(client, token)
+        with client.websocket_connect(f"/ws/{token}") as ws:
+            trainer = Trainer(ws)
+            trainer.through_practice()
+            trainer.train(judge=shortest_path_judge(make_task(small)))
+    training = [m for m in trainer.steps if m["phase"] == "training"]
+    after_water = [
+        (later["server_time"] - m["server_time"]) * 1000
+        for m, later in itertools.pairwise(training)
+        if m["goal"]
+    ]
+    others = [
+        (later["server_time"] - m["server_time"]) * 1000
+        for m, later in itertools.pairwise(training)
+        if not m["goal"]
+    ]
+    assert after_water, "the agent never reached the water"
+    assert all(m["start_drawn_after_ms"] == 120 for m in training if m["goal"])
+    assert all(m["start_drawn_after_ms"] is None for m in training if not m["goal"])
+    assert abs(float(np.median(after_water)) - 140.0) < 3.0
+    assert abs(float(np.median(others)) - 20.0) < 1.0
 
 
 async def new_future() -> asyncio.Future[None]:

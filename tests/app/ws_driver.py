@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from starlette.testclient import WebSocketTestSession
@@ -57,9 +58,14 @@ class Trainer:
             self.receive()
 
     def train(
-        self, press_every: int = 1, value: int = 1, max_steps: int | None = None
+        self,
+        press_every: int = 1,
+        value: int = 1,
+        max_steps: int | None = None,
+        judge: Callable[[dict[str, Any]], int] | None = None,
     ) -> dict[str, Any]:
-        """Start the phase announced by the next hello and answer every step until run_end."""
+        """Start the phase announced by the next hello and answer every step until run_end
+        (with ``value``, or with what ``judge`` says of the step)."""
         hello = self.until("hello")
         self.ws.send_json({"type": "ready"})
         count = 0
@@ -78,6 +84,8 @@ class Trainer:
                 {"type": "shown", "step": message["step"], "t": shown, "phase": phase}
             )
             if message["step"] % press_every == 0:
+                if judge is not None:
+                    value = judge(message)
                 self.seq += 1
                 self.ws.send_json(
                     {

@@ -1,0 +1,61 @@
+"""aVI-TAMER can be taught: with a trainer who rewards every shortest-path move and punishes
+every other move, pressing inside the credit window, aVI-cont reaches the water again and
+again at the default budget in both experiments that ran it, for several seeds. The paper's
+literal settings (UCB constant 1, 25 trajectories, i.e. 1,000 TD updates) do worse with the
+same trainer. A test of capability, not of a number to tune to."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from agent.engine import RunSpec, SessionEngine
+from agent.gridworld import optimal_actions
+from agent.presets import get_preset
+
+STEP_S = 0.8
+REACTION_S = 0.6
+"""A press 0.6 s after a step is drawn credits the moments 0.2–0.45 s after it (the delay is
+Uniform(0.15, 0.40)), all inside the step's 0.8 s on screen: exactly the step reacted to."""
+SEEDS = (1, 2, 3, 4)
+
+
+def goals_with_an_ideal_trainer(spec: RunSpec, seed: int) -> int:
+    engine = SessionEngine(spec, seed)
+    best = optimal_actions(engine.task)
+    now, seq = 0.0, 0
+    while engine.end_reason is None:
+        state = engine.position
+        step = engine.step_due(now)
+        engine.shown(step.step, now)
+        seq += 1
+        value = 1.0 if step.action in best[state] else -1.0
+        engine.feedback(seq, value, now + REACTION_S, step.step)
+        now += STEP_S
+    engine.end(now)
+    return engine.goals
+
+
+def avi_cont(preset: str) -> RunSpec:
+    (condition,) = [c for c in get_preset(preset).conditions if c.name == "aVI-cont"]
+    return condition.run
+
+
+def papers_literal(spec: RunSpec) -> RunSpec:
+    return replace(
+        spec, learner=replace(spec.learner, ucb_constant="paper", avi_trajectories_per_step=25)
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset", ["local-bias", "failure-state"])
+def test_avi_cont_learns_the_task_at_the_default_budget(preset: str) -> None:
+    spec = avi_cont(preset)
+    assert spec.learner.avi_trajectories_per_step == 1000
+    assert spec.learner.ucb_constant == "code"
+    default = [goals_with_an_ideal_trainer(spec, seed) for seed in SEEDS]
+    literal = [goals_with_an_ideal_trainer(papers_literal(spec), seed) for seed in SEEDS]
+    assert all(goals >= 10 for goals in default), default
+    assert sum(goals >= 10 for goals in literal) < len(SEEDS), literal
+    assert sum(literal) < sum(default), (literal, default)
