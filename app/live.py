@@ -18,6 +18,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import os
+import threading
 import time
 from collections import deque
 from collections.abc import Awaitable, Callable, Iterable
@@ -709,6 +711,17 @@ class ParticipantSession:
                 await self.send({**ended, "url": f"/p/{self.token}"})
 
 
+PLANNER_NICENESS = 10
+
+
+def yield_to_the_event_loop() -> None:
+    """Run this planning thread at a lower priority than the event loop's (Linux schedules
+    threads one by one): planning takes whatever CPU the loop leaves, and a busy planner never
+    keeps the loop from a core when a step is due to be sent."""
+    with contextlib.suppress(AttributeError, OSError):  # not on every platform
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), PLANNER_NICENESS)
+
+
 class SessionManager:
     """All live participant sessions of this server process, each held by a lease in the
     database (``app.leases``) so that processes sharing the database never drive one
@@ -722,7 +735,9 @@ class SessionManager:
         self.tasks: set[asyncio.Task[Any]] = set()
         self.renewal_task: asyncio.Task[None] | None = None
         self.ticker = Ticker()
-        self.planners = ThreadPoolExecutor(settings.planner_threads, "planner")
+        self.planners = ThreadPoolExecutor(
+            settings.planner_threads, "planner", initializer=yield_to_the_event_loop
+        )
         """Threads for heavy planning (its kernels release the GIL): every core serves."""
         self.step_s = settings.step_ms / 1000
         self.lead_s = min(settings.step_lead_ms / 1000, self.step_s / 2)

@@ -105,6 +105,18 @@ def _best_action(Q, s, priority, candidates_mask, bonus_numerator, counts, c):  
     return best_a
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _max_value(Q, s):  # type: ignore[no-untyped-def]
+    """max_a Q(s, a), pairwise for four actions: a shorter dependency chain than a running
+    maximum, and the same value (the maximum of floats does not depend on the order)."""
+    if Q.shape[1] == 4:
+        return max(max(Q[s, 0], Q[s, 1]), max(Q[s, 2], Q[s, 3]))
+    best = Q[s, 0]
+    for a in range(1, Q.shape[1]):
+        best = max(best, Q[s, a])
+    return best
+
+
 @njit(cache=True, nogil=True)
 def uct_planning(  # type: ignore[no-untyped-def]
     Q, H, T, absorbing, gamma, root, max_trajectories, max_updates, depth, c, priority, work
@@ -196,9 +208,7 @@ def uct_planning(  # type: ignore[no-untyped-def]
             s2 = T[s, a]
             future = 0.0
             if not absorbing[s2]:
-                future = Q[s2, 0]
-                for a2 in range(1, n_actions):
-                    future = max(future, Q[s2, a2])
+                future = _max_value(Q, s2)
             Q[s, a] = H[s, a] + gamma * future
             updates += 1
         if length == 0:

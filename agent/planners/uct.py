@@ -22,6 +22,7 @@ infinite and pick uniformly at random; the study never ran aVI-TAMER at γ = 1.)
 from __future__ import annotations
 
 import math
+import threading
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -45,6 +46,25 @@ def ucb_constant_value(constant: UcbConstant, gamma: float) -> float:
     if isinstance(constant, str) or not constant >= 0:
         raise ValueError("UCB constant must be 'paper', 'code' or a number >= 0")
     return float(constant)
+
+
+_scratch = threading.local()
+
+
+def scratch_workspace(nodes: int, depth: int, n_actions: int) -> tuple[np.ndarray, ...]:
+    """This thread's scratch space for a step's tree, grown to the largest asked for.
+
+    The tree is rebuilt at every step, so nothing in it outlives a call: one workspace per
+    thread serves every planner that thread runs, and stays in that core's cache instead of
+    one per participant (about 2 MB each at 1,000 trajectories) falling out of it."""
+    work: tuple[np.ndarray, ...] | None = getattr(_scratch, "work", None)
+    fits = work is not None and work[1].shape[1] == n_actions
+    if work is None or not fits or work[0].shape[0] < nodes or work[6].shape[0] < depth:
+        if work is not None and fits:
+            nodes, depth = max(nodes, work[0].shape[0]), max(depth, work[6].shape[0])
+        work = uct_workspace(nodes, depth, n_actions)
+        _scratch.work = work
+    return work
 
 
 class UctValueIteration:
@@ -79,7 +99,7 @@ class UctValueIteration:
         self.c = ucb_constant_value(ucb_constant, gamma)
         self.Q: FloatArray = np.zeros((task.n_states, task.env_next.shape[1]))
         most_updates = budget if updates_per_step is not None else budget * depth
-        self._work = uct_workspace(most_updates + 1, depth, task.env_next.shape[1])
+        self._nodes = most_updates + 1  # a step's tree has a node per TD update at most
         self.last_trajectories = 0
 
     def plan(self, H: FloatArray, state: int, priority: FloatArray) -> int:
@@ -100,7 +120,7 @@ class UctValueIteration:
             self.depth,
             self.c,
             priority,
-            self._work,
+            scratch_workspace(self._nodes, self.depth, self.Q.shape[1]),
         )
         self.last_trajectories = int(trajectories)
         return int(updates)

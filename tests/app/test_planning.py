@@ -1,0 +1,69 @@
+"""aVI-TAMER plans on the manager's planning threads, at a lower priority than the event loop,
+and a run planned that way is the run its log replays to."""
+
+from __future__ import annotations
+
+import os
+import threading
+
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy import select
+
+from agent.config import LearnerConfig
+from agent.engine import RunSpec, SessionEngine, StopRule
+from agent.gridworld import TaskSpec
+from agent.planners.uct import UctValueIteration
+from agent.presets import ConditionSpec
+from app.db.models import Run, Step
+from app.experiments import create_experiment
+from app.main import create_app
+from app.runs import rebuild
+
+from .conftest import make_settings
+from .factories import enter, services, to_control
+from .ws_driver import Trainer
+
+
+def test_planning_threads_run_below_the_event_loop(client: TestClient) -> None:
+    pool = services(client).sessions.planners
+    niceness = pool.submit(lambda: os.getpriority(os.PRIO_PROCESS, threading.get_native_id()))
+    assert niceness.result(timeout=5) == os.getpriority(os.PRIO_PROCESS, 0) + 10
+
+
+def test_avi_steps_are_planned_off_the_loop_and_replay_exactly(
+    database_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    planned_on: set[str] = set()
+    plan = UctValueIteration.plan
+
+    def recording_plan(self: UctValueIteration, *args: object) -> int:
+        planned_on.add(threading.current_thread().name)
+        return plan(self, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(UctValueIteration, "plan", recording_plan)
+    learner = LearnerConfig(algorithm="avi", avi_trajectories_per_step=200)
+    condition = ConditionSpec("avi", RunSpec(TaskSpec(), learner, StopRule(40, None)))
+    with TestClient(create_app(make_settings(database_url, step_ms=20))) as client:
+        with services(client).db.transaction() as session:
+            create_experiment(session, "avi", [condition], name="aVI", completion_code="A")
+        token = enter(client, "avi", PROLIFIC_PID="p1", STUDY_ID="s", SESSION_ID="x")
+        to_control(client, token)
+        with client.websocket_connect(f"/ws/{token}") as ws:
+            trainer = Trainer(ws)
+            trainer.through_practice()
+            trainer.train(press_every=2, value=-1)  # presses land while steps are planned
+        live_threads = set(planned_on)
+        with services(client).db.session() as db:
+            run = db.scalar(select(Run).where(Run.phase == "training"))
+            assert run is not None and run.final_snapshot is not None
+            stored = db.scalars(select(Step).where(Step.run_id == run.id)).all()
+            assert len(stored) == 40
+            assert {s.td_updates for s in stored} == {200 * 40}  # each step's planning, stored
+            opened = rebuild(db, run)
+            assert isinstance(opened.engine, SessionEngine)
+            opened.engine.end(run.end_participant_time)
+            snapshot = opened.engine.learner.snapshot()
+            assert snapshot["weights"] == run.final_snapshot["weights"]
+            assert snapshot["planner"] == run.final_snapshot["planner"]
+    assert live_threads and all(name.startswith("planner") for name in live_threads)
