@@ -4,9 +4,10 @@ One ``ParticipantSession`` per participant in a live stage (control, practice, t
 kept by the ``SessionManager`` across reconnects. Practice and training step on a drift-free
 schedule (each step due one period after the last, longer after the water: ``agent.timing``),
 paused while the socket is gone or the page hidden, and resumed at the same step with the same
-agent. A step is committed before it is sent, a
-press before it is acknowledged. Every session's timed moments are entries in the manager's
-one ``Ticker`` (``app.ticker``), run as callbacks, not coroutines sleeping per session.
+agent. A step is committed before it is sent, a press before it is acknowledged. Every
+session's timed moments are entries in the manager's one ``Ticker`` (``app.ticker``), run as
+callbacks, not coroutines sleeping per session. aVI-TAMER's planning runs on the manager's
+planning threads (``Learner.act(plan=False)``), and a step is recorded once it is planned.
 
 "shown" reports are acknowledged in the ``acks`` field of the next message the participant is
 sent (normally the next step), or by an ``ack`` of their own when none goes out within
@@ -354,9 +355,9 @@ class ParticipantSession:
             if not await self.manager.hold(self.participant_id):
                 self.manager.drop(self)  # the participant came back through another process
                 return
-            self.closed = True
             self.stop_stepping()
-            await self.planned()
+            await self.planned()  # a step being planned is recorded before the run ends
+            self.closed = True
             run = self.run
 
             def op(session: Session) -> None:
@@ -596,10 +597,12 @@ class ParticipantSession:
         planning: asyncio.Future[int] | None,
     ) -> None:
         """Record a step the engine has taken (its planning done), then plan its send. A step
-        taken is always recorded, even if the schedule was stopped while it was planned."""
+        taken is recorded even if the schedule was stopped while it was planned, unless the
+        session was dropped meanwhile (another process drives it now: nothing more is written
+        from here)."""
         if planning is not None:
             self.planning = None
-            if planning.cancelled():  # the server is shutting down
+            if planning.cancelled() or self.closed:  # shutting down, or dropped
                 return
             error = planning.exception()
             if error is not None:

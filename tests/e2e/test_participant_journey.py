@@ -74,10 +74,17 @@ def test_participant_completes_the_study_in_chromium(server: tuple[str, str]) ->
         expect(page.locator("#overlay-title")).to_have_text("Driving practice")
         page.click("#start")
         expect(page.locator("#connection")).to_have_text("connected")
-        for _ in range(2):
+        robot = page.locator("#robot")
+        for lap in range(2):
             for key in ARROWS:
                 page.keyboard.press(key)
                 page.wait_for_timeout(140)  # the client ignores moves closer than 120 ms
+            if lap == 0:
+                # at the water, then at the start one step and the pause later (1.25 s here)
+                expect(robot).to_have_attribute("data-cell", "5,0")
+                at_water = time.monotonic()
+                expect(robot).to_have_attribute("data-cell", "4,0", timeout=5_000)
+                assert time.monotonic() - at_water > 0.9
         expect(page.locator("#overlay-title")).to_have_text("Practice training", timeout=10_000)
         page.click("#start")
         for key in ["/", "z", "/"]:
