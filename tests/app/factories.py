@@ -56,6 +56,15 @@ def create_short_experiment(
         )
 
 
+def start_in_one_condition(client: TestClient, slug: str, condition: ConditionSpec) -> str:
+    """An experiment of one condition, and a participant of it at the control period."""
+    with services(client).db.transaction() as session:
+        create_experiment(session, slug, [condition], name=slug, completion_code="C0DE42")
+    token = enter(client, slug, PROLIFIC_PID="p1", STUDY_ID="s", SESSION_ID="x")
+    to_control(client, token)
+    return token
+
+
 def enter(client: TestClient, slug: str, **params: str) -> str:
     """Follow a recruitment link; return the participant token."""
     response = client.get(f"/study/{slug}", params=params, follow_redirects=False)

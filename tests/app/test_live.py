@@ -19,13 +19,19 @@ from agent.engine import RunSpec, SessionEngine, StopRule
 from agent.gridworld import ACTIONS, Task, TaskSpec, make_task, optimal_actions
 from agent.presets import ConditionSpec
 from app.db.models import Assignment, Credit, Feedback, Run, SessionEvent, Step
-from app.experiments import create_experiment
 from app.main import create_app
 from app.runs import rebuild
 from app.settings import Settings
 
 from .conftest import make_settings
-from .factories import create_short_experiment, enter, participant, services, to_control
+from .factories import (
+    create_short_experiment,
+    enter,
+    participant,
+    services,
+    start_in_one_condition,
+    to_control,
+)
 from .ws_driver import Trainer
 
 
@@ -277,12 +283,9 @@ def test_after_the_water_the_robot_rests_then_restarts_as_in_the_study(database_
     settings = make_settings(database_url, step_ms=20, episode_end_pause_ms=100)
     small = TaskSpec(map_name="practice")  # the water is 6 moves away: reached within steps
     greedy_on_reward = LearnerConfig(gamma=0.0)
+    condition = ConditionSpec("tamer", RunSpec(small, greedy_on_reward, StopRule(120, 3)))
     with TestClient(create_app(settings)) as client:
-        with services(client).db.transaction() as session:
-            condition = ConditionSpec("tamer", RunSpec(small, greedy_on_reward, StopRule(120, 3)))
-            create_experiment(session, "water", [condition], name="Water", completion_code="W")
-        token = enter(client, "water", PROLIFIC_PID="p1", STUDY_ID="s", SESSION_ID="x")
-        to_control(client, token)
+        token = start_in_one_condition(client, "water", condition)
         with client.websocket_connect(f"/ws/{token}") as ws:
             trainer = Trainer(ws)
             trainer.through_practice()

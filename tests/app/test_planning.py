@@ -16,12 +16,11 @@ from agent.gridworld import TaskSpec
 from agent.planners.uct import UctValueIteration
 from agent.presets import ConditionSpec
 from app.db.models import Run, Step
-from app.experiments import create_experiment
 from app.main import create_app
 from app.runs import rebuild
 
 from .conftest import make_settings
-from .factories import enter, services, to_control
+from .factories import services, start_in_one_condition
 from .ws_driver import Trainer
 
 
@@ -45,10 +44,7 @@ def test_avi_steps_are_planned_off_the_loop_and_replay_exactly(
     learner = LearnerConfig(algorithm="avi", avi_trajectories_per_step=200)
     condition = ConditionSpec("avi", RunSpec(TaskSpec(), learner, StopRule(40, None)))
     with TestClient(create_app(make_settings(database_url, step_ms=20))) as client:
-        with services(client).db.transaction() as session:
-            create_experiment(session, "avi", [condition], name="aVI", completion_code="A")
-        token = enter(client, "avi", PROLIFIC_PID="p1", STUDY_ID="s", SESSION_ID="x")
-        to_control(client, token)
+        token = start_in_one_condition(client, "avi", condition)
         with client.websocket_connect(f"/ws/{token}") as ws:
             trainer = Trainer(ws)
             trainer.through_practice()
