@@ -48,6 +48,9 @@ def test_report_of_each_preset(preset: str, sqlite_url: str, tmp_path: Path) -> 
     with (out / "participants.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     assert len(rows) == 3 * len(conditions)
+    for row in rows:  # the aVI budget, in the unit of the study's medians (589 / 1,004)
+        expected = "1000" if row["algorithm"] == "avi" else ""
+        assert row["planning_trajectories_per_step"] == expected
     for name, c in conditions.items():
         analysed = [r for r in rows if r["condition"] == name and not r["excluded"]]
         assert c["analysed"] == len(analysed)
