@@ -89,8 +89,8 @@ class LearnerConfig:
         rbf_width_value(self.rbf_width)
         if (self.avi_trajectories_per_step is None) == (self.avi_updates_per_step is None):
             raise ValueError(
-                "give the aVI-TAMER budget as avi_trajectories_per_step (or, for a stored "
-                "run, avi_updates_per_step), not both"
+                "give the aVI-TAMER budget once: avi_trajectories_per_step, or (a run "
+                "stored before trajectories were counted) avi_updates_per_step"
             )
         budget = self.avi_trajectories_per_step or self.avi_updates_per_step or 0
         if budget < 0 or self.avi_depth < 1:

@@ -86,7 +86,7 @@ class UctValueIteration:
         if not 0.0 <= gamma <= 1.0:
             raise ValueError("γ must be in [0, 1]")
         if (trajectories_per_step is None) == (updates_per_step is None):
-            raise ValueError("give the budget in trajectories or in TD updates, not both")
+            raise ValueError("give the budget once: in trajectories, or in TD updates")
         budget = trajectories_per_step if updates_per_step is None else updates_per_step
         if budget is None or budget < 0 or depth < 1:
             raise ValueError("need a budget >= 0 and depth >= 1")

@@ -182,3 +182,17 @@ def test_a_pending_plan_must_run_before_the_learner_is_asked_anything_else(
             ask()
     assert learner.run_pending_plan() == 40 * 1000
     learner.snapshot()
+
+
+def test_a_stored_update_budget_is_read_as_what_it_was() -> None:
+    stored = LearnerConfig().to_dict()
+    del stored["avi_trajectories_per_step"]  # the configuration as schema 0003 stored it
+    stored.update(algorithm="avi", avi_updates_per_step=1000, ucb_constant="paper")
+    config = LearnerConfig.from_dict(stored)
+    assert config.avi_updates_per_step == 1000 and config.avi_trajectories_per_step is None
+    assert LearnerConfig.from_dict(config.to_dict()) == config
+    assert LearnerConfig().avi_trajectories_per_step == 1000
+    with pytest.raises(ValueError):
+        LearnerConfig(avi_updates_per_step=1000)  # both budgets
+    with pytest.raises(ValueError):
+        LearnerConfig(avi_trajectories_per_step=None)  # neither
