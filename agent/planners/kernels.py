@@ -108,7 +108,8 @@ def _best_action(Q, s, priority, candidates_mask, bonus_numerator, counts, c):  
 @njit(cache=True, nogil=True, inline="always")
 def _max_value(Q, s):  # type: ignore[no-untyped-def]
     """max_a Q(s, a), pairwise for four actions: a shorter dependency chain than a running
-    maximum, and the same value (the maximum of floats does not depend on the order)."""
+    maximum, and the same value (the maximum of floats without NaN does not depend on the
+    order, but for the sign of a zero, which compares equal)."""
     if Q.shape[1] == 4:
         return max(max(Q[s, 0], Q[s, 1]), max(Q[s, 2], Q[s, 3]))
     best = Q[s, 0]
