@@ -69,8 +69,9 @@ class Learner:
         self.H: FloatArray = self.model.table()
         self.steps_taken = 0
         self.td_updates_total = 0
-        self.pending_plan: tuple[int, FloatArray, FloatArray] | None = None
-        """The planning a step left for the driver to run: (from state, Ĥ, priorities)."""
+        self.pending_plan: tuple[int, FloatArray] | None = None
+        """The planning a step left for the driver to run: (from state, priorities). Ĥ cannot
+        change meanwhile (nothing that learns may run until the plan has)."""
 
     # --- events -------------------------------------------------------------------------
     def step_shown(self, step: int, participant_time: float) -> None:
@@ -111,15 +112,15 @@ class Learner:
         step = self.steps_taken
         self.credit.add_step(step, state, action)
         self.steps_taken += 1
-        self.pending_plan = (self.task.position_after(state, action), self.H, self._priority())
+        self.pending_plan = (self.task.position_after(state, action), self._priority())
         td_updates = self.run_pending_plan() if plan else 0
         return Decision(step, state, action, tuple(finished), td_updates)
 
     def run_pending_plan(self) -> int:
         """The planning left pending by ``act(plan=False)``; returns its TD updates."""
         assert self.pending_plan is not None, "no planning is pending"
-        state, H, priority = self.pending_plan
-        updates = self.planner.plan(H, state, priority)
+        state, priority = self.pending_plan
+        updates = self.planner.plan(self.H, state, priority)
         self.td_updates_total += updates
         self.pending_plan = None
         return updates

@@ -167,14 +167,7 @@ def uct_planning(  # type: ignore[no-untyped-def]
                 if greedy_stamp[s] == trajectories:
                     a = greedy_action[s]
                 else:
-                    a = 0
-                    best_q = Q[s, 0]
-                    best_p = priority[s, 0]
-                    for b in range(1, n_actions):
-                        q = Q[s, b]
-                        p = priority[s, b]
-                        if q > best_q or (q == best_q and p > best_p):
-                            a, best_q, best_p = b, q, p
+                    a = _best_action(Q, s, priority, all_true, 0.0, n_edge[node], 0.0)
                     greedy_stamp[s] = trajectories
                     greedy_action[s] = a
             elif n_tried[node] < n_actions:  # the best untried action by Q
