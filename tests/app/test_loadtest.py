@@ -10,7 +10,11 @@ from tests.live_server import live_server
 
 def test_small_load_test_loses_and_duplicates_nothing(sqlite_url: str) -> None:
     prepare_database(Settings(database_url=sqlite_url)).dispose()
-    with live_server(sqlite_url, step_ms="100", practice_steps="20") as base:
+    # the study's pause after the water, 1.25 steps, kept in proportion to the short step so
+    # that every participant is through driving and practice before the window opens
+    with live_server(
+        sqlite_url, step_ms="100", episode_end_pause_ms="125", practice_steps="20"
+    ) as base:
         report = run_loadtest(
             [base], "demo", participants=50, duration=10.0, processes=2, server_pids=[], run_id="ci"
         )
