@@ -11,10 +11,13 @@ A step is *finished* once no press can still credit it: its successor has been s
 participant's clock has passed ``t_{k+1} + max_delay``. Its label is the credit-weighted sum
 of presses and it becomes one training sample, label 0 included (001, footnote 10).
 
-Presses may arrive before the "shown" report of the step they credit, and out of order; they
-are kept until every step they can credit is finished. A press arriving after a step it would
-have credited was finished loses that share (the learner has already learned from the step);
-the credits it did give are reported, so the loss is visible in the log.
+The clock advances only with times the driver has evidence for: a "shown" report, a press,
+or the driver's ``advance_clock`` (the live driver passes the latest participant time the
+page has reported, after which it has sent no earlier press: ``docs/protocol.md``). Presses
+may arrive before the "shown" report of the step they credit; they are kept until every step
+they can credit is finished. A press stamped before a step it would have credited was
+finished (``too_late``) loses that share, since the learner has already learned from the
+step; the credits it did give are reported, so the loss is visible in the log.
 """
 
 from __future__ import annotations
@@ -181,6 +184,10 @@ class CreditAssigner:
     def add_press(self, press: Press) -> None:
         self.presses.append(press)
         self.advance_clock(press.time)
+
+    def too_late(self, time: float) -> bool:
+        """Whether a press at ``time`` comes after a step it could have credited finished."""
+        return time - self.delay.max_delay < self.finished_until
 
     def advance_clock(self, time: float | None) -> None:
         if time is not None and time > self.clock:

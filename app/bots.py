@@ -70,6 +70,9 @@ class Bot:
         self.outbox: dict[str, dict[str, Any]] = {}
         self.shown_sent: set[tuple[str, int]] = set()
         self.pending: set[asyncio.Task[None]] = set()
+        self.stopped: set[str] = set()  # phases whose run the bot was asked to stop
+        self.credit_window_s = 0.0
+        self.clock_guard_s = 0.0
 
     async def run(self) -> BotResult:
         try:
@@ -151,10 +154,14 @@ class Bot:
                 await self.drive(ws, self.task, cell)
             elif kind == "step" and self.trainer is not None:
                 await self.on_step(message, react=True)
-            elif kind == "run_end" and message.get("url"):
-                for job in list(self.pending):
-                    job.cancel()
-                return True
+            elif kind == "stop":
+                await self.stop(message["phase"])
+            elif kind == "run_end":
+                self.outbox.pop(f"stopped:{message['phase']}", None)  # the answer to ``stop``
+                if message.get("url"):
+                    for job in list(self.pending):
+                        job.cancel()
+                    return True
             elif kind == "error" and message["code"] in ("abandoned", "replaced"):
                 raise RuntimeError(message["message"])
 
@@ -169,6 +176,8 @@ class Bot:
             if phase != "control":
                 self.trainer = SimulatedTrainer(self.task, self.population.draw(self.rng), self.rng)
         self.goals_needed = message["goals_needed"] or 0
+        self.credit_window_s = (message["credit_window_ms"] or 0) / 1000
+        self.clock_guard_s = message["clock_guard_ms"] / 1000
         # as the page does: what is on screen is now this phase's last step, or nothing yet
         # (a press reacting to the last phase's step must not name that step in this phase)
         last = message.get("last_step")
@@ -190,6 +199,10 @@ class Bot:
         await self.send_reliably(
             f"shown:{phase}:{step}", {"type": "shown", "step": step, "t": shown, "phase": phase}
         )
+        # as the page does: say when this step's credit window has passed on the bot's clock
+        clock = asyncio.create_task(self.report_clock(phase, shown + self.credit_window_s))
+        self.pending.add(clock)
+        clock.add_done_callback(self.pending.discard)
         if not react or self.trainer is None:
             return
         seen = SeenStep(
@@ -228,10 +241,25 @@ class Bot:
         if best:
             await self.send(ws, {"type": "move", "action": ACTIONS[best[0]]})
 
+    async def report_clock(self, phase: str, vouch_for: float) -> None:
+        await asyncio.sleep(max(0.0, vouch_for + self.clock_guard_s - time.time()))
+        if self.ws is not None and phase == self.phase and phase not in self.stopped:
+            t = time.time() - self.clock_guard_s
+            with contextlib.suppress(websockets.ConnectionClosed):
+                await self.send(self.ws, {"type": "clock", "t": t, "phase": phase})
+
+    async def stop(self, phase: str) -> None:
+        """The run's end: no more presses for it; the time of stopping, sent until answered
+        (a repeated ``stop``, after a reconnection, gets the same time)."""
+        self.stopped.add(phase)
+        key = f"stopped:{phase}"
+        message = self.outbox.get(key) or {"type": "stopped", "t": time.time(), "phase": phase}
+        await self.send_reliably(key, message)
+
     async def press(self, at: float, value: float) -> None:
         await asyncio.sleep(max(0.0, at - time.time()))
-        if self.on_screen < 0:
-            return  # the page takes no presses before a step is on screen
+        if self.on_screen < 0 or self.phase in self.stopped:
+            return  # the page takes no presses before a step is on screen, nor after the end
         self.seq += 1
         self.result.presses += 1
         message = {

@@ -19,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import os
 import threading
 import time
@@ -41,12 +42,15 @@ from app.collector import Pauses
 from app.db.models import Participant
 from app.flow import LIVE_STAGES, event_rows, record_event, release_assignment
 from app.protocol import (
+    CLOCK_GUARD_S,
+    ClockMsg,
     FeedbackMsg,
     MoveMsg,
     PingMsg,
     ProtocolError,
     Ready,
     ShownMsg,
+    StoppedMsg,
     VisibilityMsg,
     server_message,
 )
@@ -123,7 +127,12 @@ class ParticipantSession:
         self.pause_reasons: set[str] = {NOT_STARTED, DISCONNECTED}
         self.pauses = 0  # how many times the session was paused, ever
         self.abandon_task: asyncio.Task[None] | None = None
-        self.last_shown: tuple[float, float] | None = None  # (participant t, monotonic)
+        self.evidence: float | None = None
+        """The latest participant time the page has reported in this run ("shown", a press,
+        a clock report): the page has sent every press stamped before it, and messages
+        arrive in order, so all of those have arrived. Steps finish on it, never on a guess."""
+        self.awaiting_stop = False
+        """The run's last step has had its interval: ``stop`` was sent, ``stopped`` awaited."""
         self.lock = asyncio.Lock()
         self.closed = False
         self.rtt_ms: float | None = None
@@ -208,16 +217,27 @@ class ParticipantSession:
         """Take over ``run`` (just opened by ``open_in``): paused until the page says it is
         ready."""
         self.run = run
-        self.last_shown = None
+        self.evidence = None
+        if run is not None and isinstance(run.engine, SessionEngine):
+            clock = run.engine.learner.credit.clock  # a resumed run: what its log reported
+            self.evidence = clock if math.isfinite(clock) else None
+        self.awaiting_stop = False
         self.pause_reasons.add(NOT_STARTED)
+
+    def reported(self, t: float) -> None:
+        """The page reported participant time ``t`` in the current run."""
+        if self.evidence is None or t > self.evidence:
+            self.evidence = t
 
     def hello(self) -> dict[str, Any]:
         assert self.run is not None
         engine = self.run.engine
         last = self.run.last_step
         position = engine.task.cells[engine.position]
+        window_ms = None
         if isinstance(engine, SessionEngine):
             goals, steps_left = engine.goals, engine.steps_left
+            window_ms = 1000 * engine.learner.credit.delay.max_delay
         else:
             goals, steps_left = engine.goals, None
         return server_message(
@@ -231,6 +251,8 @@ class ParticipantSession:
             steps_left=steps_left,
             step_ms=self.settings.step_ms,
             episode_end_pause_ms=self.settings.episode_end_pause_ms,
+            credit_window_ms=window_ms,
+            clock_guard_ms=1000 * CLOCK_GUARD_S,
             started=NOT_STARTED not in self.pause_reasons,
             next_seq=max(self.run.feedback_seqs, default=0) + 1,
         )
@@ -246,6 +268,8 @@ class ParticipantSession:
                 await old.close(code=4000)
         await self.event("connect" if old is None else "reconnect")
         await self.send(self.hello())
+        if self.awaiting_stop:  # the page may never have had it
+            await self.send(server_message("stop", phase=self.phase))
         self.resume(DISCONNECTED)
 
     async def detach(self, ws: WebSocket) -> None:
@@ -364,7 +388,7 @@ class ParticipantSession:
                 participant = session.get(Participant, self.participant_id)
                 assert participant is not None
                 if run is not None:
-                    self._close(run, "abandoned", None, advance_stage=False)(session)
+                    self._close(run, "abandoned", self.evidence, advance_stage=False)(session)
                 participant.stage = "abandoned"
                 release_assignment(session, participant)
                 record_event(session, participant, "abandoned")
@@ -413,6 +437,8 @@ class ParticipantSession:
             Ready: self.on_ready,
             ShownMsg: self.on_shown,
             FeedbackMsg: self.on_feedback,
+            ClockMsg: self.on_clock,
+            StoppedMsg: self.on_stopped,
             MoveMsg: self.on_move,
             PingMsg: self.on_ping,
             VisibilityMsg: self.on_visibility,
@@ -468,7 +494,7 @@ class ParticipantSession:
             ordinal = self._ordinal(run)
             if isinstance(run.engine, SessionEngine) and not run.engine.ended:
                 run.engine.shown(message.step, message.t)
-                self.last_shown = (message.t, time.monotonic())
+                self.reported(message.t)
             await self.recorder.write_rows(
                 *shown_rows(run.run_id, message.step, message.t, ordinal)
             )
@@ -484,10 +510,15 @@ class ParticipantSession:
             raise ProtocolError("unknown-step", f"step {message.step} has not been sent")
         if message.seq not in run.feedback_seqs:
             run.feedback_seqs.add(message.seq)
-            credited = not message.repeat and not run.engine.ended
+            live = not run.engine.ended
+            credited = not message.repeat and live
             ordinal = self._ordinal(run) if credited else None
             if credited:
+                if run.engine.learner.credit.too_late(message.t):  # see docs/protocol.md
+                    await self.event("late-press", message.t, seq=message.seq)
                 run.engine.feedback(message.seq, float(message.value), message.t, message.step)
+            if live:
+                self.reported(message.t)
             await self.recorder.write_rows(
                 *feedback_rows(
                     run.run_id,
@@ -507,14 +538,27 @@ class ParticipantSession:
             )
         await self.send(server_message("ack", seq=message.seq))
 
-    # --- the step schedule ------------------------------------------------------------------
-    def participant_now(self) -> float | None:
-        """The participant's clock now, extrapolated from the last "shown" report."""
-        if self.last_shown is None:
-            return None
-        t, received = self.last_shown
-        return t + (time.monotonic() - received)
+    async def on_clock(self, message: ClockMsg) -> None:
+        run = self.run_for(message.phase)
+        engine = run.engine if run is not None and run is self.run else None
+        if isinstance(engine, SessionEngine) and not engine.ended:
+            self.reported(message.t)
+        # a report about an ended run (or the control period) tells nothing that is needed
 
+    async def on_stopped(self, message: StoppedMsg) -> None:
+        run = self.run_for(message.phase)
+        if run is None or run is not self.run:
+            return  # a repeated confirmation for a run that has ended
+        if not self.awaiting_stop:
+            if self.finish_task is not None:
+                return  # a repeated answer (resent after a reconnection) while the run ends
+            raise ProtocolError("out-of-phase", "the run has not been asked to stop")
+        self.awaiting_stop = False
+        # every press the page sent before it stopped has arrived (they precede this message)
+        end = message.t if self.evidence is None else max(message.t, self.evidence)
+        self.finish_task = self.manager.spawn(self._finish_stepping(end, confirmed=True))
+
+    # --- the step schedule ------------------------------------------------------------------
     # Each step is chosen and committed ``lead_s`` before it is due and sent at its due time,
     # so commit latency never lands in the interval the participant sees. A pause at any
     # moment between a step's send and the next step's choice skips that choice; once the
@@ -532,6 +576,7 @@ class ParticipantSession:
         """No more steps, nor the end of the phase, from this schedule."""
         self.step_generation += 1
         self.waiting_for_resume = False
+        self.awaiting_stop = False
         self.pending_step = None
         if self.finish_task is not None:
             self.finish_task.cancel()
@@ -567,13 +612,16 @@ class ParticipantSession:
         run = self.run
         assert run is not None and isinstance(run.engine, SessionEngine)
         engine = run.engine
+        if engine.end_reason is not None:  # the last step was taken before a crash or a pause
+            self._end_stepping(generation)
+            return
         # A heavy planner (aVI-TAMER) plans on the manager's planning threads, off the event
         # loop. The step's ordinal is taken now, so the replay applies every press and report
         # that reaches the learner during the planning after this step, as it happened.
         off_loop = engine.learner.plans_off_loop
         try:
             ordinal = self._ordinal()
-            step = engine.step_due(self.participant_now(), plan=not off_loop)
+            step = engine.step_due(self.evidence, plan=not off_loop)
         except Exception as error:
             self._step_failed(error)
             return
@@ -654,18 +702,35 @@ class ParticipantSession:
         else:  # the last step gets its interval too
             manager.ticker.call_at(self.next_due, self._end_stepping, generation)
 
+    # The end of a run is on the participant's clock too: once the last step has had its
+    # interval the page is asked to stop, and the run ends for credit at the time it says it
+    # stopped (presses sent before it have all arrived), or, if it does not answer within
+    # ``stop_wait_s``, at the latest time it reported.
     def _end_stepping(self, generation: int) -> None:
-        if generation != self.step_generation:
+        if generation != self.step_generation or self.awaiting_stop:
             return
+        run = self.run
+        assert run is not None
+        self.awaiting_stop = True
+        self.send_nowait(server_message("stop", phase=run.phase))
+        wait_until = time.monotonic() + self.settings.stop_wait_s
+        self.manager.ticker.call_at(wait_until, self._stop_unconfirmed, generation)
+
+    def _stop_unconfirmed(self, generation: int) -> None:
+        if generation != self.step_generation or not self.awaiting_stop:
+            return
+        self.awaiting_stop = False
+        self.finish_task = self.manager.spawn(self._finish_stepping(self.evidence, confirmed=False))
+
+    async def _finish_stepping(self, end_time: float | None, *, confirmed: bool) -> None:
         run = self.run
         assert run is not None and isinstance(run.engine, SessionEngine)
         reason = run.engine.end_reason
         assert reason is not None
-        self.finish_task = self.manager.spawn(self._finish_stepping(reason))
-
-    async def _finish_stepping(self, reason: str) -> None:
         try:
-            await self._finish_phase(reason, self.participant_now())
+            if not confirmed:
+                await self.event("stop-unconfirmed", end_time)
+            await self._finish_phase(reason, end_time)
         except asyncio.CancelledError:
             raise
         except Exception as error:

@@ -112,6 +112,19 @@ async def participant(
     last_sent_at: float | None = None
     expected_ms = 0.0  # the interval the last step was due to last (longer after the water)
     in_training = False
+    window_s = guard_s = 0.0
+    phase: str | None = None
+    loop = asyncio.get_running_loop()
+    reports: set[asyncio.Task[None]] = set()
+
+    def report_clock(phase_shown: str) -> None:
+        # as the page does, once a step's credit window has passed
+        if phase_shown == phase:
+            t = time.time() - guard_s
+            job = asyncio.ensure_future(ws.send(_text({"type": "clock", "t": t, "phase": phase})))
+            reports.add(job)
+            job.add_done_callback(reports.discard)
+
     async with websockets.connect(url, max_size=2**20, open_timeout=60, compression=None) as ws:
         task = None
         while time.monotonic() < until:
@@ -124,6 +137,9 @@ async def participant(
             kind = message["type"]
             if kind == "hello":
                 out.step_ms = float(message["step_ms"])
+                phase = message["phase"]
+                window_s = (message["credit_window_ms"] or 0) / 1000
+                guard_s = message["clock_guard_ms"] / 1000
                 task = make_task(
                     TaskSpec(map_name=message["map"]["name"], pit=bool(message["map"]["pit"]))
                 )
@@ -159,6 +175,7 @@ async def participant(
                         }
                     )
                 )
+                loop.call_later(window_s + guard_s, report_clock, message["phase"])
                 if rng.random() < PRESS_PROBABILITY:
                     seq += 1
                     pending[seq] = time.monotonic()
@@ -173,6 +190,10 @@ async def participant(
                     }
                     await ws.send(_text({**press, "phase": message["phase"]}))
                     out.sent += 1
+            elif kind == "stop":
+                phase = None  # no more clock reports for the stopped run
+                stopped = {"type": "stopped", "t": time.time(), "phase": message["phase"]}
+                await ws.send(_text(stopped))
             elif kind == "ack" and "seq" in message:
                 number = message["seq"]
                 if number in acked:

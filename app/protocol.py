@@ -15,6 +15,11 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError,
 
 PROTOCOL_VERSION = 1
 
+CLOCK_GUARD_S = 0.02
+"""A page's clock report vouches for the time this long before it is sent: the browser
+dispatches a key press a few milliseconds after it went down, so a press just before a report
+may still be on its way into the page (``docs/protocol.md``, Timing). Sent in ``hello``."""
+
 
 class _Message(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
@@ -63,6 +68,28 @@ class FeedbackMsg(_Message):
     _t = field_validator("t")(_finite)
 
 
+class ClockMsg(_Message):
+    """The page's word that it has sent every key press that went down before participant
+    time ``t``: the evidence on which a step's credit window is closed."""
+
+    type: Literal["clock"]
+    t: float
+    phase: Phase | None = None
+
+    _t = field_validator("t")(_finite)
+
+
+class StoppedMsg(_Message):
+    """Answer to ``stop``: the page stopped taking presses for ``phase`` and drew the run's end
+    at participant time ``t``; the run's last step was on screen until then."""
+
+    type: Literal["stopped"]
+    t: float
+    phase: Phase | None = None
+
+    _t = field_validator("t")(_finite)
+
+
 class MoveMsg(_Message):
     """Control period: the participant pressed an arrow key."""
 
@@ -89,7 +116,8 @@ class VisibilityMsg(_Message):
 
 
 ClientMessage = Annotated[
-    Ready | ShownMsg | FeedbackMsg | MoveMsg | PingMsg | VisibilityMsg, Field(discriminator="type")
+    Ready | ShownMsg | FeedbackMsg | ClockMsg | StoppedMsg | MoveMsg | PingMsg | VisibilityMsg,
+    Field(discriminator="type"),
 ]
 _client_adapter: TypeAdapter[ClientMessage] = TypeAdapter(ClientMessage)
 

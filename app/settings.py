@@ -34,6 +34,11 @@ class Settings(BaseSettings):
     code: 1,000 ms; ``agent.timing``)."""
     abandon_after_s: float = Field(default=300.0, gt=0)
     """A run paused this long (socket gone or page hidden) is abandoned, its slot released."""
+    stop_wait_s: float = Field(default=5.0, gt=0)
+    """After a run's last step has had its interval the server asks the page to stop and
+    waits this long for its answer (the time it stopped, when the run ends for credit). A page
+    that does not answer (gone, or reconnecting for longer) has its run ended at the latest
+    participant time it reported (``docs/protocol.md``, Timing)."""
     step_lead_ms: float = Field(default=60.0, ge=0)
     """Each step is chosen and committed this long before it is due, then sent exactly when
     due (at most half a step). A key press arriving in that window counts from the next step

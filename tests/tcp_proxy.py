@@ -1,22 +1,39 @@
-"""A small TCP proxy for failover tests: one address in front of several servers.
+"""A small TCP proxy: one address in front of several servers, optionally a slow network.
 
 Each new connection goes to the first backend that accepts it, as a reverse proxy with a
 primary and a backup would route it; when a backend dies its open connections drop and
 reconnections reach the next one.
+
+With ``latency_s`` (and ``jitter_s``) every chunk read in either direction is delivered
+``latency_s`` ± ``jitter_s`` (uniform) after it was read, as a home connection delays
+packets; delivery keeps each direction's order, as TCP does, so a chunk delayed less than the
+one before it waits for it.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import random
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 
 class TcpProxy:
-    def __init__(self, backend_ports: list[int]) -> None:
+    def __init__(
+        self,
+        backend_ports: list[int],
+        latency_s: float = 0.0,
+        jitter_s: float = 0.0,
+        seed: int = 0,
+    ) -> None:
+        if not 0 <= jitter_s <= latency_s:
+            raise ValueError("jitter must be between 0 and the latency")
         self.backend_ports = backend_ports
+        self.latency_s = latency_s
+        self.jitter_s = jitter_s
+        self.rng = random.Random(seed)
         self.loop = asyncio.new_event_loop()
         self.port = 0
         self.routed: list[int] = []  # the backend port of every connection, in order
@@ -62,8 +79,10 @@ class TcpProxy:
             return
         await asyncio.gather(self._pipe(reader, up_writer), self._pipe(up_reader, writer))
 
-    @staticmethod
-    async def _pipe(source: asyncio.StreamReader, sink: asyncio.StreamWriter) -> None:
+    async def _pipe(self, source: asyncio.StreamReader, sink: asyncio.StreamWriter) -> None:
+        if self.latency_s > 0:
+            await self._delayed_pipe(source, sink)
+            return
         try:
             while data := await source.read(65536):
                 sink.write(data)
@@ -74,10 +93,41 @@ class TcpProxy:
             with contextlib.suppress(Exception):
                 sink.close()
 
+    async def _delayed_pipe(self, source: asyncio.StreamReader, sink: asyncio.StreamWriter) -> None:
+        loop = asyncio.get_running_loop()
+        in_flight: asyncio.Queue[tuple[float, bytes]] = asyncio.Queue()
+
+        async def deliver() -> None:
+            while True:
+                due, data = await in_flight.get()
+                if not data:
+                    return
+                await asyncio.sleep(max(0.0, due - loop.time()))
+                sink.write(data)
+                await sink.drain()
+
+        delivering = asyncio.ensure_future(deliver())
+        last_due = 0.0
+        try:
+            while data := await source.read(65536):
+                delay = self.latency_s + self.rng.uniform(-self.jitter_s, self.jitter_s)
+                last_due = max(last_due, loop.time() + delay)
+                in_flight.put_nowait((last_due, data))
+            in_flight.put_nowait((last_due, b""))
+            await delivering
+        except (ConnectionError, OSError):
+            pass
+        finally:
+            delivering.cancel()
+            with contextlib.suppress(Exception):
+                sink.close()
+
 
 @contextmanager
-def tcp_proxy(backend_ports: list[int]) -> Iterator[TcpProxy]:
-    proxy = TcpProxy(backend_ports)
+def tcp_proxy(
+    backend_ports: list[int], latency_s: float = 0.0, jitter_s: float = 0.0, seed: int = 0
+) -> Iterator[TcpProxy]:
+    proxy = TcpProxy(backend_ports, latency_s, jitter_s, seed)
     proxy.start()
     try:
         yield proxy

@@ -24,6 +24,7 @@ export class Connection {
       let message;
       try { message = JSON.parse(event.data); } catch { return; }
       if (message.type === "ack") this.acknowledge(message);
+      if (message.type === "run_end") this.runEnded(message.phase);
       // "shown" reports are acknowledged in the acks of whatever message comes next
       if (Array.isArray(message.acks)) for (const ack of message.acks) this.acknowledge(ack);
       this.onMessage(message);
@@ -48,6 +49,9 @@ export class Connection {
     if (ack.seq !== undefined) this.outbox.delete(`feedback:${ack.seq}`);
     if (ack.shown !== undefined) this.outbox.delete(`shown:${ack.phase}:${ack.shown}`);
   }
+
+  // A run's end answers the page's "stopped" report for it.
+  runEnded(phase) { this.outbox.delete(`stopped:${phase}`); }
 
   send(message) { this.sendNow({ v: 1, ...message }); }
 

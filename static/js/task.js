@@ -35,7 +35,19 @@ const PHASES = {
   },
 };
 
-const state = { phase: null, started: false, step: -1, seq: 0, goalsNeeded: null, ended: false, lastMove: 0, start: null, restart: null };
+const state = {
+  phase: null, started: false, step: -1, seq: 0, goalsNeeded: null, ended: false, lastMove: 0, start: null, restart: null,
+  creditWindowS: 0, clockGuardS: 0, stopped: new Set(),
+};
+
+// The server finishes a step's credit window only once the page has said that every press
+// before the window's end has been sent: after each drawn step, once its window has passed,
+// the page reports its clock (docs/protocol.md, Timing). A report vouches for clockGuardS
+// before it is sent, the time the browser may take to hand a key press to the page.
+function reportClock(phase) {
+  if (phase !== state.phase || state.stopped.has(phase)) return;
+  connection.send({ type: "clock", t: participantTime() - state.clockGuardS, phase });
+}
 
 // After a move into the water (or the pit) the robot stays there, then is drawn at the start
 // before its next move, as in the original study (the server says when: start_drawn_after_ms).
@@ -70,9 +82,12 @@ function drawStep(message) {
     state.step = message.step;
     showCounts(message.goals, message.steps_left);
     if (message.phase !== "control") {
+      const shown = participantTime(frameTime);
       connection.sendReliably(`shown:${message.phase}:${message.step}`, {
-        type: "shown", step: message.step, t: participantTime(frameTime), phase: message.phase,
+        type: "shown", step: message.step, t: shown, phase: message.phase,
       });
+      const wait = (shown + state.creditWindowS + state.clockGuardS - participantTime()) * 1000;
+      setTimeout(() => reportClock(message.phase), Math.max(0, wait));
     }
   });
 }
@@ -82,6 +97,8 @@ function onHello(message) {
   state.goalsNeeded = message.goals_needed;
   state.ended = false;
   state.seq = Math.max(state.seq, message.next_seq || 0);
+  state.creditWindowS = (message.credit_window_ms || 0) / 1000;
+  state.clockGuardS = (message.clock_guard_ms || 0) / 1000;
   grid.setMap(message.map);
   state.start = message.map.start;
   clearTimeout(state.restart);
@@ -108,6 +125,21 @@ function onHello(message) {
     showOverlay(phase.title, phase.text, true);
   }
   connection.resendOutbox();
+  if (message.phase !== "control" && state.step >= 0) reportClock(message.phase);
+}
+
+// The run's last step has had its time: take no more presses for it, show its end, and say
+// when (the run ends for credit then). The answer stays in the outbox until the run_end.
+function onStop(message) {
+  const phase = message.phase;
+  showOverlay("Well done!", phase === "training" ? "Training is over. One moment…" : "Get ready for the next part…", false);
+  if (state.stopped.has(phase)) return;  // answered: the outbox resends it after a reconnection
+  state.stopped.add(phase);
+  const stoppedAt = participantTime();
+  const key = `stopped:${phase}`;
+  requestAnimationFrame((frameTime) => {
+    connection.sendReliably(key, { type: "stopped", t: Math.max(stoppedAt, participantTime(frameTime)), phase });
+  });
 }
 
 function onRunEnd(message) {
@@ -126,6 +158,7 @@ function onMessage(message) {
   switch (message.type) {
     case "hello": onHello(message); break;
     case "step": drawStep(message); break;
+    case "stop": onStop(message); break;
     case "run_end": onRunEnd(message); break;
     case "redirect": connection.stop(); location.assign(message.url); break;
     case "error":
@@ -173,7 +206,7 @@ document.addEventListener("keydown", (event) => {
   else if (event.key === "z" || event.key === "Z") value = -1;
   if (!value) return;
   event.preventDefault(); // "/" opens quick find in Firefox
-  if (state.phase === "control" || !overlay.hidden || state.step < 0) return;
+  if (state.phase === "control" || !overlay.hidden || state.step < 0 || state.stopped.has(state.phase)) return;
   state.seq += 1;
   const seq = state.seq;
   connection.sendReliably(`feedback:${seq}`, {

@@ -11,11 +11,18 @@ from .factories import SHORTEST_PATH
 
 
 class Trainer:
-    """Reports every step as shown and rewards or punishes it; counts what it saw."""
+    """Reports every step as shown and rewards or punishes it; answers ``stop`` as the page
+    does (unless ``answer_stop`` is False); counts what it saw. Its clock: step k is shown at
+    ``clock + 0.8·k``, and it stops one step period after the last step it showed."""
 
-    def __init__(self, ws: WebSocketTestSession, clock: float = 1_700_000_000.0) -> None:
+    def __init__(
+        self, ws: WebSocketTestSession, clock: float = 1_700_000_000.0, answer_stop: bool = True
+    ) -> None:
         self.ws = ws
         self.clock = clock
+        self.answer_stop = answer_stop
+        self.last_shown: float | None = None
+        self.stops: list[dict[str, Any]] = []
         self.seq = 0
         self.steps: list[dict[str, Any]] = []
         self.acks: list[dict[str, Any]] = []
@@ -28,6 +35,11 @@ class Trainer:
         self.acks += message.get("acks", [])  # "shown" acknowledgements ride on any message
         if message["type"] == "error":
             self.errors.append(message)
+        if message["type"] == "stop":
+            self.stops.append(message)
+            if self.answer_stop:
+                t = (self.last_shown if self.last_shown is not None else self.clock) + 0.8
+                self.ws.send_json({"type": "stopped", "t": t, "phase": message["phase"]})
         return message
 
     def until(self, kind: str) -> dict[str, Any]:
@@ -79,6 +91,7 @@ class Trainer:
             self.steps.append(message)
             count += 1
             shown = self.clock + 0.8 * message["step"]
+            self.last_shown = shown
             phase = message["phase"]
             self.ws.send_json(
                 {"type": "shown", "step": message["step"], "t": shown, "phase": phase}
