@@ -547,12 +547,16 @@ class ParticipantSession:
 
     async def on_stopped(self, message: StoppedMsg) -> None:
         run = self.run_for(message.phase)
-        if run is None or run is not self.run:
+        if run is not None and run is not self.run:
             return  # a repeated confirmation for a run that has ended
-        if not self.awaiting_stop:
-            if self.finish_task is not None:
-                return  # a repeated answer (resent after a reconnection) while the run ends
+        engine = run.engine if run is not None else None
+        last_sent = self.pending_step is None and self.planning is None
+        if not isinstance(engine, SessionEngine) or engine.end_reason is None or not last_sent:
             raise ProtocolError("out-of-phase", "the run has not been asked to stop")
+        if engine.ended or self.finish_task is not None:
+            return  # a repeated answer (resent after a reconnection)
+        # Accepted also when not awaited: a page answering the ``stop`` of a server process
+        # that died before the answer came resends it on reconnecting.
         self.awaiting_stop = False
         # every press the page sent before it stopped has arrived (they precede this message)
         end = message.t if self.evidence is None else max(message.t, self.evidence)
@@ -707,7 +711,7 @@ class ParticipantSession:
     # stopped (presses sent before it have all arrived), or, if it does not answer within
     # ``stop_wait_s``, at the latest time it reported.
     def _end_stepping(self, generation: int) -> None:
-        if generation != self.step_generation or self.awaiting_stop:
+        if generation != self.step_generation or self.awaiting_stop or self.finish_task is not None:
             return
         run = self.run
         assert run is not None
