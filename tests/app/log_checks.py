@@ -1,14 +1,32 @@
-"""Checks shared by the crash and failover tests: what bots were told is what the log holds."""
+"""Checks shared by the crash, failover and latency tests: what clients were told is what the
+log holds, and a replay of the log gives the same learner and the same credits."""
 
 from __future__ import annotations
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from agent.engine import SessionEngine
+from agent.engine import RunFinished, RunSpec, SessionEngine, StepTaken, replay_run
 from app.bots import BotResult
-from app.db.models import Feedback, Participant, Run, Step
-from app.runs import rebuild
+from app.db.models import Credit, Feedback, Participant, Run, Step
+from app.runs import as_row, logged_engine_events, rebuild
+
+
+def stored_credits(session: Session, run: Run) -> dict[tuple[int, int], float]:
+    """{(press seq, step): share} as the live server stored them."""
+    rows = session.scalars(select(Credit).where(Credit.run_id == run.id))
+    return {(c.feedback_seq, c.step_index): c.share for c in rows}
+
+
+def replayed_credits(session: Session, run: Run) -> dict[tuple[int, int], float]:
+    """{(press seq, step): share} from a fresh replay of the run's logged events."""
+    steps = session.scalars(select(Step).where(Step.run_id == run.id).order_by(Step.index))
+    presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id))
+    events = logged_engine_events([as_row(s) for s in steps], [as_row(f) for f in presses])
+    engine, outputs = replay_run(RunSpec.from_dict(run.run_spec), run.seed, events)
+    end = engine.end(run.end_participant_time)
+    finished = [f for o in outputs if isinstance(o, StepTaken | RunFinished) for f in o.finished]
+    return {(seq, f.step): share for f in [*finished, *end.finished] for seq, share in f.credits}
 
 
 def assert_nothing_lost(session: Session, result: BotResult, training_steps: int) -> None:
@@ -49,3 +67,4 @@ def assert_nothing_lost(session: Session, result: BotResult, training_steps: int
     assert training.final_snapshot is not None
     assert opened.engine.learner.snapshot()["weights"] == training.final_snapshot["weights"]
     assert opened.engine.learner.snapshot()["planner"] == training.final_snapshot["planner"]
+    assert replayed_credits(session, training) == stored_credits(session, training)

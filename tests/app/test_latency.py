@@ -11,35 +11,20 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from agent.config import LearnerConfig
-from agent.engine import RunFinished, RunSpec, StepTaken, StopRule, replay_run
+from agent.engine import RunSpec, StopRule
 from agent.gridworld import TaskSpec
 from agent.presets import ConditionSpec
-from app.db.models import Credit, Feedback, Participant, Run, SessionEvent, Step
+from app.db.models import Feedback, Participant, Run, SessionEvent, Step
 from app.experiments import create_experiment
 from app.main import prepare_database
-from app.runs import as_row, logged_engine_events
 from app.settings import Settings
+from tests.app.log_checks import replayed_credits, stored_credits
 from tests.latency_client import ClientLog, ScriptedParticipant, credits_by_the_rule
 from tests.live_server import live_server
 from tests.tcp_proxy import tcp_proxy
 
 LATENCY_S, JITTER_S = 0.15, 0.06
 SHARE_TOLERANCE = 1e-5
-
-
-def stored_credits(session: Session, run: Run) -> dict[tuple[int, int], float]:
-    rows = session.scalars(select(Credit).where(Credit.run_id == run.id))
-    return {(c.feedback_seq, c.step_index): c.share for c in rows}
-
-
-def replayed_credits(session: Session, run: Run) -> dict[tuple[int, int], float]:
-    steps = session.scalars(select(Step).where(Step.run_id == run.id).order_by(Step.index))
-    presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id))
-    events = logged_engine_events([as_row(s) for s in steps], [as_row(f) for f in presses])
-    engine, outputs = replay_run(RunSpec.from_dict(run.run_spec), run.seed, events)
-    end = engine.end(run.end_participant_time)
-    finished = [f for o in outputs if isinstance(o, StepTaken | RunFinished) for f in o.finished]
-    return {(seq, f.step): share for f in [*finished, *end.finished] for seq, share in f.credits}
 
 
 def check_run(session: Session, name: str, phase: str, log: ClientLog) -> None:

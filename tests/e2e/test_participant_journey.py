@@ -13,7 +13,7 @@ from agent.config import LearnerConfig
 from agent.engine import RunSpec, StopRule
 from agent.gridworld import TaskSpec
 from agent.presets import ConditionSpec
-from app.db.models import Credit, Feedback, Participant, Run, Step, SurveyAnswer
+from app.db.models import Credit, Feedback, Participant, Run, SessionEvent, Step, SurveyAnswer
 from app.db.session import Database
 from app.experiments import create_experiment
 from app.main import prepare_database
@@ -125,6 +125,14 @@ def test_participant_completes_the_study_in_chromium(server: tuple[str, str]) ->
         assert len(logged) >= 5 and {f.value for f in logged} == {1.0, -1.0}
         assert {f.key for f in logged} == {"/", "z"}
         assert all(started - 5 < f.participant_time < time.time() + 5 for f in logged)
+        # the page answered the run's end (no bounded wait), and every press reached the learner
+        assert all(f.ordinal is not None for f in logged)
+        assert max(shown) < (training.end_participant_time or 0) < max(shown) + 2
+        kinds = set(session.scalars(select(SessionEvent.kind)))
+        assert not kinds & {"stop-unconfirmed", "late-press", "protocol-error"}, kinds
+        # the page's clock reports are what steps finished on, besides its shown and press times
+        reported = set(shown) | {f.participant_time for f in logged}
+        assert any(s.participant_now not in reported for s in steps if s.participant_now)
         credited = session.scalar(
             select(func.count(func.distinct(Credit.feedback_seq))).where(
                 Credit.run_id == training.id
