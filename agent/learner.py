@@ -92,9 +92,10 @@ class Learner:
         *,
         plan: bool = True,
     ) -> Decision:
-        """The next action is due at ``state``; ``participant_now`` is the driver's best
-        knowledge of the participant's clock (it lets steps finish without waiting for the
-        next message). Returns the action and the samples learned from.
+        """The next action is due at ``state``; ``participant_now`` is the latest participant
+        time the driver has evidence for (no press stamped before it is still to come), which
+        lets steps finish without waiting for the next press or report; never a guess, or a
+        press could lose credit. Returns the action and the samples learned from.
 
         ``forced`` makes the learner take a given action instead of its own choice: analysis
         uses it to put another planner through a logged trajectory (the heat maps).

@@ -137,9 +137,10 @@ function onStop(message) {
   state.stopped.add(phase);
   const stoppedAt = participantTime();
   const key = `stopped:${phase}`;
-  requestAnimationFrame((frameTime) => {
-    connection.sendReliably(key, { type: "stopped", t: Math.max(stoppedAt, participantTime(frameTime)), phase });
-  });
+  const answer = (t) => connection.sendReliably(key, { type: "stopped", t, phase });
+  // a hidden page draws no frames: it stopped when it was told to
+  if (document.hidden) answer(stoppedAt);
+  else requestAnimationFrame((frameTime) => answer(Math.max(stoppedAt, participantTime(frameTime))));
 }
 
 function onRunEnd(message) {
