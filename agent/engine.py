@@ -8,9 +8,10 @@ the same events and record what it returns through the same recorder.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 from agent.config import LearnerConfig
 from agent.credit import FinishedStep
@@ -108,8 +109,76 @@ class StepDue:
 EngineEvent = StepDue | Shown | KeyPress | RunEnded
 
 
+class Engine(Protocol):
+    """What a driver asks of a run, whichever its phase: the control period, where the
+    participant moves the robot, or practice and training, where a learner does and the
+    participant's presses teach it (``learns``). An operation a phase does not have raises
+    ``RuntimeError``; a driver asks ``learns`` first."""
+
+    task: Task
+    position: int
+    steps: int
+    episode: int
+    goals: int
+
+    @property
+    def learns(self) -> bool: ...
+
+    @property
+    def ended(self) -> bool: ...
+
+    @property
+    def end_reason(self) -> str | None:
+        """Set once the run has taken its last step (or been ended)."""
+        ...
+
+    @property
+    def steps_left(self) -> int | None: ...
+
+    @property
+    def goals_needed(self) -> int | None: ...
+
+    @property
+    def credit_window_s(self) -> float | None:
+        """The longest reaction delay a press is credited over (None: presses teach nothing)."""
+        ...
+
+    @property
+    def reported_clock(self) -> float | None:
+        """The latest participant time the engine was given (a resumed run's evidence)."""
+        ...
+
+    @property
+    def plans_off_loop(self) -> bool: ...
+
+    def move(self, action: int) -> StepTaken: ...
+
+    def step_due(self, participant_now: float | None = None, *, plan: bool = True) -> StepTaken: ...
+
+    def run_pending_plan(self) -> int: ...
+
+    def shown(self, step: int, participant_time: float) -> None: ...
+
+    def feedback(
+        self, seq: int, value: float, participant_time: float, step_on_screen: int
+    ) -> None: ...
+
+    def too_late(self, participant_time: float) -> bool:
+        """Whether a press at this time comes after a step it could have credited finished."""
+        ...
+
+    def end(
+        self, participant_end: float | None = None, reason: str | None = None
+    ) -> RunFinished: ...
+
+    def snapshot(self) -> dict[str, Any] | None: ...
+
+
 class SessionEngine:
     """A learner acting in a task under a stop rule, driven by explicit events."""
+
+    learns = True
+    goals_needed = None
 
     def __init__(self, spec: RunSpec, seed: int) -> None:
         self.spec = spec
@@ -127,6 +196,31 @@ class SessionEngine:
     @property
     def steps_left(self) -> int:
         return self.spec.stop.max_steps - self.steps
+
+    @property
+    def credit_window_s(self) -> float:
+        return self.learner.credit.delay.max_delay
+
+    @property
+    def reported_clock(self) -> float | None:
+        clock = self.learner.credit.clock
+        return clock if math.isfinite(clock) else None
+
+    @property
+    def plans_off_loop(self) -> bool:
+        return self.learner.plans_off_loop
+
+    def run_pending_plan(self) -> int:
+        return self.learner.run_pending_plan()
+
+    def too_late(self, participant_time: float) -> bool:
+        return self.learner.credit.too_late(participant_time)
+
+    def snapshot(self) -> dict[str, Any]:
+        return self.learner.snapshot()
+
+    def move(self, action: int) -> StepTaken:
+        raise RuntimeError("the agent chooses its own moves")
 
     def step_due(self, participant_now: float | None = None, *, plan: bool = True) -> StepTaken:
         """The next step. With ``plan=False`` its planning is left pending (``td_updates``
@@ -207,6 +301,12 @@ class ControlEngine:
     """The control period: the participant drives the robot with the arrow keys until it
     has reached the water ``goals_needed`` times. No learner; the same step records."""
 
+    learns = False
+    steps_left = None
+    credit_window_s = None
+    reported_clock = None
+    plans_off_loop = False
+
     def __init__(self, spec: TaskSpec, goals_needed: int = 2, max_steps: int = 500) -> None:
         self.task = make_task(spec)
         self.goals_needed = goals_needed
@@ -215,10 +315,44 @@ class ControlEngine:
         self.steps = 0
         self.episode = 0
         self.goals = 0
+        self.ended = False
 
     @property
     def done(self) -> bool:
         return self.goals >= self.goals_needed or self.steps >= self.max_steps
+
+    @property
+    def end_reason(self) -> str | None:
+        if self.goals >= self.goals_needed:
+            return END_GOALS
+        return END_STEPS if self.steps >= self.max_steps else None
+
+    def end(self, participant_end: float | None = None, reason: str | None = None) -> RunFinished:
+        self.ended = True
+        return RunFinished(reason or self.end_reason or "stopped", self.steps, self.goals, ())
+
+    def snapshot(self) -> None:
+        return None
+
+    def too_late(self, participant_time: float) -> bool:
+        return False
+
+    def _learns_nothing(self) -> RuntimeError:
+        return RuntimeError("the control period has no learner")
+
+    def step_due(self, participant_now: float | None = None, *, plan: bool = True) -> StepTaken:
+        raise self._learns_nothing()
+
+    def run_pending_plan(self) -> int:
+        raise self._learns_nothing()
+
+    def shown(self, step: int, participant_time: float) -> None:
+        raise self._learns_nothing()
+
+    def feedback(
+        self, seq: int, value: float, participant_time: float, step_on_screen: int
+    ) -> None:
+        raise self._learns_nothing()
 
     def move(self, action: int) -> StepTaken:
         if self.done:
@@ -242,9 +376,7 @@ class ControlEngine:
             td_updates=0,
             participant_now=None,
             finished=(),
-            end_reason=None
-            if not self.done
-            else (END_GOALS if self.goals >= self.goals_needed else END_STEPS),
+            end_reason=self.end_reason,
         )
         if goal or pit:
             self.episode += 1

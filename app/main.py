@@ -22,7 +22,7 @@ from app.collector import CollectorPolicy
 from app.db.session import Database, upgrade_schema
 from app.experiments import ensure_demo_study
 from app.keys import ensure_server_keys
-from app.live import SessionManager
+from app.manager import SessionManager
 from app.recorder import Recorder
 from app.routes import pages, ws
 from app.security import SecurityHeaders

@@ -8,10 +8,15 @@ the run.
 from __future__ import annotations
 
 import math
+import time
 from typing import Annotated, Any, Literal
 
 import orjson
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
+
+from agent.engine import StepTaken
+from agent.gridworld import ACTIONS, GridMap
+from agent.timing import seconds_to_start_drawn
 
 PROTOCOL_VERSION = 1
 
@@ -150,3 +155,40 @@ def parse_client_message(raw: str | bytes, max_bytes: int) -> ClientMessage:
 
 def server_message(kind: str, **fields: Any) -> dict[str, Any]:
     return {"v": PROTOCOL_VERSION, "type": kind, **fields}
+
+
+def grid_description(grid: GridMap, pit: bool) -> dict[str, Any]:
+    return {
+        "name": grid.name,
+        "width": grid.width,
+        "height": grid.height,
+        "open": sorted([list(c) for c in grid.open_cells]),
+        "walls": sorted(sorted([list(a), list(b)]) for a, b in (tuple(w) for w in grid.walls)),
+        "start": list(grid.start),
+        "goal": list(grid.goal),
+        "pit": list(grid.pit) if pit and grid.pit else None,
+    }
+
+
+def step_message(step: StepTaken, phase: str, step_s: float, pause_s: float) -> dict[str, Any]:
+    """A move as the page draws it. After a move into the water or the pit the page draws the
+    robot at the start ``start_drawn_after_ms`` later, as the study's loop did
+    (``agent.timing``)."""
+    reached_end = step.goal or step.pit
+    return server_message(
+        "step",
+        phase=phase,
+        step=step.step,
+        prev=list(step.cell),
+        cell=list(step.next_cell),
+        action=ACTIONS[step.action],
+        episode=step.episode,
+        goal=step.goal,
+        pit=step.pit,
+        goals=step.goals,
+        steps_left=step.steps_left,
+        start_drawn_after_ms=(
+            round(1000 * seconds_to_start_drawn(step_s, pause_s)) if reached_end else None
+        ),
+        server_time=time.time(),
+    )

@@ -16,6 +16,7 @@ from sqlalchemy.orm import Session
 from agent.credit import FinishedStep
 from agent.engine import (
     ControlEngine,
+    Engine,
     EngineEvent,
     RunFinished,
     RunSpec,
@@ -39,7 +40,7 @@ class OpenedRun:
     phase: str
     spec: dict[str, Any]
     seed: int
-    engine: SessionEngine | ControlEngine
+    engine: Engine
     next_ordinal: int
     shown_steps: set[int]
     feedback_seqs: set[int]

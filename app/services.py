@@ -10,7 +10,7 @@ from fastapi import Depends, Path, Request
 from sqlalchemy.orm import Session
 
 from app.db.session import Database
-from app.live import SessionManager
+from app.manager import SessionManager
 from app.recorder import Recorder
 from app.settings import Settings
 

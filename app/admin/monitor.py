@@ -10,9 +10,9 @@ from typing import Any
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from agent.engine import SessionEngine
 from app.db.models import Condition, Experiment, Participant, Refusal, SessionEvent
-from app.live import DISCONNECTED, HIDDEN, NOT_STARTED, SessionManager
+from app.live import DISCONNECTED, HIDDEN, NOT_STARTED
+from app.manager import SessionManager
 
 DONE_STAGES = ("survey", "complete")
 
@@ -75,9 +75,9 @@ def active_sessions(
                 "phase": live.phase,
                 "step": steps,
                 "goals": engine.goals,
-                "steps_left": engine.steps_left if isinstance(engine, SessionEngine) else None,
+                "steps_left": engine.steps_left,
                 "feedback_per_100_steps": round(100.0 * presses / steps, 1) if steps else 0.0,
-                "connection": connection_state(live.pause_reasons, live.ws is not None),
+                "connection": connection_state(live.pause_reasons, live.channel.ws is not None),
                 "rtt_ms": live.rtt_ms,
             }
         )

@@ -576,10 +576,10 @@ async def watch_socket(websocket: WebSocket, participant_id: RowId) -> None:
             live = services.sessions.sessions.get(participant_id)
             if live is not watched:
                 if watched is not None:
-                    watched.watchers.discard(queue)
+                    watched.channel.watchers.discard(queue)
                 watched = live
                 if live is not None:
-                    live.watchers.add(queue)
+                    live.channel.watchers.add(queue)
                     if live.run is not None:
                         await websocket.send_json(live.hello())
                 else:
@@ -593,7 +593,7 @@ async def watch_socket(websocket: WebSocket, participant_id: RowId) -> None:
         pass
     finally:
         if watched is not None:
-            watched.watchers.discard(queue)
+            watched.channel.watchers.discard(queue)
 
 
 def not_logged_in(request: Request) -> Response:

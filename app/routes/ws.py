@@ -101,7 +101,7 @@ async def participant_socket(websocket: WebSocket, token: Token) -> None:
                 await session.reject(error.code, error.message, text)
             except Exception:  # not the message's fault: say so, keep the socket and the run
                 log.exception("message of participant %s failed", participant.id)
-                await session.send(
+                await session.channel.send(
                     server_message("error", code="server", message="a server error occurred")
                 )
     except WebSocketDisconnect:

@@ -322,12 +322,12 @@ def test_no_step_is_taken_while_the_page_is_not_taking_its_messages(client: Test
         assert client.portal is not None
         draining = client.portal.call(new_future)
         # what a send the socket could not take leaves behind (see ParticipantSession.send)
-        session.backlog = (cast(Any, session.ws), deque(), draining)
+        session.channel.backlog = (cast(Any, session.channel.ws), deque(), draining)
         time.sleep(0.05)
         count = training_steps_stored(client)
         time.sleep(0.2)  # 20 steps' worth
         assert training_steps_stored(client) == count
-        session.backlog = None  # drained
+        session.channel.backlog = None  # drained
         client.portal.call(draining.set_result, None)
         while (step := trainer.until("step"))["step"] < count:
             pass

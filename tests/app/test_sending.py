@@ -9,7 +9,8 @@ from typing import Any, cast
 import orjson
 from fastapi import WebSocket
 
-from app.live import ParticipantSession, SessionManager
+from app.live import ParticipantSession
+from app.manager import SessionManager
 from app.recorder import Recorder
 
 from .conftest import make_settings
@@ -34,7 +35,7 @@ class Page:
 
 def session_on(manager: SessionManager, pid: int, page: Page) -> ParticipantSession:
     session = ParticipantSession(manager, pid, f"token-{pid}")
-    session.ws = cast(WebSocket, page)
+    session.channel.ws = cast(WebSocket, page)
     return session
 
 
@@ -46,9 +47,9 @@ def test_a_send_to_a_reading_page_is_done_at_once() -> None:
     async def main() -> None:
         page = Page()
         session = session_on(manager(), 1, page)
-        session.send_nowait({"type": "pong", "id": 1})
+        session.channel.send_nowait({"type": "pong", "id": 1})
         assert page.kinds() == ["pong"]  # no task, no turn of the event loop
-        assert session.backlog is None
+        assert session.channel.backlog is None
 
     asyncio.run(main())
 
@@ -60,19 +61,19 @@ def test_a_page_that_stops_reading_holds_up_only_its_own_messages_in_order() -> 
         slow, fine = session_on(owner, 1, stalled), session_on(owner, 2, other)
         stalled.reading.clear()
         for n in range(3):
-            slow.send_nowait({"type": "step", "step": n})
-            fine.send_nowait({"type": "step", "step": n})
+            slow.channel.send_nowait({"type": "step", "step": n})
+            fine.channel.send_nowait({"type": "step", "step": n})
         assert [m["step"] for m in other.received] == [0, 1, 2]
-        assert stalled.received == [] and slow.backlog is not None
-        replying = asyncio.ensure_future(slow.send({"type": "ack", "seq": 7}))
+        assert stalled.received == [] and slow.channel.backlog is not None
+        replying = asyncio.ensure_future(slow.channel.send({"type": "ack", "seq": 7}))
         await asyncio.sleep(0.02)
         assert not replying.done()  # the receive loop waits with its page, no further
         stalled.reading.set()
         await asyncio.wait_for(replying, 1)
         assert [m.get("step", m.get("seq")) for m in stalled.received] == [0, 1, 2, 7]
         await asyncio.sleep(0)
-        assert slow.backlog is None  # drained: the next send is immediate again
-        slow.send_nowait({"type": "step", "step": 3})
+        assert slow.channel.backlog is None  # drained: the next send is immediate again
+        slow.channel.send_nowait({"type": "step", "step": 3})
         assert stalled.received[-1]["step"] == 3
 
     asyncio.run(main())
@@ -84,9 +85,9 @@ def test_a_new_socket_does_not_wait_behind_the_old_ones_backlog() -> None:
         old, new = Page(), Page()
         session = session_on(owner, 1, old)
         old.reading.clear()
-        session.send_nowait({"type": "step", "step": 0})
-        session.ws = cast(WebSocket, new)  # the participant reconnected
-        session.send_nowait({"type": "hello"})
+        session.channel.send_nowait({"type": "step", "step": 0})
+        session.channel.ws = cast(WebSocket, new)  # the participant reconnected
+        session.channel.send_nowait({"type": "hello"})
         assert new.kinds() == ["hello"]
 
     asyncio.run(main())
@@ -96,14 +97,14 @@ def test_shown_acknowledgements_ride_on_the_next_message() -> None:
     async def main() -> None:
         page = Page()
         session = session_on(manager(), 1, page)
-        session.acknowledge_shown("training", 4)
-        session.acknowledge_shown("training", 5)
-        session.send_nowait({"type": "step", "step": 6})
+        session.channel.acknowledge_shown("training", 4)
+        session.channel.acknowledge_shown("training", 5)
+        session.channel.send_nowait({"type": "step", "step": 6})
         assert page.received[0]["acks"] == [
             {"shown": 4, "phase": "training"},
             {"shown": 5, "phase": "training"},
         ]
-        session.send_nowait({"type": "step", "step": 7})
+        session.channel.send_nowait({"type": "step", "step": 7})
         assert "acks" not in page.received[1]
 
     asyncio.run(main())
@@ -114,9 +115,9 @@ def test_an_acknowledgement_with_nothing_to_ride_on_goes_alone_after_the_wait() 
         owner = manager()  # steps of 10 ms: the wait is 15 ms
         quiet, busy = Page(), Page()
         alone, carried = session_on(owner, 1, quiet), session_on(owner, 2, busy)
-        alone.acknowledge_shown("training", 1)
-        carried.acknowledge_shown("training", 1)
-        carried.send_nowait({"type": "step", "step": 2})
+        alone.channel.acknowledge_shown("training", 1)
+        carried.channel.acknowledge_shown("training", 1)
+        carried.channel.send_nowait({"type": "step", "step": 2})
         await asyncio.sleep(0.005)
         assert quiet.received == []  # not before the wait is over
         await asyncio.sleep(0.05)
