@@ -35,6 +35,7 @@ from app.flow import LIVE_STAGES, event_rows, record_event, release_assignment
 from app.protocol import (
     CLOCK_GUARD_S,
     ClockMsg,
+    CloseCode,
     FeedbackMsg,
     MoveMsg,
     PingMsg,
@@ -181,7 +182,7 @@ class ParticipantSession:
                 await old.send_json(
                     server_message("error", code="replaced", message="opened elsewhere")
                 )
-                await old.close(code=4000)
+                await old.close(code=CloseCode.REPLACED)
         await self.event("connect" if old is None else "reconnect")
         await self.channel.send(self.hello())
         if self.schedule.state is ScheduleState.STOPPING:  # the page may never have had it
@@ -251,7 +252,7 @@ class ParticipantSession:
                 server_message("error", code="abandoned", message="this session has ended")
             )
             with contextlib.suppress(Exception):
-                await self.channel.ws.close(code=4001)
+                await self.channel.ws.close(code=CloseCode.ABANDONED)
 
     async def moved(self) -> None:
         """Another process took this session over: stop, and make the page reconnect."""
@@ -259,7 +260,7 @@ class ParticipantSession:
         ws, self.channel.ws = self.channel.ws, None
         if ws is not None:
             with contextlib.suppress(Exception):
-                await ws.close(code=4003)
+                await ws.close(code=CloseCode.ELSEWHERE)
 
     def _close(
         self, run: OpenedRun, reason: str, end_time: float | None, *, advance_stage: bool

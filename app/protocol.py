@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from enum import IntEnum
 from typing import Annotated, Any, Literal
 
 import orjson
@@ -24,6 +25,35 @@ CLOCK_GUARD_S = 0.02
 """A page's clock report vouches for the time this long before it is sent: the browser
 dispatches a key press a few milliseconds after it went down, so a press just before a report
 may still be on its way into the page (``docs/protocol.md``, Timing). Sent in ``hello``."""
+
+
+class CloseCode(IntEnum):
+    """The server's websocket close codes. The page reconnects after any other close, and
+    after ``ELSEWHERE``; it stops after the others (``FINAL``)."""
+
+    REPLACED = 4000  # the participant opened the study in another tab or window
+    ABANDONED = 4001  # the page was away longer than the abandonment limit
+    ELSEWHERE = 4003  # another server process drives the session
+    NOT_LIVE = 4100  # the participant is not in a live stage: follow the redirect
+    UNKNOWN_PARTICIPANT = 4404
+
+
+FINAL_CLOSE_CODES = (
+    CloseCode.REPLACED,
+    CloseCode.ABANDONED,
+    CloseCode.NOT_LIVE,
+    CloseCode.UNKNOWN_PARTICIPANT,
+)
+
+
+def page_constants() -> dict[str, Any]:
+    """What the browser client takes from this module (rendered into the task page, so the
+    page and the server share one definition)."""
+    return {
+        "version": PROTOCOL_VERSION,
+        "close_codes": {code.name.lower(): int(code) for code in CloseCode},
+        "final_close_codes": [int(code) for code in FINAL_CLOSE_CODES],
+    }
 
 
 class _Message(BaseModel):

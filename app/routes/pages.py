@@ -13,6 +13,7 @@ from sqlalchemy.orm import Session
 
 from app.db.models import Experiment, Participant, SurveyAnswer, utcnow
 from app.flow import advance, enter_study, record_event
+from app.protocol import page_constants
 from app.services import ServicesDep, SessionDep, Slug, Token
 from app.settings import ROOT
 
@@ -143,6 +144,7 @@ def stage_page(request: Request, token: Token, db: SessionDep) -> Response:
         return RedirectResponse(f"/p/{token}/instructions/1", status_code=303)
     if stage in ("control", "practice", "training"):
         context["pit"] = experiment.settings.get("instruction_variant") == "pit"
+        context["protocol"] = page_constants()
         return templates.TemplateResponse(request, "task.html", context)
     if stage == "survey":
         return templates.TemplateResponse(

@@ -12,7 +12,7 @@ from sqlalchemy import select
 
 from app.db.models import Participant
 from app.leases import LeaseHeldError
-from app.protocol import ProtocolError, parse_client_message, server_message
+from app.protocol import CloseCode, ProtocolError, parse_client_message, server_message
 from app.services import Services, Token
 
 log = logging.getLogger(__name__)
@@ -59,7 +59,7 @@ async def participant_socket(websocket: WebSocket, token: Token) -> None:
         await websocket.send_json(
             server_message("error", code="unknown-participant", message="unknown link")
         )
-        await websocket.close(code=4404)
+        await websocket.close(code=CloseCode.UNKNOWN_PARTICIPANT)
         return
     try:
         session = await services.sessions.session_for(participant.id, token)
@@ -74,11 +74,11 @@ async def participant_socket(websocket: WebSocket, token: Token) -> None:
                 retry_after_s=round(held.expires_in, 1),
             )
         )
-        await websocket.close(code=4003)
+        await websocket.close(code=CloseCode.ELSEWHERE)
         return
     if session is None:
         await websocket.send_json(server_message("redirect", url=f"/p/{token}"))
-        await websocket.close(code=4100)
+        await websocket.close(code=CloseCode.NOT_LIVE)
         return
     await session.attach(websocket)
     limit = services.settings.max_message_bytes

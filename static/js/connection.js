@@ -1,6 +1,9 @@
 // A reconnecting websocket: derives ws/wss from the page's location, retries with backoff,
 // reports its state for the page to show, and keeps an outbox of messages the server must
 // acknowledge (feedback by seq, "shown" by step), resent after every reconnect.
+// The protocol's constants, as the server renders them into the page (app/protocol.py).
+const PROTOCOL = JSON.parse(document.getElementById("protocol").textContent);
+
 export class Connection {
   constructor(path, { onMessage, onState }) {
     this.url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}${path}`;
@@ -31,7 +34,7 @@ export class Connection {
     });
     socket.addEventListener("close", (event) => {
       if (this.socket !== socket) return;
-      if (this.stopped || event.code === 4000 || event.code === 4001 || event.code === 4100 || event.code === 4404) {
+      if (this.stopped || PROTOCOL.final_close_codes.includes(event.code)) {
         this.onState(this.stopped ? "done" : "closed");
         return;
       }

@@ -13,6 +13,7 @@ from app import leases
 from app.db.models import SessionLease, Step
 from app.db.session import Database
 from app.main import create_app
+from app.protocol import CloseCode
 
 from .conftest import make_settings
 from .factories import create_short_experiment, enter, participant, services, to_control
@@ -107,7 +108,7 @@ def test_a_second_process_refuses_a_live_session_then_takes_it_over(sqlite_url: 
                 assert error["type"] == "error" and error["code"] == "elsewhere"
                 with pytest.raises(WebSocketDisconnect) as closed:
                     refused.receive_json()
-                assert closed.value.code == 4003
+                assert closed.value.code == CloseCode.ELSEWHERE
             trainer.settle()
         # the socket is gone: the first process stops renewing, and the lease lapses
         taken = None

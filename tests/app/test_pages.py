@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import json
+import re
+
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
 from app.db.models import Experiment, Participant, Refusal, SessionEvent, SurveyAnswer
 from app.flow import worker_hash
+from app.protocol import CloseCode
 
 from .factories import create_short_experiment, enter, participant, services, to_control
 
@@ -182,3 +186,18 @@ def test_mturk_completion_posts_back_to_the_submit_url(client: TestClient) -> No
     done = client.post(f"/p/{token}/survey", data={}).text
     assert 'action="https://workersandbox.mturk.com/mturk/externalSubmit"' in done
     assert 'name="assignmentId" value="A2"' in done
+
+
+def test_the_task_page_carries_the_servers_close_codes(client: TestClient) -> None:
+    """The page's reconnection rule reads the close codes the server closes with."""
+    create_short_experiment(client)
+    token = enter(client, "short", PROLIFIC_PID="codes")
+    to_control(client, token)
+    page = client.get(f"/p/{token}").text
+    found = re.search(r'<script type="application/json" id="protocol">(.*?)</script>', page)
+    assert found is not None
+    constants = json.loads(found.group(1))
+    assert constants["close_codes"]["replaced"] == int(CloseCode.REPLACED) == 4000
+    # after these the page must not reconnect; after "elsewhere" it must
+    assert sorted(constants["final_close_codes"]) == [4000, 4001, 4100, 4404]
+    assert CloseCode.ELSEWHERE not in constants["final_close_codes"]
