@@ -34,6 +34,9 @@ class SimulatedSession:
     finished: RunFinished | None = None
     start_time: float = 0.0
     end_time: float = 0.0
+    step_s: float = STEP_S
+    pause_s: float = EPISODE_END_PAUSE_S
+    """The clock the run was driven at (``agent.timing``)."""
 
 
 def simulate_session(
@@ -48,7 +51,9 @@ def simulate_session(
 ) -> SimulatedSession:
     engine = SessionEngine(spec, engine_seed)
     trainer = SimulatedTrainer(engine.task, profile, trainer_rng)
-    session = SimulatedSession(engine, profile, start_time=start_time)
+    session = SimulatedSession(
+        engine, profile, start_time=start_time, step_s=step_s, pause_s=pause_s
+    )
     pending: list[tuple[float, int, float]] = []  # (time, seq, value)
     shown_times: list[float] = []
     seq = 0

@@ -22,6 +22,20 @@ EPISODE_END_PAUSE_S = 1.0
 """The pause after an episode ends (the code's RunLocalExperiment.PAUSE_DUR_AFTER_EP)."""
 
 
+def timing_record(step_s: float = STEP_S, pause_s: float = EPISODE_END_PAUSE_S) -> dict[str, float]:
+    """The timing a run was driven at, as its ``run_spec`` records it."""
+    return {"step_s": step_s, "episode_end_pause_s": pause_s}
+
+
+def timing_of(run_spec: dict[str, object]) -> tuple[float, float]:
+    """(step period, pause after the water) a run was driven at; the study's for a run that
+    does not say (recorded before runs recorded it, or a condition's own spec)."""
+    timing = run_spec.get("timing")
+    if not isinstance(timing, dict):
+        return STEP_S, EPISODE_END_PAUSE_S
+    return float(timing["step_s"]), float(timing["episode_end_pause_s"])
+
+
 def seconds_to_next_step(
     reached_end: bool, step_s: float = STEP_S, pause_s: float = EPISODE_END_PAUSE_S
 ) -> float:

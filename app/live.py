@@ -30,6 +30,7 @@ from sqlalchemy.orm import Session
 
 from agent.engine import StepTaken
 from agent.gridworld import ACTIONS
+from agent.timing import timing_record
 from app.db.models import Participant
 from app.flow import LIVE_STAGES, event_rows, record_event, release_assignment
 from app.protocol import (
@@ -136,6 +137,7 @@ class ParticipantSession:
             participant,
             self.settings.control_goals,
             self.settings.practice_steps,
+            timing_record(self.manager.step_s, self.manager.pause_s),
             stage_just_begun=stage_just_begun,
         )
 

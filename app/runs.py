@@ -70,6 +70,7 @@ def open_run(
     participant: Participant,
     control_goals: int,
     practice_steps: int,
+    timing: dict[str, float],
     *,
     stage_just_begun: bool = False,
 ) -> OpenedRun:
@@ -88,6 +89,8 @@ def open_run(
             spec["stop"] = {**spec["stop"], "max_steps": practice_steps}
         if phase == "control":
             spec["goals_needed"] = control_goals
+        else:
+            spec["timing"] = timing  # the clock the run is driven at (agent.timing)
         run = Run(
             participant_id=participant.id,
             condition_id=condition_id,

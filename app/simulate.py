@@ -29,6 +29,7 @@ from agent.engine import RunSpec, StepDue
 from agent.presets import get_preset
 from agent.replay import KeyPress, RunEnded, Shown
 from agent.simulation import SimulatedSession, simulate_session
+from agent.timing import timing_of, timing_record
 from agent.trainers import Population, get_population
 from app.db.models import (
     Assignment,
@@ -143,8 +144,15 @@ def simulate_experiment(
         profile = population.draw(rng)
         engine_seed = int(rng.integers(2**31))
         start = SIMULATION_EPOCH.timestamp() + 3600.0 * i
+        step_s, pause_s = timing_of(condition.run_spec)
         result = simulate_session(
-            RunSpec.from_dict(condition.run_spec), engine_seed, profile, rng, start_time=start
+            RunSpec.from_dict(condition.run_spec),
+            engine_seed,
+            profile,
+            rng,
+            step_s=step_s,
+            pause_s=pause_s,
+            start_time=start,
         )
         with db.transaction() as session:
             write_session(
@@ -222,7 +230,7 @@ def write_session(
         condition_id=condition.id,
         phase="training",
         seed=engine.seed,
-        run_spec=condition.run_spec,
+        run_spec={**condition.run_spec, "timing": timing_record(result.step_s, result.pause_s)},
         started_at=at(start),
         ended_at=at(end),
         end_reason=finished.reason,

@@ -171,7 +171,9 @@ def give_consent(token: Token, db: SessionDep, agree: Annotated[str, Form()] = "
 
 
 @router.get("/p/{token}/instructions/{page}", response_class=HTMLResponse)
-def instructions(request: Request, token: Token, page: int, db: SessionDep) -> Response:
+def instructions(
+    request: Request, token: Token, page: int, db: SessionDep, services: ServicesDep
+) -> Response:
     participant = participant_or_404(db, token)
     if participant.stage != "instructions":
         return to_stage(token)
@@ -188,6 +190,7 @@ def instructions(request: Request, token: Token, page: int, db: SessionDep) -> R
             "page": page,
             "pages": INSTRUCTION_PAGES,
             "pit": experiment.settings.get("instruction_variant") == "pit",
+            "step_seconds": f"{services.settings.step_ms / 1000:g}",
         },
     )
 

@@ -26,7 +26,7 @@ const PHASES = {
   practice: {
     name: "Practice training",
     title: "Practice training",
-    text: "Now Kermitbot moves by itself on a small practice map, one step about every second. Press / to reward and z to punish. This practice does not count.",
+    text: (hello) => `Now Kermitbot moves by itself on a small practice map, one step every ${seconds(hello.step_ms)}. Press / to reward and z to punish. This practice does not count.`,
   },
   training: {
     name: "Training",
@@ -34,6 +34,9 @@ const PHASES = {
     text: "Teach Kermitbot to find the water as fast as possible" + (pit ? ", and to avoid the black pit that takes it back to the start." : ".") + " Press / to reward and z to punish.",
   },
 };
+
+// "0.8 seconds", from the step period the server drives the run at
+const seconds = (ms) => `${Number((ms / 1000).toFixed(2))} second${ms === 1000 ? "" : "s"}`;
 
 const state = {
   phase: null, started: false, step: -1, seq: 0, goalsNeeded: null, ended: false, lastMove: 0, start: null, restart: null,
@@ -122,7 +125,7 @@ function onHello(message) {
     overlay.hidden = true;
     connection.send({ type: "ready" });
   } else {
-    showOverlay(phase.title, phase.text, true);
+    showOverlay(phase.title, typeof phase.text === "function" ? phase.text(message) : phase.text, true);
   }
   connection.resendOutbox();
   if (message.phase !== "control" && state.step >= 0) reportClock(message.phase);

@@ -61,6 +61,10 @@ def test_whole_journey_is_recorded(client: TestClient) -> None:
         assert set(runs) == {"control", "practice", "training"}
         assert runs["control"].goals == 2 and runs["control"].steps == 38
         assert runs["practice"].steps == 4
+        # each stepped run records the clock it was driven at (the test's settings)
+        timing = {"step_s": 0.01, "episode_end_pause_s": 0.0125}
+        assert runs["practice"].run_spec["timing"] == runs["training"].run_spec["timing"] == timing
+        assert "timing" not in runs["control"].run_spec
         train = runs["training"]
         assert train.end_reason == "steps" and train.steps == 12
         assert train.final_snapshot is not None and train.condition_id == p.condition_id

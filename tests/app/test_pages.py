@@ -139,6 +139,7 @@ def test_each_instruction_page_is_recorded_and_mentions_the_essentials(client: T
     for phrase in ("find the water as fast as possible", "reward", "punish", "arrow keys"):
         assert phrase in everything
     assert "black pit" not in everything
+    assert "one step every 0.01 seconds" in everything  # the server's step period (10 ms here)
     assert client.get(f"/p/{token}/instructions/9").status_code == 404
     with services(client).db.session() as db:
         pages = db.scalars(

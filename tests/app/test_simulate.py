@@ -141,6 +141,8 @@ def test_simulated_runs_replay_from_the_database_to_their_snapshot(database_url:
             assert run.final_snapshot is not None
             assert opened.engine.learner.snapshot()["weights"] == run.final_snapshot["weights"]
             assert (finished.steps, finished.goals) == (run.steps, run.goals)
+            # simulated at the study's clock, and recorded as such
+            assert run.run_spec["timing"] == {"step_s": 0.8, "episode_end_pause_s": 1.0}
     db.dispose()
 
 
