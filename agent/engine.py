@@ -9,15 +9,14 @@ the same events and record what it returns through the same recorder.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from agent.config import LearnerConfig
 from agent.credit import FinishedStep
+from agent.events import EngineEvent, KeyPress, Shown, StepDue
 from agent.gridworld import Cell, Task, TaskSpec, make_task
 from agent.learner import Learner
-from agent.replay import KeyPress, RunEnded, Shown
 
 END_GOALS = "goals"
 END_STEPS = "steps"
@@ -96,17 +95,6 @@ class RunFinished:
     steps: int
     goals: int
     finished: tuple[FinishedStep, ...]
-
-
-@dataclass(frozen=True)
-class StepDue:
-    """The wall (or virtual) clock says the next step is due."""
-
-    now: float | None = None
-    kind: str = "due"
-
-
-EngineEvent = StepDue | Shown | KeyPress | RunEnded
 
 
 class Engine(Protocol):
@@ -286,15 +274,6 @@ class SessionEngine:
             self.feedback(event.seq, event.value, event.time, event.step_on_screen)
             return None
         return self.end(event.time)
-
-
-def replay_run(
-    spec: RunSpec, seed: int, events: Iterable[EngineEvent]
-) -> tuple[SessionEngine, list[StepTaken | RunFinished]]:
-    """The replay driver: feed a logged run's events back, in order."""
-    engine = SessionEngine(spec, seed)
-    outputs = [out for event in events if (out := engine.apply(event)) is not None]
-    return engine, outputs
 
 
 class ControlEngine:

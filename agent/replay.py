@@ -1,101 +1,65 @@
-"""Learner events as plain data, and replay: feed a logged sequence back, get the same run.
-
-Replay is how a crashed server resumes a session, how analysis re-runs agents and how bugs
-are reproduced; it must reproduce the logged run exactly.
+"""The replay driver: a run's logged events fed back to a fresh engine reproduce the run
+exactly. It is how a crashed or moved session resumes (``app.runs.rebuild``), how analysis
+re-runs agents (heat maps) and how a run is audited; the translation from logged rows to
+events lives here once.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-from agent.config import LearnerConfig
 from agent.credit import FinishedStep
-from agent.gridworld import Task
-from agent.learner import Decision, Learner
+from agent.engine import RunFinished, RunSpec, SessionEngine, StepTaken
+from agent.events import EngineEvent, KeyPress, Shown, StepDue
 
 
-@dataclass(frozen=True)
-class Shown:
-    step: int
-    time: float
-    kind: str = "shown"
+def events_from_log(
+    steps: Sequence[Mapping[str, Any]], presses: Sequence[Mapping[str, Any]]
+) -> list[EngineEvent]:
+    """A run's logged rows (``steps`` and ``feedback``, as mappings of their columns) as
+    engine events, in the order the live driver applied them (their ``ordinal`` columns).
+    Auto-repeats and presses after the run ended have no ordinal: the learner never saw them.
+    """
+    events: list[tuple[int, EngineEvent]] = []
+    for s in steps:
+        events.append((s["ordinal"], StepDue(s["participant_now"])))
+        if s["shown_ordinal"] is not None and s["shown_time"] is not None:
+            events.append((s["shown_ordinal"], Shown(s["index"], s["shown_time"])))
+    for f in presses:
+        if f["ordinal"] is not None:
+            press = KeyPress(f["seq"], f["value"], f["participant_time"], f["step_on_screen"])
+            events.append((f["ordinal"], press))
+    events.sort(key=lambda e: e[0])
+    return [e for _, e in events]
 
 
-@dataclass(frozen=True)
-class KeyPress:
-    seq: int
-    value: float
-    time: float
-    step_on_screen: int
-    kind: str = "press"
+def replay_run(
+    spec: RunSpec, seed: int, events: Iterable[EngineEvent]
+) -> tuple[SessionEngine, list[StepTaken | RunFinished]]:
+    """Feed a run's events back to a fresh engine, in order; return it and its outputs."""
+    engine = SessionEngine(spec, seed)
+    outputs = [out for event in events if (out := engine.apply(event)) is not None]
+    return engine, outputs
 
 
-@dataclass(frozen=True)
-class ActionDue:
-    state: int
-    now: float | None = None
-    kind: str = "act"
-
-
-@dataclass(frozen=True)
-class RunEnded:
-    time: float | None = None
-    kind: str = "end"
-
-
-LearnerEvent = Shown | KeyPress | ActionDue | RunEnded
-
-
-def event_to_dict(event: LearnerEvent) -> dict[str, Any]:
-    return dict(event.__dict__)
-
-
-def event_from_dict(data: dict[str, Any]) -> LearnerEvent:
-    kinds: dict[str, type[LearnerEvent]] = {
-        "shown": Shown,
-        "press": KeyPress,
-        "act": ActionDue,
-        "end": RunEnded,
-    }
-    kind = data.get("kind")
-    if kind not in kinds:
-        raise ValueError(f"unknown learner event kind {kind!r}")
-    return kinds[kind](**data)
-
-
-@dataclass
-class Transcript:
-    """Everything a learner produced while fed a sequence of events."""
-
-    decisions: list[Decision] = field(default_factory=list)
-    finished: list[FinishedStep] = field(default_factory=list)
-
-
-def apply(learner: Learner, event: LearnerEvent, transcript: Transcript) -> None:
-    if isinstance(event, Shown):
-        learner.step_shown(event.step, event.time)
-    elif isinstance(event, KeyPress):
-        learner.key_press(event.seq, event.value, event.time, event.step_on_screen)
-    elif isinstance(event, ActionDue):
-        decision = learner.act(event.state, event.now)
-        transcript.decisions.append(decision)
-        transcript.finished.extend(decision.finished)
-    else:
-        transcript.finished.extend(learner.finish(event.time))
-
-
-def replay(
-    task: Task,
-    config: LearnerConfig,
+def replay_log(
+    run_spec: Mapping[str, Any],
     seed: int,
-    events: Iterable[LearnerEvent],
-    learner: Learner | None = None,
-) -> tuple[Learner, Transcript]:
-    """Feed ``events`` to a new learner (or continue ``learner``); return it and its outputs."""
-    agent = learner if learner is not None else Learner(task, config, seed)
-    transcript = Transcript()
-    for event in events:
-        apply(agent, event, transcript)
-    return agent, transcript
+    steps: Sequence[Mapping[str, Any]],
+    presses: Sequence[Mapping[str, Any]],
+    end_time: float | None,
+) -> tuple[SessionEngine, list[StepTaken | RunFinished]]:
+    """A finished run replayed from its logged rows, ended as it ended (the outputs end with
+    the ``RunFinished``)."""
+    engine, outputs = replay_run(
+        RunSpec.from_dict(dict(run_spec)), seed, events_from_log(steps, presses)
+    )
+    outputs.append(engine.end(end_time))
+    return engine, outputs
+
+
+def credits_of(outputs: Iterable[StepTaken | RunFinished]) -> dict[tuple[int, int], float]:
+    """{(press seq, step): share} of every step finished in a replay's outputs."""
+    finished: list[FinishedStep] = [f for out in outputs for f in out.finished]
+    return {(seq, f.step): share for f in finished for seq, share in f.credits}

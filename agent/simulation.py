@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agent.engine import EngineEvent, RunFinished, RunSpec, SessionEngine, StepDue, StepTaken
-from agent.replay import KeyPress, RunEnded, Shown
+from agent.engine import RunFinished, RunSpec, SessionEngine, StepTaken
+from agent.events import EngineEvent, KeyPress, RunEnded, Shown, StepDue
 from agent.timing import EPISODE_END_PAUSE_S, STEP_S, seconds_to_next_step
 from agent.trainers import SeenStep, SimulatedTrainer, TrainerProfile
 

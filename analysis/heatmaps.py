@@ -8,12 +8,12 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from agent.config import LearnerConfig
-from agent.engine import RunSpec, StepDue
+from agent.engine import RunSpec
+from agent.events import KeyPress, Shown, StepDue
 from agent.gridworld import Cell, make_task, shortest_path_lengths
 from agent.learner import Learner
 from agent.posttraining import greedy_reward_path_is_optimal
-from agent.replay import KeyPress, Shown
-from app.runs import logged_engine_events
+from agent.replay import events_from_log
 
 VI_SWEEPS = 2000
 AVI_TRAJECTORIES = 1000
@@ -53,7 +53,7 @@ def heat_map(
     learners = [Learner(task, vi_config, run["seed"]), Learner(task, avi_config, run["seed"])]
     by_index = {s["index"]: s for s in steps}
     taken = 0
-    for event in logged_engine_events(steps, presses):
+    for event in events_from_log(steps, presses):
         if isinstance(event, StepDue):
             logged = by_index[taken]
             state = task.state_of((logged["x"], logged["y"]))

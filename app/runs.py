@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import secrets
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,16 +17,13 @@ from agent.credit import FinishedStep
 from agent.engine import (
     ControlEngine,
     Engine,
-    EngineEvent,
     RunFinished,
     RunSpec,
     SessionEngine,
-    StepDue,
     StepTaken,
-    replay_run,
 )
 from agent.gridworld import TaskSpec
-from agent.replay import KeyPress, Shown
+from agent.replay import events_from_log, replay_run
 from app.db.models import Condition, Credit, Experiment, Feedback, Participant, Run, Step, utcnow
 from app.flow import advance, assign_condition, record_event
 from app.recorder import Rows
@@ -105,26 +102,6 @@ def open_run(
     return rebuild(session, run)
 
 
-def logged_engine_events(
-    steps: Sequence[Mapping[str, Any]], presses: Sequence[Mapping[str, Any]]
-) -> list[EngineEvent]:
-    """A run's logged rows as engine events, in the order the live driver applied them.
-
-    Auto-repeats and presses after the run ended have no ordinal: the learner never saw them.
-    """
-    events: list[tuple[int, EngineEvent]] = []
-    for s in steps:
-        events.append((s["ordinal"], StepDue(s["participant_now"])))
-        if s["shown_ordinal"] is not None and s["shown_time"] is not None:
-            events.append((s["shown_ordinal"], Shown(s["index"], s["shown_time"])))
-    for f in presses:
-        if f["ordinal"] is not None:
-            press = KeyPress(f["seq"], f["value"], f["participant_time"], f["step_on_screen"])
-            events.append((f["ordinal"], press))
-    events.sort(key=lambda e: e[0])
-    return [e for _, e in events]
-
-
 def as_row(obj: Any) -> dict[str, Any]:
     return {c.key: getattr(obj, c.key) for c in obj.__mapper__.column_attrs}
 
@@ -146,7 +123,7 @@ def rebuild(session: Session, run: Run, *, new: bool = False) -> OpenedRun:
         )
         outputs = [engine.move(s.action) for s in steps]
     else:
-        events = logged_engine_events([as_row(s) for s in steps], [as_row(f) for f in presses])
+        events = events_from_log([as_row(s) for s in steps], [as_row(f) for f in presses])
         engine, outputs = replay_run(RunSpec.from_dict(run.run_spec), run.seed, events)
     ordinals = [s.ordinal for s in steps] + [s.shown_ordinal or 0 for s in steps]
     ordinals += [f.ordinal or 0 for f in presses]

@@ -25,9 +25,9 @@ import numpy as np
 from sqlalchemy import insert, select
 from sqlalchemy.orm import Session
 
-from agent.engine import RunSpec, StepDue
+from agent.engine import RunSpec
+from agent.events import KeyPress, RunEnded, Shown, StepDue
 from agent.presets import get_preset
-from agent.replay import KeyPress, RunEnded, Shown
 from agent.simulation import SimulatedSession, simulate_session
 from agent.timing import timing_of, timing_record
 from agent.trainers import Population, get_population

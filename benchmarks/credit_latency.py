@@ -29,13 +29,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from sqlalchemy import select
 
 from agent.config import LearnerConfig
-from agent.engine import RunSpec, StepTaken, StopRule, replay_run
+from agent.engine import RunSpec, StepTaken, StopRule
 from agent.gridworld import TaskSpec
 from agent.presets import ConditionSpec
+from agent.replay import events_from_log, replay_run
 from app.db.models import Credit, Feedback, Participant, Run, Step
 from app.experiments import create_experiment
 from app.main import prepare_database
-from app.runs import as_row, logged_engine_events
+from app.runs import as_row
 from app.settings import Settings
 from tests.latency_client import ScriptedParticipant, credits_by_the_rule
 from tests.live_server import live_server
@@ -95,10 +96,11 @@ def measure(step_ms: int, latencies_ms: list[int], jitter_ms: int, steps: int) -
                 assert run is not None
                 rows = session.scalars(select(Step).where(Step.run_id == run.id)).all()
                 presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id))
-                events = logged_engine_events(
-                    [as_row(s) for s in rows], [as_row(f) for f in presses]
+                _, outputs = replay_run(
+                    RunSpec.from_dict(run.run_spec),
+                    run.seed,
+                    events_from_log([as_row(s) for s in rows], [as_row(f) for f in presses]),
                 )
-                _, outputs = replay_run(RunSpec.from_dict(run.run_spec), run.seed, events)
                 lags = [
                     out.step - (f.step + 1)
                     for out in outputs

@@ -5,17 +5,15 @@ import numpy as np
 from agent.config import LearnerConfig
 from agent.engine import (
     ControlEngine,
-    EngineEvent,
     RunFinished,
     RunSpec,
     SessionEngine,
-    StepDue,
     StepTaken,
     StopRule,
-    replay_run,
 )
+from agent.events import EngineEvent, KeyPress, RunEnded, Shown, StepDue
 from agent.gridworld import DOWN, LEFT, RIGHT, UP, TaskSpec
-from agent.replay import KeyPress, RunEnded, Shown
+from agent.replay import replay_run
 
 SHORTEST = [LEFT] * 4 + [DOWN] * 5 + [RIGHT] * 5 + [UP] * 5
 

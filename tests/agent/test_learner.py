@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from agent.config import DelayConfig, LearnerConfig
+from agent.events import KeyPress, Shown
 from agent.gridworld import Task, TaskSpec, make_task
 from agent.learner import Learner
-from agent.replay import ActionDue, KeyPress, Shown, event_from_dict, event_to_dict, replay
 
-from .event_streams import drive
+from .event_streams import ActionDue, drive, event_from_dict, event_to_dict, replay
 
 CONFIGS = {
     "vi-cont": (TaskSpec(), LearnerConfig(algorithm="vi", gamma=0.99)),

@@ -2,9 +2,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from agent.engine import StepDue, replay_run
+from agent.events import KeyPress, RunEnded, Shown, StepDue
 from agent.presets import get_preset
-from agent.replay import KeyPress, RunEnded, Shown
+from agent.replay import replay_run
 from agent.simulation import simulate_session
 from agent.timing import seconds_to_next_step
 from agent.trainers import get_population

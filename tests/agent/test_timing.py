@@ -9,9 +9,8 @@ import itertools
 import numpy as np
 import pytest
 
-from agent.engine import StepDue
+from agent.events import KeyPress, StepDue
 from agent.presets import get_preset
-from agent.replay import KeyPress
 from agent.simulation import simulate_session
 from agent.timing import STEP_S, seconds_to_next_step, seconds_to_start_drawn
 from agent.trainers import get_population

@@ -6,10 +6,11 @@ from __future__ import annotations
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from agent.engine import RunFinished, RunSpec, SessionEngine, StepTaken, replay_run
+from agent.engine import SessionEngine
+from agent.replay import credits_of, replay_log
 from app.bots import BotResult
 from app.db.models import Credit, Feedback, Participant, Run, Step
-from app.runs import as_row, logged_engine_events, rebuild
+from app.runs import as_row, rebuild
 
 
 def stored_credits(session: Session, run: Run) -> dict[tuple[int, int], float]:
@@ -22,11 +23,14 @@ def replayed_credits(session: Session, run: Run) -> dict[tuple[int, int], float]
     """{(press seq, step): share} from a fresh replay of the run's logged events."""
     steps = session.scalars(select(Step).where(Step.run_id == run.id).order_by(Step.index))
     presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id))
-    events = logged_engine_events([as_row(s) for s in steps], [as_row(f) for f in presses])
-    engine, outputs = replay_run(RunSpec.from_dict(run.run_spec), run.seed, events)
-    end = engine.end(run.end_participant_time)
-    finished = [f for o in outputs if isinstance(o, StepTaken | RunFinished) for f in o.finished]
-    return {(seq, f.step): share for f in [*finished, *end.finished] for seq, share in f.credits}
+    _, outputs = replay_log(
+        run.run_spec,
+        run.seed,
+        [as_row(s) for s in steps],
+        [as_row(f) for f in presses],
+        run.end_participant_time,
+    )
+    return credits_of(outputs)
 
 
 def assert_nothing_lost(session: Session, result: BotResult, training_steps: int) -> None:

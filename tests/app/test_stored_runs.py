@@ -15,10 +15,11 @@ from pathlib import Path
 
 from sqlalchemy import select
 
-from agent.engine import RunSpec, StepTaken, replay_run
+from agent.engine import StepTaken
+from agent.replay import replay_log
 from app.db.models import Feedback, Run, Step
 from app.db.session import Database, upgrade_schema
-from app.runs import as_row, logged_engine_events
+from app.runs import as_row
 
 FIXTURE = Path(__file__).resolve().parent.parent / "fixtures" / "avi_runs_schema_0003.sql.gz"
 
@@ -43,12 +44,16 @@ def test_runs_stored_with_an_update_budget_replay_as_they_ran(tmp_path: Path) ->
                 select(Step).where(Step.run_id == run.id).order_by(Step.index)
             ).all()
             presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id)).all()
-            events = logged_engine_events([as_row(s) for s in steps], [as_row(f) for f in presses])
-            engine, outputs = replay_run(RunSpec.from_dict(run.run_spec), run.seed, events)
+            engine, outputs = replay_log(
+                run.run_spec,
+                run.seed,
+                [as_row(s) for s in steps],
+                [as_row(f) for f in presses],
+                run.end_participant_time,
+            )
             replayed = [o for o in outputs if isinstance(o, StepTaken)]
             assert [s.action for s in replayed] == [s.action for s in steps]
             assert [s.td_updates for s in replayed] == [s.td_updates for s in steps]
-            engine.end(run.end_participant_time)
             assert run.final_snapshot is not None
             snapshot = engine.learner.snapshot()
             assert snapshot["weights"] == run.final_snapshot["weights"]
