@@ -48,7 +48,7 @@ from app.protocol import (
     grid_description,
     server_message,
 )
-from app.recorder import Recorder
+from app.recorder import Recorder, Rows
 from app.runs import OpenedRun, close_run, feedback_rows, open_run, shown_rows, step_rows
 from app.schedule import Choice, Do, Moment, ScheduleState, StepSchedule
 from app.sending import PageChannel
@@ -173,8 +173,13 @@ class ParticipantSession:
             credit_window_ms=None if window is None else 1000 * window,
             clock_guard_ms=1000 * CLOCK_GUARD_S,
             started=NOT_STARTED not in self.pause_reasons,
-            next_seq=max(self.run.feedback_seqs, default=0) + 1,
+            next_seq=max([*self.run.feedback_seqs, *self.unsaved_seqs()], default=0) + 1,
         )
+
+    def unsaved_seqs(self) -> list[int]:
+        """Presses given to the learner whose rows are not committed yet."""
+        assert self.run is not None
+        return [n for kind, n in self.run.unsaved if kind == "feedback"]
 
     # --- connection -----------------------------------------------------------------------
     async def attach(self, ws: WebSocket) -> None:
@@ -344,14 +349,16 @@ class ParticipantSession:
         if message.step >= run.engine.steps:
             raise ProtocolError("unknown-step", f"step {message.step} has not been sent")
         if message.step not in run.shown_steps:
+
+            def take() -> tuple[Rows, ...]:
+                ordinal = self._ordinal(run)
+                if run.engine.learns and not run.engine.ended:
+                    run.engine.shown(message.step, message.t)
+                    self.reported(message.t)
+                return shown_rows(run.run_id, message.step, message.t, ordinal)
+
+            await self._commit_once(run, ("shown", message.step), take)
             run.shown_steps.add(message.step)
-            ordinal = self._ordinal(run)
-            if run.engine.learns and not run.engine.ended:
-                run.engine.shown(message.step, message.t)
-                self.reported(message.t)
-            await self.recorder.write_rows(
-                *shown_rows(run.run_id, message.step, message.t, ordinal)
-            )
         self.channel.acknowledge_shown(run.phase, message.step)
 
     async def on_feedback(self, message: FeedbackMsg) -> None:
@@ -363,18 +370,19 @@ class ParticipantSession:
         if message.step >= run.engine.steps:
             raise ProtocolError("unknown-step", f"step {message.step} has not been sent")
         if message.seq not in run.feedback_seqs:
-            run.feedback_seqs.add(message.seq)
-            live = not run.engine.ended
-            credited = not message.repeat and live
-            ordinal = self._ordinal(run) if credited else None
-            if credited:
-                if run.engine.too_late(message.t):  # see docs/protocol.md
-                    await self.event("late-press", message.t, seq=message.seq)
-                run.engine.feedback(message.seq, float(message.value), message.t, message.step)
-            if live:
-                self.reported(message.t)
-            await self.recorder.write_rows(
-                *feedback_rows(
+            late = False
+
+            def take() -> tuple[Rows, ...]:
+                nonlocal late
+                live = not run.engine.ended
+                credited = not message.repeat and live
+                ordinal = self._ordinal(run) if credited else None
+                if credited:
+                    late = run.engine.too_late(message.t)  # see docs/protocol.md
+                    run.engine.feedback(message.seq, float(message.value), message.t, message.step)
+                if live:
+                    self.reported(message.t)
+                return feedback_rows(
                     run.run_id,
                     seq=message.seq,
                     value=float(message.value),
@@ -384,13 +392,41 @@ class ParticipantSession:
                     auto_repeat=message.repeat,
                     ordinal=ordinal,
                 )
-            )
+
+            rows = await self._commit_once(run, ("feedback", message.seq), take)
+            run.feedback_seqs.add(message.seq)
+            if late:
+                await self.event("late-press", message.t, seq=message.seq)
+            credited = rows[0].rows[0]["ordinal"] is not None  # given to the learner
             self.channel.publish(
                 server_message(
                     "feedback", value=message.value, step=message.step, credited=credited
                 )
             )
         await self.channel.send(server_message("ack", seq=message.seq))
+
+    async def _commit_once(
+        self, run: OpenedRun, key: tuple[str, int], take: Callable[[], tuple[Rows, ...]]
+    ) -> tuple[Rows, ...]:
+        """Commit a report's rows, once: the first time it comes, ``take`` gives it to the
+        engine and builds its rows; sent again while they are being written, it waits for
+        that write; sent again after a write that failed, its rows are written again. Returns
+        once they are committed; raises if this write failed (the report is then not
+        acknowledged, and the page sends it again)."""
+        writing = run.writing.get(key)
+        rows = run.unsaved.get(key)
+        if writing is not None and rows is not None:
+            await asyncio.shield(writing)
+            return rows
+        if rows is None:
+            rows = run.unsaved[key] = take()
+        writing = run.writing[key] = self.recorder.submit_rows(*rows)
+        try:
+            await asyncio.shield(writing)
+        finally:
+            del run.writing[key]
+        del run.unsaved[key]
+        return rows
 
     async def on_clock(self, message: ClockMsg) -> None:
         run = self.run_for(message.phase)

@@ -4,10 +4,11 @@ are called inside the recorder's group commits or a request's transaction."""
 
 from __future__ import annotations
 
+import asyncio
 import secrets
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from sqlalchemy import bindparam, insert, select, update
@@ -40,8 +41,16 @@ class OpenedRun:
     engine: Engine
     next_ordinal: int
     shown_steps: set[int]
+    """Steps whose "shown" report is committed."""
     feedback_seqs: set[int]
+    """Presses committed."""
     last_step: StepTaken | None
+    unsaved: dict[tuple[str, int], tuple[Rows, ...]] = field(default_factory=dict)
+    """The rows of reports the engine has been given but the database has not yet committed
+    (in flight, or a write that failed), by (kind, step or seq): a report sent again is
+    written again from these, and never given to the engine twice."""
+    writing: dict[tuple[str, int], asyncio.Future[None]] = field(default_factory=dict)
+    """Writes of those rows in flight."""
 
 
 def control_task(experiment: Experiment) -> TaskSpec:

@@ -1,0 +1,92 @@
+"""A report whose write fails is neither acknowledged nor forgotten: sent again, it is stored
+once and given to the learner once (as after a disk-full or lock-timeout moment)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import pytest
+from sqlalchemy import Connection, select
+from sqlalchemy.exc import OperationalError
+
+from agent.engine import SessionEngine
+from app.db.models import Credit, Feedback, Run, Step
+from app.recorder import DriverStatements, Rows
+from app.runs import FEEDBACK_INSERT, SHOWN_UPDATE, rebuild
+
+from .factories import participant, services
+from .log_checks import replayed_credits, stored_credits
+from .test_participant_clock import T0, in_training
+
+SEQ = 1000  # after the practice's presses
+
+
+class FailingWrites:
+    """While ``on``, every write that includes a press or a "shown" report fails."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        self.on = False
+        self.failed = 0
+        original = DriverStatements.execute
+
+        def execute(
+            driver: DriverStatements,
+            connection: Connection,
+            batches: list[tuple[Rows, list[dict[str, Any]]]],
+        ) -> None:
+            statements: Sequence[object] = (FEEDBACK_INSERT, SHOWN_UPDATE)
+            if self.on and any(rows.statement in statements and p for rows, p in batches):
+                self.failed += 1
+                raise OperationalError("injected", {}, Exception("database or disk is full"))
+            original(driver, connection, batches)
+
+        monkeypatch.setattr(DriverStatements, "execute", execute)
+
+
+def test_a_failed_press_or_report_is_stored_once_when_sent_again(
+    database_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    failing = FailingWrites(monkeypatch)
+    with in_training(database_url, steps=4) as (client, token, ws, trainer):
+        press = {"type": "feedback", "value": 1, "key": "/", "phase": "training"}
+        assert trainer.until("step")["step"] == 0
+        ws.send_json({"type": "shown", "step": 0, "t": T0, "phase": "training"})
+        assert trainer.until("step")["step"] == 1
+        failing.on = True
+        shown = {"type": "shown", "step": 1, "t": T0 + 0.8, "phase": "training"}
+        ws.send_json(shown)
+        assert trainer.until("error")["code"] == "server"
+        ws.send_json({**press, "seq": SEQ, "t": T0 + 1.0, "step": 1})
+        assert trainer.until("error")["code"] == "server"
+        assert failing.failed >= 2 and not [a for a in trainer.acks if a.get("seq") == SEQ]
+        failing.on = False
+        # the page's outbox sends both again (after a reconnection; here on the same socket)
+        ws.send_json(shown)
+        ws.send_json({**press, "seq": SEQ, "t": T0 + 1.0, "step": 1})
+        while not [a for a in trainer.acks if a.get("seq") == SEQ]:
+            trainer.receive()
+        ws.send_json({**press, "seq": SEQ, "t": T0 + 1.0, "step": 1})  # and once more
+        trainer.answer_stop = True
+        trainer.until("run_end")
+        with services(client).db.session() as session:
+            p = participant(session, token)
+            run = session.scalar(
+                select(Run).where(Run.participant_id == p.id, Run.phase == "training")
+            )
+            assert run is not None
+            presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id)).all()
+            assert [(f.seq, f.ordinal is not None) for f in presses] == [(SEQ, True)]
+            rows = session.execute(select(Step.index, Step.shown_time).where(Step.run_id == run.id))
+            shown_times = {index: t for index, t in rows}
+            assert shown_times[1] == T0 + 0.8
+            credits = session.scalars(select(Credit).where(Credit.run_id == run.id)).all()
+            # given to the learner once: one share per step, summing to the whole press
+            assert len({c.step_index for c in credits}) == len(credits)
+            assert sum(c.share for c in credits) == pytest.approx(1.0)
+            assert replayed_credits(session, run) == stored_credits(session, run)
+            opened = rebuild(session, run)
+            assert isinstance(opened.engine, SessionEngine)
+            opened.engine.end(run.end_participant_time)
+            assert run.final_snapshot is not None
+            assert opened.engine.snapshot()["weights"] == run.final_snapshot["weights"]
