@@ -21,7 +21,7 @@ import contextlib
 import logging
 import time
 from collections.abc import Awaitable, Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from functools import partial
 from typing import TYPE_CHECKING, Any
 
@@ -57,6 +57,19 @@ from app.settings import Settings
 if TYPE_CHECKING:
     from app.manager import SessionManager
 
+STEP_RETRY_FIRST_S, STEP_RETRY_MAX_S = 0.25, 5.0
+"""A step whose write failed is written again after 0.25 s, then twice as long each time, at
+most 5 s apart."""
+
+
+@dataclass
+class PendingStep:
+    step: StepTaken
+    rows: tuple[Rows, ...]
+    committed: asyncio.Future[None]
+    attempts: int = 1
+
+
 log = logging.getLogger(__name__)
 
 NOT_STARTED, DISCONNECTED, HIDDEN = "not-started", "disconnected", "hidden"
@@ -82,7 +95,8 @@ class ParticipantSession:
         self.channel = PageChannel(participant_id, manager.spawn, manager.ticker, manager.step_s)
         """The socket to the page, when there is one, and what waits to be sent on it."""
         self.schedule = StepSchedule(manager.step_s, manager.lead_s, manager.settings.stop_wait_s)
-        self.pending_step: tuple[StepTaken, asyncio.Future[None]] | None = None
+        self.pending_step: PendingStep | None = None
+        """The step chosen and being committed, to be sent once it is."""
         self.planning: asyncio.Future[int] | None = None
         """A step's planning running on a planning thread (``_choose_step``)."""
         self.finish_task: asyncio.Task[None] | None = None
@@ -541,15 +555,16 @@ class ParticipantSession:
                 self._step_failed(error)
                 return
             step = replace(step, td_updates=planning.result())
+        rows = step_rows(run.run_id, step, ordinal)
         try:
-            committed = self.recorder.submit_rows(*step_rows(run.run_id, step, ordinal))
+            committed = self.recorder.submit_rows(*rows)
         except Exception as error:
             self._step_failed(error)
             return
         run.last_step = step
         if not self.schedule.current(generation):
             return
-        self.pending_step = (step, committed)
+        self.pending_step = PendingStep(step, rows, committed)
         self._plan(Moment(Do.SEND, self.schedule.next_due, generation))
 
     async def planned(self) -> None:
@@ -562,15 +577,19 @@ class ParticipantSession:
     def _send_step(self, generation: int) -> None:
         if not self.schedule.current(generation) or self.pending_step is None:
             return
-        step, committed = self.pending_step
+        pending = self.pending_step
+        committed = pending.committed
         if not committed.done():  # the commit is late: send the step the moment it is in
             committed.add_done_callback(lambda _: self._send_step(generation))
             return
-        self.pending_step = None
-        error = committed.exception() if not committed.cancelled() else asyncio.CancelledError()
-        if error is not None:
-            self._step_failed(error)
+        if committed.cancelled():
+            self._step_failed(asyncio.CancelledError())
             return
+        if committed.exception() is not None:
+            self._retry_step(generation, pending)
+            return
+        self.pending_step = None
+        step = pending.step
         run = self.run
         assert run is not None
         manager = self.manager
@@ -612,6 +631,32 @@ class ParticipantSession:
             raise
         except Exception as error:
             self._step_failed(error)
+
+    # A step the database could not take is kept and written again, with back-off, until it
+    # is: the participant is told that saving is slow, and the run goes on from that step
+    # (the engine has taken it; what is stored must say so before the page sees it).
+    def _retry_step(self, generation: int, pending: PendingStep) -> None:
+        log.warning(
+            "writing step %s of participant %s failed (attempt %s); retrying",
+            pending.step.step,
+            self.participant_id,
+            pending.attempts,
+            exc_info=pending.committed.exception(),
+        )
+        if pending.attempts == 1:
+            self.channel.send_nowait(
+                server_message("error", code="saving", message="saving is slow; please wait")
+            )
+        delay = min(STEP_RETRY_FIRST_S * 2 ** (pending.attempts - 1), STEP_RETRY_MAX_S)
+        self.manager.ticker.call_at(time.monotonic() + delay, self._write_step_again, generation)
+
+    def _write_step_again(self, generation: int) -> None:
+        pending = self.pending_step
+        if not self.schedule.current(generation) or pending is None:
+            return
+        pending.attempts += 1
+        pending.committed = self.recorder.submit_rows(*pending.rows)
+        pending.committed.add_done_callback(lambda _: self._send_step(generation))
 
     def _step_failed(self, error: BaseException) -> None:
         """A step could not be taken or stored: say so; this schedule takes no more steps."""

@@ -40,7 +40,7 @@ const seconds = (ms) => `${Number((ms / 1000).toFixed(2))} second${ms === 1000 ?
 
 const state = {
   phase: null, started: false, step: -1, seq: 0, goalsNeeded: null, ended: false, lastMove: 0, start: null, restart: null,
-  creditWindowS: 0, clockGuardS: 0, stopped: new Set(),
+  creditWindowS: 0, clockGuardS: 0, stopped: new Set(), saving: false,
 };
 
 // The server finishes a step's credit window only once the page has said that every press
@@ -80,6 +80,10 @@ function showCounts(goals, stepsLeft) {
 function drawStep(message) {
   // Draw in the next animation frame and report that frame's time as when it was shown.
   requestAnimationFrame((frameTime) => {
+    if (state.saving) {  // the server saved what it waited for: the run goes on
+      state.saving = false;
+      overlay.hidden = true;
+    }
     grid.show(message.cell, message.prev, message.action);
     drawStartLater(message);
     state.step = message.step;
@@ -166,6 +170,10 @@ function onMessage(message) {
     case "run_end": onRunEnd(message); break;
     case "redirect": connection.stop(); location.assign(message.url); break;
     case "error":
+      if (message.code === "saving") {
+        state.saving = true;
+        showOverlay("Saving…", "One moment: Kermitbot waits until your training so far is saved.", false);
+      }
       if (message.code === "abandoned" || message.code === "replaced") {
         showOverlay("Session ended", message.code === "replaced" ? "This study is open in another tab or window." : "This session has ended.", false);
       }

@@ -3,6 +3,7 @@ once and given to the learner once (as after a disk-full or lock-timeout moment)
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -13,7 +14,7 @@ from sqlalchemy.exc import OperationalError
 from agent.engine import SessionEngine
 from app.db.models import Credit, Feedback, Run, Step
 from app.recorder import DriverStatements, Rows
-from app.runs import FEEDBACK_INSERT, SHOWN_UPDATE, rebuild
+from app.runs import FEEDBACK_INSERT, SHOWN_UPDATE, STEP_INSERT, rebuild
 
 from .factories import participant, services
 from .log_checks import replayed_credits, stored_credits
@@ -23,9 +24,14 @@ SEQ = 1000  # after the practice's presses
 
 
 class FailingWrites:
-    """While ``on``, every write that includes a press or a "shown" report fails."""
+    """While ``on``, every write that includes one of ``statements`` fails (by default a
+    press or a "shown" report)."""
 
-    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+    def __init__(
+        self,
+        monkeypatch: pytest.MonkeyPatch,
+        statements: Sequence[object] = (FEEDBACK_INSERT, SHOWN_UPDATE),
+    ) -> None:
         self.on = False
         self.failed = 0
         original = DriverStatements.execute
@@ -35,7 +41,6 @@ class FailingWrites:
             connection: Connection,
             batches: list[tuple[Rows, list[dict[str, Any]]]],
         ) -> None:
-            statements: Sequence[object] = (FEEDBACK_INSERT, SHOWN_UPDATE)
             if self.on and any(rows.statement in statements and p for rows, p in batches):
                 self.failed += 1
                 raise OperationalError("injected", {}, Exception("database or disk is full"))
@@ -85,6 +90,39 @@ def test_a_failed_press_or_report_is_stored_once_when_sent_again(
             assert len({c.step_index for c in credits}) == len(credits)
             assert sum(c.share for c in credits) == pytest.approx(1.0)
             assert replayed_credits(session, run) == stored_credits(session, run)
+            opened = rebuild(session, run)
+            assert isinstance(opened.engine, SessionEngine)
+            opened.engine.end(run.end_participant_time)
+            assert run.final_snapshot is not None
+            assert opened.engine.snapshot()["weights"] == run.final_snapshot["weights"]
+
+
+def test_a_step_whose_write_fails_is_written_again_and_the_run_goes_on(
+    database_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    failing = FailingWrites(monkeypatch, (STEP_INSERT,))
+    with in_training(database_url, steps=6) as (client, token, _, trainer):
+        assert trainer.until("step")["step"] == 0
+        failing.on = True
+        assert trainer.until("error")["code"] == "saving"  # told once, not per attempt
+        time.sleep(1.0)  # attempts at +0.25, +0.75 s fail meanwhile
+        assert failing.failed >= 2
+        failing.on = False
+        received = []
+        trainer.answer_stop = True
+        while (message := trainer.receive())["type"] != "run_end":
+            if message["type"] == "step":
+                received.append(message["step"])
+        assert received == [1, 2, 3, 4, 5]  # the step kept, sent once written, then the rest
+        assert [e["code"] for e in trainer.errors] == ["saving"]
+        with services(client).db.session() as session:
+            p = participant(session, token)
+            run = session.scalar(
+                select(Run).where(Run.participant_id == p.id, Run.phase == "training")
+            )
+            assert run is not None and run.end_reason == "steps" and run.steps == 6
+            indexes = session.scalars(select(Step.index).where(Step.run_id == run.id))
+            assert sorted(indexes) == list(range(6))
             opened = rebuild(session, run)
             assert isinstance(opened.engine, SessionEngine)
             opened.engine.end(run.end_participant_time)
