@@ -14,6 +14,7 @@ COPY pyproject.toml constraints.txt README.md alembic.ini ./
 COPY agent ./agent
 COPY app ./app
 COPY analysis ./analysis
+COPY tools ./tools
 COPY migrations ./migrations
 COPY templates ./templates
 COPY static ./static

@@ -77,7 +77,7 @@ def simulate(args: argparse.Namespace) -> int:
     """Run a whole experiment from a preset with simulated trainers, into the database."""
     from app.db.session import Database, upgrade_schema
     from app.settings import Settings
-    from app.simulate import SimulationError, simulate_experiment
+    from tools.simulate import SimulationError, simulate_experiment
 
     url = args.db or Settings().database_url
     upgrade_schema(url)
@@ -114,7 +114,7 @@ def bots(args: argparse.Namespace) -> int:
     """Drive simulated participants through a live server at real speed."""
     import asyncio
 
-    from app.bots import run_bots
+    from tools.bots import run_bots
 
     results = asyncio.run(
         run_bots(args.url, args.experiment, args.count, args.population, args.seed)
@@ -132,7 +132,7 @@ def loadtest(args: argparse.Namespace) -> int:
     import json
     import secrets
 
-    from app.loadtest import run_loadtest
+    from tools.loadtest import run_loadtest
 
     run_id = secrets.token_hex(3)
     report = run_loadtest(

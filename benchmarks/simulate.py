@@ -18,7 +18,7 @@ from agent.presets import get_preset
 from agent.simulation import simulate_session
 from agent.trainers import get_population
 from app.db.session import Database, upgrade_schema
-from app.simulate import simulate_experiment
+from tools.simulate import simulate_experiment
 
 
 def main() -> None:

@@ -10,7 +10,7 @@ import pytest
 
 from analysis.cli import main as analysis_main
 from app.db.session import Database, upgrade_schema
-from app.simulate import simulate_experiment
+from tools.simulate import simulate_experiment
 
 
 def simulated(url: str, preset: str, per_condition: int = 3, seed: int = 5) -> str:

@@ -8,9 +8,9 @@ from sqlalchemy.orm import Session
 
 from agent.engine import SessionEngine
 from agent.replay import credits_of, replay_log
-from app.bots import BotResult
 from app.db.models import Credit, Feedback, Participant, Run, Step
 from app.runs import as_row, rebuild
+from tools.bots import BotResult
 
 
 def stored_credits(session: Session, run: Run) -> dict[tuple[int, int], float]:

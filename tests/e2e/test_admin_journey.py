@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from app.bots import BotResult, run_bots
 from app.main import prepare_database
 from app.settings import Settings
 from tests.live_server import live_server
+from tools.bots import BotResult, run_bots
 
 pytestmark = pytest.mark.browser
 CHROMIUM = "/usr/bin/chromium"

@@ -13,11 +13,10 @@ from app.cli import main
 from app.db.models import Base, Credit, Experiment, Feedback, Participant, Run, SessionEvent, Step
 from app.db.session import Database
 from app.runs import rebuild
-from app.simulate import simulate_experiment
-
-from .factories import services
-from .test_live import start
-from .ws_driver import Trainer
+from tests.app.factories import services
+from tests.app.test_live import start
+from tests.app.ws_driver import Trainer
+from tools.simulate import simulate_experiment
 
 IDENTITY_COLUMNS = {
     "prolific_pid",

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from app.loadtest import run_loadtest
 from app.main import prepare_database
 from app.settings import Settings
 from tests.live_server import live_server
+from tools.loadtest import run_loadtest
 
 
 def test_small_load_test_loses_and_duplicates_nothing(sqlite_url: str) -> None:

@@ -7,15 +7,14 @@ import asyncio
 from sqlalchemy import select
 
 from agent.engine import SessionEngine
-from app.bots import run_bots
 from app.db.models import Participant, Run, SessionEvent
 from app.experiments import create_experiment
 from app.main import prepare_database
 from app.runs import rebuild
 from app.settings import Settings
+from tests.app.factories import short_conditions
 from tests.live_server import live_server
-
-from .factories import short_conditions
+from tools.bots import run_bots
 
 
 def test_bots_complete_the_study_and_their_runs_replay(sqlite_url: str) -> None:
