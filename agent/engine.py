@@ -133,7 +133,12 @@ class Engine(Protocol):
 
     @property
     def reported_clock(self) -> float | None:
-        """The latest participant time the engine was given (a resumed run's evidence)."""
+        """The latest participant time the engine was given: by a "shown" report, a press or
+        ``report_clock``. Every press stamped before it has reached the driver."""
+        ...
+
+    def report_clock(self, participant_time: float) -> None:
+        """The page vouches for its clock at this time (a clock report, or any message)."""
         ...
 
     @property
@@ -203,6 +208,9 @@ class SessionEngine:
 
     def too_late(self, participant_time: float) -> bool:
         return self.learner.credit.too_late(participant_time)
+
+    def report_clock(self, participant_time: float) -> None:
+        self.learner.credit.advance_clock(participant_time)
 
     def snapshot(self) -> dict[str, Any]:
         return self.learner.snapshot()
@@ -298,7 +306,7 @@ class ControlEngine:
 
     @property
     def done(self) -> bool:
-        return self.goals >= self.goals_needed or self.steps >= self.max_steps
+        return self.end_reason is not None
 
     @property
     def end_reason(self) -> str | None:
@@ -315,6 +323,9 @@ class ControlEngine:
 
     def too_late(self, participant_time: float) -> bool:
         return False
+
+    def report_clock(self, participant_time: float) -> None:
+        """The control period keeps no clock: moves are not credited."""
 
     def _learns_nothing(self) -> RuntimeError:
         return RuntimeError("the control period has no learner")

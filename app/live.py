@@ -85,10 +85,6 @@ class ParticipantSession:
         self.pause_reasons: set[str] = {NOT_STARTED, DISCONNECTED}
         self.pauses = 0  # how many times the session was paused, ever
         self.abandon_task: asyncio.Task[None] | None = None
-        self.evidence: float | None = None
-        """The latest participant time the page has reported in this run ("shown", a press,
-        a clock report): the page has sent every press stamped before it, and messages
-        arrive in order, so all of those have arrived. Steps finish on it, never on a guess."""
         self.lock = asyncio.Lock()
         self.closed = False
         self.rtt_ms: float | None = None
@@ -159,13 +155,7 @@ class ParticipantSession:
         """Take over ``run`` (just opened by ``open_in``): paused until the page says it is
         ready."""
         self.run = run
-        self.evidence = run.engine.reported_clock if run is not None else None  # when resumed
         self.pause_reasons.add(NOT_STARTED)
-
-    def reported(self, t: float) -> None:
-        """The page reported participant time ``t`` in the current run."""
-        if self.evidence is None or t > self.evidence:
-            self.evidence = t
 
     def hello(self) -> dict[str, Any]:
         assert self.run is not None
@@ -261,7 +251,8 @@ class ParticipantSession:
                 participant = session.get(Participant, self.participant_id)
                 assert participant is not None
                 if run is not None:
-                    self._close(run, "abandoned", self.evidence, advance_stage=False)(session)
+                    end = run.engine.reported_clock
+                    self._close(run, "abandoned", end, advance_stage=False)(session)
                 participant.stage = "abandoned"
                 release_assignment(session, participant)
                 record_event(session, participant, "abandoned")
@@ -367,8 +358,7 @@ class ParticipantSession:
             def take() -> tuple[Rows, ...]:
                 ordinal = self._ordinal(run)
                 if run.engine.learns and not run.engine.ended:
-                    run.engine.shown(message.step, message.t)
-                    self.reported(message.t)
+                    run.engine.shown(message.step, message.t)  # the page's clock too
                 return shown_rows(run.run_id, message.step, message.t, ordinal)
 
             await self._commit_once(run, ("shown", message.step), take)
@@ -394,8 +384,8 @@ class ParticipantSession:
                 if credited:
                     late = run.engine.too_late(message.t)  # see docs/protocol.md
                     run.engine.feedback(message.seq, float(message.value), message.t, message.step)
-                if live:
-                    self.reported(message.t)
+                elif live:  # an auto-repeat, not credited, vouches for the clock all the same
+                    run.engine.report_clock(message.t)
                 return feedback_rows(
                     run.run_id,
                     seq=message.seq,
@@ -445,8 +435,8 @@ class ParticipantSession:
     async def on_clock(self, message: ClockMsg) -> None:
         run = self.run_for(message.phase)
         engine = run.engine if run is not None and run is self.run else None
-        if engine is not None and engine.learns and not engine.ended:
-            self.reported(message.t)
+        if engine is not None and not engine.ended:
+            engine.report_clock(message.t)
         # a report about an ended run (or the control period) tells nothing that is needed
 
     async def on_stopped(self, message: StoppedMsg) -> None:
@@ -460,7 +450,8 @@ class ParticipantSession:
         if engine.ended or not self.schedule.stopped(run_over=True):
             return  # a repeated answer (resent after a reconnection)
         # every press the page sent before it stopped has arrived (they precede this message)
-        end = message.t if self.evidence is None else max(message.t, self.evidence)
+        reported = engine.reported_clock
+        end = message.t if reported is None else max(message.t, reported)
         self.finish_task = self.manager.spawn(self._finish_stepping(end, confirmed=True))
 
     # --- the step schedule ------------------------------------------------------------------
@@ -519,7 +510,8 @@ class ParticipantSession:
         off_loop = engine.plans_off_loop
         try:
             ordinal = self._ordinal()
-            step = engine.step_due(self.evidence, plan=not off_loop)
+            # the latest time the page vouched for: steps finish on it, never on a guess
+            step = engine.step_due(engine.reported_clock, plan=not off_loop)
         except Exception as error:
             self._step_failed(error)
             return
@@ -614,9 +606,9 @@ class ParticipantSession:
 
     def _stop_unconfirmed(self, generation: int) -> None:
         if self.schedule.give_up_waiting(generation):
-            self.finish_task = self.manager.spawn(
-                self._finish_stepping(self.evidence, confirmed=False)
-            )
+            assert self.run is not None
+            end = self.run.engine.reported_clock
+            self.finish_task = self.manager.spawn(self._finish_stepping(end, confirmed=False))
 
     async def _finish_stepping(self, end_time: float | None, *, confirmed: bool) -> None:
         run = self.run
@@ -660,7 +652,7 @@ class ParticipantSession:
 
     def _step_failed(self, error: BaseException) -> None:
         """A step could not be taken or stored: say so; this schedule takes no more steps."""
-        self.schedule.generation += 1
+        self.schedule.halt()
         log.error("step loop of participant %s failed", self.participant_id, exc_info=error)
         self.channel.send_nowait(
             server_message("error", code="server", message="a server error occurred")

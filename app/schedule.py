@@ -92,6 +92,12 @@ class StepSchedule:
         self.generation += 1
         self.next_moment = None
 
+    def halt(self) -> None:
+        """Disown every moment planned (a step could not be taken or stored); the state stays,
+        so a ``ready`` does not start the run afresh."""
+        self.generation += 1
+        self.next_moment = None
+
     def current(self, moment_generation: int) -> bool:
         return moment_generation == self.generation
 

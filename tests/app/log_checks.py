@@ -6,7 +6,7 @@ from __future__ import annotations
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from agent.engine import SessionEngine
+from agent.engine import RunFinished, SessionEngine, StepTaken
 from agent.replay import credits_of, replay_log
 from app.db.models import Credit, Feedback, Participant, Run, Step
 from app.runs import as_row, rebuild
@@ -19,18 +19,19 @@ def stored_credits(session: Session, run: Run) -> dict[tuple[int, int], float]:
     return {(c.feedback_seq, c.step_index): c.share for c in rows}
 
 
-def replayed_credits(session: Session, run: Run) -> dict[tuple[int, int], float]:
-    """{(press seq, step): share} from a fresh replay of the run's logged events."""
+def replay_stored(
+    session: Session, run: Run
+) -> tuple[SessionEngine, list[StepTaken | RunFinished]]:
+    """A fresh replay of a finished run from its logged rows (``agent.replay.replay_log``)."""
     steps = session.scalars(select(Step).where(Step.run_id == run.id).order_by(Step.index))
     presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id))
-    _, outputs = replay_log(
-        run.run_spec,
-        run.seed,
-        [as_row(s) for s in steps],
-        [as_row(f) for f in presses],
-        run.end_participant_time,
-    )
-    return credits_of(outputs)
+    rows = [as_row(s) for s in steps], [as_row(f) for f in presses]
+    return replay_log(run.run_spec, run.seed, *rows, run.end_participant_time)
+
+
+def replayed_credits(session: Session, run: Run) -> dict[tuple[int, int], float]:
+    """{(press seq, step): share} from a fresh replay of the run's logged events."""
+    return credits_of(replay_stored(session, run)[1])
 
 
 def assert_nothing_lost(session: Session, result: BotResult, training_steps: int) -> None:

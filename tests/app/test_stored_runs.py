@@ -16,10 +16,10 @@ from pathlib import Path
 from sqlalchemy import select
 
 from agent.engine import StepTaken
-from agent.replay import replay_log
-from app.db.models import Feedback, Run, Step
+from app.db.models import Run, Step
 from app.db.session import Database, upgrade_schema
-from app.runs import as_row
+
+from .log_checks import replay_stored
 
 FIXTURE = Path(__file__).resolve().parent.parent / "fixtures" / "avi_runs_schema_0003.sql.gz"
 
@@ -43,14 +43,7 @@ def test_runs_stored_with_an_update_budget_replay_as_they_ran(tmp_path: Path) ->
             steps = session.scalars(
                 select(Step).where(Step.run_id == run.id).order_by(Step.index)
             ).all()
-            presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id)).all()
-            engine, outputs = replay_log(
-                run.run_spec,
-                run.seed,
-                [as_row(s) for s in steps],
-                [as_row(f) for f in presses],
-                run.end_participant_time,
-            )
+            engine, outputs = replay_stored(session, run)
             replayed = [o for o in outputs if isinstance(o, StepTaken)]
             assert [s.action for s in replayed] == [s.action for s in steps]
             assert [s.td_updates for s in replayed] == [s.td_updates for s in steps]
