@@ -7,14 +7,15 @@ available and the default is stated on the field.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from agent.credit import DelayDistribution, GammaDelay, UniformDelay
 from agent.features import RbfWidth, rbf_width_value
 from agent.planners.uct import UcbConstant, ucb_constant_value
 
 Algorithm = Literal["vi", "avi", "rvi"]
-ALGORITHMS: tuple[str, ...] = ("vi", "avi", "rvi")
+ALGORITHMS: tuple[str, ...] = get_args(Algorithm)
+"""The planners' names (``agent.planners.registry`` builds each)."""
 
 
 @dataclass(frozen=True)

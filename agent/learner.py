@@ -23,8 +23,7 @@ from agent.config import LearnerConfig
 from agent.credit import CreditAssigner, FinishedStep, Press
 from agent.features import FloatArray, state_features
 from agent.gridworld import Task, TaskSpec, make_task
-from agent.planners import Planner, RelativeValueIteration, UctValueIteration, ValueIteration
-from agent.planners.base import planner_from_dict
+from agent.planners import UctValueIteration, build_planner, planner_from_dict
 from agent.reward_model import RewardModel
 
 SNAPSHOT_VERSION = 1
@@ -39,21 +38,6 @@ class Decision:
     action: int
     finished: tuple[FinishedStep, ...]
     td_updates: int
-
-
-def build_planner(task: Task, config: LearnerConfig) -> Planner:
-    if config.algorithm == "vi":
-        return ValueIteration(task, config.gamma, config.vi_sweeps_per_step)
-    if config.algorithm == "avi":
-        return UctValueIteration(
-            task,
-            config.gamma,
-            config.avi_trajectories_per_step,
-            config.avi_depth,
-            config.ucb_constant,
-            updates_per_step=config.avi_updates_per_step,
-        )
-    return RelativeValueIteration(task, config.vi_sweeps_per_step, config.rvi_step_size)
 
 
 class Learner:

@@ -15,8 +15,13 @@ import numpy as np
 from agent.config import LearnerConfig
 from agent.features import FloatArray, state_features
 from agent.gridworld import DOWN, UP, Cell, Task, TaskSpec, make_task
-from agent.learner import build_planner
-from agent.planners import Planner, RelativeValueIteration, UctValueIteration, ValueIteration
+from agent.planners import (
+    Planner,
+    RelativeValueIteration,
+    UctValueIteration,
+    ValueIteration,
+    build_planner,
+)
 
 OFF_PATH_STATES: tuple[Cell, ...] = (
     (2, 1), (3, 1), (4, 1), (2, 2), (2, 3), (3, 3), (4, 3), (2, 4), (3, 4), (4, 4),

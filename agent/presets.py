@@ -6,6 +6,7 @@ variant its trainers read. All conditions use the baseline agent unless stated.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from agent.config import LearnerConfig
@@ -27,11 +28,44 @@ class ConditionSpec:
 
 
 @dataclass(frozen=True)
+class AnalysisWindow:
+    """The part of a training run a preset's analysis reads, and its success threshold: a
+    trainer succeeds fully with at least ``threshold`` episodes finished in the window."""
+
+    threshold: int
+    max_steps: int | None = None
+    """The window ends before this step (``None``: the whole run)."""
+    max_episodes: int | None = None
+    """The window ends with this episode's goal."""
+
+    def describe(self) -> str:
+        if self.max_steps is None:
+            return "the whole training run"
+        return f"the first {self.max_episodes} episodes before step {self.max_steps + 1}"
+
+    def end(self, goals: Sequence[bool]) -> int:
+        """How many of a run's steps (``goals``: whether each reached the water) are in it."""
+        end = len(goals) if self.max_steps is None else min(len(goals), self.max_steps)
+        if self.max_episodes is not None:
+            finished = 0
+            for i, goal in enumerate(goals[:end]):
+                finished += bool(goal)
+                if finished >= self.max_episodes:
+                    return i + 1
+        return end
+
+    def episodes_finished(self, goals: Sequence[bool]) -> int:
+        return sum(bool(g) for g in goals[: self.end(goals)])
+
+
+@dataclass(frozen=True)
 class Preset:
     name: str
     title: str
     source: str
     conditions: tuple[ConditionSpec, ...]
+    analysis: AnalysisWindow
+    """What its analysis reads and calls success (reference.md, "The experiments")."""
 
 
 def gamma_label(gamma: float) -> str:
@@ -64,12 +98,15 @@ PRESETS: dict[str, Preset] = {
             "Discounting in the episodic task",
             "001 §V-B",
             tuple(_condition(gamma_label(g), "vi", g, True, FIVE_GOALS_300) for g in GAMMAS),
+            AnalysisWindow(threshold=5),
         ),
         Preset(
             "continuing-task",
             "Discounting in the continuing task",
             "000 experiment 1",
             tuple(_condition(gamma_label(g), "vi", g, False, TEN_GOALS_450) for g in GAMMAS),
+            # as 000 did, to compare with 001's episodic runs of 5 goals in 300 steps
+            AnalysisWindow(threshold=5, max_steps=300, max_episodes=5),
         ),
         Preset(
             "local-bias",
@@ -80,6 +117,7 @@ PRESETS: dict[str, Preset] = {
                 _condition("aVI-cont", "avi", 0.99, False, TEN_GOALS_450),
                 _condition("aVI-epis", "avi", 0.99, True, TEN_GOALS_450),
             ),
+            AnalysisWindow(threshold=10),
         ),
         Preset(
             "failure-state",
@@ -91,6 +129,7 @@ PRESETS: dict[str, Preset] = {
                 _condition("aVI-cont", "avi", 0.99, False, ALWAYS_450, pit=True),
                 _condition("aVI-epis", "avi", 0.99, True, ALWAYS_450, pit=True),
             ),
+            AnalysisWindow(threshold=10),
         ),
     )
 }

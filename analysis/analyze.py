@@ -13,11 +13,11 @@ import numpy as np
 
 from agent.gridworld import TaskSpec, make_task
 from agent.posttraining import TrainedAgent, blocked_path_test, has_positive_circuit, off_path_test
+from agent.presets import AnalysisWindow
 from analysis.data import Tables
 from analysis.heatmaps import HeatMap, heat_map
 from analysis.metrics import (
     SUCCESS_LEVELS,
-    AnalysisWindow,
     ParticipantMetrics,
     group_by,
     participant_metrics,

@@ -15,7 +15,18 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import JSON, Boolean, DateTime, Double, Integer, Table, create_engine, func, select
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    DateTime,
+    Double,
+    Engine,
+    Integer,
+    Table,
+    create_engine,
+    func,
+    select,
+)
 
 from app.db.models import (
     Assignment,
@@ -71,8 +82,10 @@ def table(name: str) -> Table:
     return found
 
 
-def load_from_db(url: str, slug: str) -> Tables:
-    engine = create_engine(url)
+def load_from_db(source: str | Engine, slug: str) -> Tables:
+    """One experiment's rows, from a database URL (connected for this load) or an engine of
+    the caller's (the server's own)."""
+    engine = create_engine(source) if isinstance(source, str) else source
     try:
         with engine.connect() as db:
             experiment = (
@@ -149,7 +162,8 @@ def load_from_db(url: str, slug: str) -> Tables:
                 ),
             }
     finally:
-        engine.dispose()
+        if isinstance(source, str):
+            engine.dispose()
     return Tables(result)
 
 

@@ -13,6 +13,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from agent.planners.registry import algorithm_title
 from analysis.analyze import Analysis
 from analysis.metrics import SUCCESS_LEVELS
 
@@ -151,7 +152,9 @@ def heat_maps(analysis: Analysis, folder: Path) -> list[Path] | None:
     figure, axes = plt.subplots(2, len(maps), figsize=(2.6 * len(maps), 5.4), squeeze=False)
     for col, heat in enumerate(maps):
         top = max(max(heat.vi.values()), max(heat.avi.values()), 1e-9)
-        for row, (label, values) in enumerate((("VI-TAMER", heat.vi), ("aVI-TAMER", heat.avi))):
+        for row, (label, values) in enumerate(
+            ((algorithm_title("vi"), heat.vi), (algorithm_title("avi"), heat.avi))
+        ):
             grid = np.full((6, 6), np.nan)
             for (x, y), v in values.items():
                 grid[y, x] = max(v, 0.0)

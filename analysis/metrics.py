@@ -2,17 +2,17 @@
 
 Conventions (also in the report):
 
-* **Window.** ``continuing-task``: the first 5 episodes before step 301 (steps 0–299, cut
-  after the 5th goal), as 000 did for comparison with 001. Every other preset: the whole
-  training run. Feedback counts and rates use the presses made while a step in the window
-  was on screen.
+* **Window**, declared with each preset (``agent.presets``). ``continuing-task``: the first
+  5 episodes before step 301 (steps 0–299, cut after the 5th goal), as 000 did for
+  comparison with 001. Every other preset: the whole training run. Feedback counts and
+  rates use the presses made while a step in the window was on screen.
 * **Episodes finished**: goals reached in the window.
 * **Time to first goal**: steps up to and including the first goal. A run that never reaches
   the water gets the window's length (it is censored there), so it ranks last in a
   Mann–Whitney test; ``reached_goal`` says which values are censored.
-* **Success**: ``full`` if episodes finished ≥ the preset's threshold (5 for
-  ``episodic-discount`` and ``continuing-task``, 10 otherwise), ``partial`` if ≥ 1,
-  ``none`` if 0.
+* **Success**: ``full`` if episodes finished ≥ the preset's threshold (its
+  ``AnalysisWindow``, ``agent.presets``: 5 for ``episodic-discount`` and
+  ``continuing-task``, 10 otherwise), ``partial`` if ≥ 1, ``none`` if 0.
 * **Ratio** of cumulative positive to cumulative negative feedback (counts of '/' and 'z'
   presses, auto-repeats excluded): ``inf`` when there was no negative feedback (it ranks
   above every finite ratio), undefined (NaN) when there was no feedback at all.
@@ -33,32 +33,19 @@ import numpy as np
 
 from agent.engine import RunSpec
 from agent.gridworld import make_task, shortest_path_lengths
+from agent.presets import PRESETS, AnalysisWindow
 from analysis.data import Row, Tables
 
 SUCCESS_LEVELS = ("none", "partial", "full")
 
 
-@dataclass(frozen=True)
-class AnalysisWindow:
-    threshold: int
-    max_steps: int | None
-    max_episodes: int | None
-
-    def describe(self) -> str:
-        if self.max_steps is None:
-            return "the whole training run"
-        return f"the first {self.max_episodes} episodes before step {self.max_steps + 1}"
-
-
 def window_for(preset: str | None, conditions: list[Row]) -> AnalysisWindow:
-    if preset == "continuing-task":
-        return AnalysisWindow(5, 300, 5)
-    if preset == "episodic-discount":
-        return AnalysisWindow(5, None, None)
-    if preset in ("local-bias", "failure-state"):
-        return AnalysisWindow(10, None, None)
+    """A preset's own window; an experiment of its own conditions reads whole runs and
+    succeeds at its smallest goal limit (10 if none has one)."""
+    if preset in PRESETS:
+        return PRESETS[preset].analysis
     goals = [c["max_goals"] for c in conditions if c["max_goals"]]
-    return AnalysisWindow(min(goals) if goals else 10, None, None)
+    return AnalysisWindow(min(goals) if goals else 10)
 
 
 @dataclass
@@ -131,14 +118,7 @@ def count_relapses(episodes: list[tuple[int, str]], minimal: int) -> tuple[bool,
 
 
 def window_end(steps: list[Row], window: AnalysisWindow) -> int:
-    end = len(steps) if window.max_steps is None else min(len(steps), window.max_steps)
-    if window.max_episodes is not None:
-        goals = 0
-        for i, step in enumerate(steps[:end]):
-            goals += bool(step["goal"])
-            if goals >= window.max_episodes:
-                return i + 1
-    return end
+    return window.end([bool(s["goal"]) for s in steps])
 
 
 def participant_metrics(

@@ -6,7 +6,7 @@ import argparse
 import logging
 from collections.abc import Sequence
 
-from agent.config import LearnerConfig
+from agent.config import ALGORITHMS, LearnerConfig
 from agent.gridworld import ACTIONS, TaskSpec, make_task, optimal_actions
 from agent.learner import Learner
 from agent.presets import PRESETS
@@ -97,10 +97,10 @@ def simulate(args: argparse.Namespace) -> int:
         return 2
     finally:
         db.dispose()
-    threshold, window = summaries[0].threshold, summaries[0].window
-    scope = f"in the first {window} steps" if window else "in the run"
+    window = summaries[0].window
     print(
-        f"{'condition':12} {'n':>4} {'mean goals':>11} {'success':>8}  (≥{threshold} goals {scope})"
+        f"{'condition':12} {'n':>4} {'mean goals':>11} {'success':>8}  "
+        f"(≥{window.threshold} goals in {window.describe()})"
     )
     for s in summaries:
         mean = sum(s.goals) / len(s.goals) if s.goals else 0.0
@@ -186,7 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="kermitbot", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
     p = commands.add_parser("demo", help=demo.__doc__)
-    p.add_argument("--algorithm", choices=["vi", "avi", "rvi"], default="vi")
+    p.add_argument("--algorithm", choices=ALGORITHMS, default="vi")
     p.add_argument("--gamma", type=float, default=0.99)
     p.add_argument("--episodic", action="store_true")
     p.add_argument("--steps", type=int, default=300)

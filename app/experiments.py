@@ -9,6 +9,7 @@ from sqlalchemy.orm import Session
 
 from agent.presets import PRACTICE_RUN, ConditionSpec, get_preset
 from app.db.models import Condition, Experiment
+from app.survey import SURVEY
 
 DEMO_SLUG = "demo"
 
@@ -56,7 +57,11 @@ def create_experiment(
         status="open",
         completion_code=completion_code or secrets.token_hex(4).upper(),
         completion_url=completion_url,
-        settings={"instruction_variant": variants.pop(), "practice_run": PRACTICE_RUN.to_dict()},
+        settings={
+            "instruction_variant": variants.pop(),
+            "practice_run": PRACTICE_RUN.to_dict(),
+            "survey": [q.to_dict() for q in SURVEY],
+        },
         conditions=[condition_row(c, target_per_condition) for c in conditions],
     )
     session.add(experiment)

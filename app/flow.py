@@ -12,8 +12,9 @@ import json
 import random
 import secrets
 import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 from sqlalchemy import func, insert, select
 from sqlalchemy.orm import Session
@@ -31,7 +32,18 @@ from app.keys import server_key
 from app.recorder import Rows
 
 STAGES = ("consent", "instructions", "control", "practice", "training", "survey", "complete")
-LIVE_STAGES = ("control", "practice", "training")
+"""A participant's way through a study, in order (``advance``: one stage at a time);
+"abandoned" ends it early."""
+LIVE_STAGES = STAGES[2:5]
+"""The stages with a run on the websocket: the control period, practice and training."""
+DONE_STAGES = STAGES[5:]
+"""Trained: the participant counts as completed."""
+
+
+def next_stage(stage: str) -> str:
+    return STAGES[STAGES.index(stage) + 1]
+
+
 PROLIFIC_KEYS = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID")
 MTURK_KEYS = ("workerId", "assignmentId", "hitId", "turkSubmitTo")
 MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"
@@ -236,6 +248,24 @@ def advance(session: Session, participant: Participant, to: str) -> None:
     record_event(session, participant, "stage", detail={"stage": to})
 
 
+class Named(Protocol):
+    @property
+    def name(self) -> str: ...
+
+
+NamedT = TypeVar("NamedT", bound=Named)
+
+
+def balanced_choice(
+    conditions: Sequence[NamedT], counts: Mapping[str, int], draw: Callable[[int], int]
+) -> tuple[NamedT, list[NamedT]]:
+    """The balanced assignment rule: among the conditions with the fewest participants
+    (``counts`` by name), the one at index ``draw(len(candidates))``; and the candidates."""
+    fewest = min(counts[c.name] for c in conditions)
+    candidates = [c for c in conditions if counts[c.name] == fewest]
+    return candidates[draw(len(candidates))], candidates
+
+
 def assign_condition(session: Session, participant: Participant) -> Condition:
     """Balanced assignment: the condition with fewest active + completed participants,
     at random among ties; the decision and its inputs are recorded."""
@@ -257,10 +287,8 @@ def assign_condition(session: Session, participant: Participant) -> Condition:
         ).all()
     )
     counts = {c.name: int(taken.get(c.id, 0)) for c in conditions}
-    fewest = min(counts.values())
-    candidates = [c for c in conditions if counts[c.name] == fewest]
     seed = secrets.randbits(31)
-    chosen = random.Random(seed).choice(candidates)
+    chosen, candidates = balanced_choice(conditions, counts, random.Random(seed).randrange)
     session.add(
         Assignment(
             participant_id=participant.id,

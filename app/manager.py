@@ -148,7 +148,7 @@ class SessionManager:
     def drop(self, session: ParticipantSession) -> None:
         """Forget a session another process now drives (nothing more is written for it)."""
         session.closed = True
-        session.stop_stepping()
+        session.stepper.stop()
         if session.abandon_task is not None:
             session.abandon_task.cancel()
         self.forget(session)

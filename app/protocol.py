@@ -73,6 +73,7 @@ class Ready(_Message):
 
 
 Phase = Literal["control", "practice", "training"]
+"""A run's phase: one of ``app.flow.LIVE_STAGES`` (a test holds them equal)."""
 
 
 class ShownMsg(_Message):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import asyncio
 import secrets
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,10 +26,8 @@ from agent.engine import (
 from agent.gridworld import TaskSpec
 from agent.replay import events_from_log, replay_run
 from app.db.models import Condition, Credit, Experiment, Feedback, Participant, Run, Step, utcnow
-from app.flow import advance, assign_condition, record_event
-from app.recorder import Rows
-
-NEXT_STAGE = {"control": "practice", "practice": "training", "training": "survey"}
+from app.flow import advance, assign_condition, next_stage, record_event
+from app.recorder import Recorder, Rows
 
 
 @dataclass
@@ -51,6 +49,35 @@ class OpenedRun:
     written again from these, and never given to the engine twice."""
     writing: dict[tuple[str, int], asyncio.Future[None]] = field(default_factory=dict)
     """Writes of those rows in flight."""
+
+    def take_ordinal(self) -> int:
+        """The place of the next event the engine is given, in the order the replay applies."""
+        value = self.next_ordinal
+        self.next_ordinal += 1
+        return value
+
+    async def commit_once(
+        self, recorder: Recorder, key: tuple[str, int], take: Callable[[], tuple[Rows, ...]]
+    ) -> tuple[Rows, ...]:
+        """Commit a report's rows, once: the first time it comes, ``take`` gives it to the
+        engine and builds its rows; sent again while they are being written, it waits for
+        that write; sent again after a write that failed, its rows are written again. Returns
+        once they are committed; raises if this write failed (the report is then not
+        acknowledged, and the page sends it again)."""
+        writing = self.writing.get(key)
+        rows = self.unsaved.get(key)
+        if writing is not None and rows is not None:
+            await asyncio.shield(writing)
+            return rows
+        if rows is None:
+            rows = self.unsaved[key] = take()
+        writing = self.writing[key] = recorder.submit_rows(*rows)
+        try:
+            await asyncio.shield(writing)
+        finally:
+            del self.writing[key]
+        del self.unsaved[key]
+        return rows
 
 
 def control_task(experiment: Experiment) -> TaskSpec:
@@ -280,5 +307,5 @@ def close_run(
     assert participant is not None
     record_event(session, participant, "run-ended", run_id=run_id, detail={"reason": reason})
     if advance_stage:
-        advance(session, participant, NEXT_STAGE[phase])
+        advance(session, participant, next_stage(phase))
     return participant.stage

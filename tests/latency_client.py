@@ -23,6 +23,7 @@ import orjson
 import websockets
 
 from agent.gridworld import ACTIONS, TaskSpec, make_task, optimal_actions
+from tools import client
 
 
 @dataclass
@@ -88,7 +89,7 @@ class ScriptedParticipant:
                 task = make_task(
                     TaskSpec(map_name=message["map"]["name"], pit=bool(message["map"]["pit"]))
                 )
-                self.send({"type": "ready"})
+                self.send(client.ready())
                 if self.phase == "control":
                     self._move(task, message["position"])
                 else:
@@ -106,14 +107,14 @@ class ScriptedParticipant:
 
     def _move(self, task: Any, cell: list[int]) -> None:
         best = optimal_actions(task)[task.state_of(tuple(cell))]
-        self.send({"type": "move", "action": ACTIONS[best[0]]})
+        self.send(client.move(ACTIONS[best[0]]))
 
     def _draw(self, message: dict[str, Any]) -> None:
         phase, step = message["phase"], message["step"]
         log = self.logs[phase]
         now = time.time()
         log.shown[step] = now
-        self.send({"type": "shown", "step": step, "t": now, "phase": phase})
+        self.send(client.shown(step, now, phase))
         loop = asyncio.get_running_loop()
         loop.call_later(self.credit_window_s + self.clock_guard_s, self._report_clock, phase)
         last = message["steps_left"] == 0  # the run ends after this step's interval
@@ -129,27 +130,17 @@ class ScriptedParticipant:
         self.seq += 1
         t = time.time()
         self.logs[phase].presses[self.seq] = (t, value)
-        self.send(
-            {
-                "type": "feedback",
-                "seq": self.seq,
-                "value": value,
-                "key": "/" if value > 0 else "z",
-                "t": t,
-                "step": step,
-                "phase": phase,
-            }
-        )
+        self.send(client.feedback(self.seq, value, t, step, phase))
 
     def _report_clock(self, phase: str) -> None:
         if phase not in self.stopped and phase == self.phase:
-            self.send({"type": "clock", "t": time.time() - self.clock_guard_s, "phase": phase})
+            self.send(client.clock(time.time() - self.clock_guard_s, phase))
 
     def _stop(self, phase: str) -> None:
         self.stopped.add(phase)
         t = time.time()
         self.logs[phase].stopped = t
-        self.send({"type": "stopped", "t": t, "phase": phase})
+        self.send(client.stopped(t, phase))
 
 
 def credits_by_the_rule(

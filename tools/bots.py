@@ -23,6 +23,9 @@ import websockets
 
 from agent.gridworld import ACTIONS, Task, TaskSpec, make_task, optimal_actions
 from agent.trainers import SeenStep, SimulatedTrainer, get_population
+from app.survey import SURVEY
+from tools import client
+from tools.client import Outbox
 
 CODE_PATTERN = re.compile(r'id="completion-code">([^<]+)<')
 
@@ -67,7 +70,7 @@ class Bot:
         self.phase: str | None = None
         self.task: Task | None = None
         self.trainer: SimulatedTrainer | None = None
-        self.outbox: dict[str, dict[str, Any]] = {}
+        self.outbox = Outbox(self.result.acknowledged)
         self.shown_sent: set[tuple[str, int]] = set()
         self.pending: set[asyncio.Task[None]] = set()
         self.stopped: set[str] = set()  # phases whose run the bot was asked to stop
@@ -108,7 +111,7 @@ class Bot:
 
     async def send(self, ws: Any, message: dict[str, Any]) -> None:
         async with self.send_lock:
-            await ws.send(json.dumps({"v": 1, **message}))
+            await ws.send(json.dumps(message))
 
     async def live(self, token: str) -> None:
         """The live stages over one websocket, reconnecting (and resending every message the
@@ -139,12 +142,9 @@ class Bot:
         while True:
             message = json.loads(await ws.recv())
             kind = message["type"]
-            for ack in message.get("acks", ()):  # "shown" acknowledgements ride on any message
-                self.acknowledge(ack)
+            self.outbox.take(message)  # "shown" acknowledgements ride on any message
             if kind == "hello":
                 await self.on_hello(ws, message)
-            elif kind == "ack":
-                self.acknowledge(message)
             elif kind == "step" and message["phase"] == "control" and self.task is not None:
                 if message["goals"] >= self.goals_needed:
                     continue  # the control period is over
@@ -157,7 +157,7 @@ class Bot:
             elif kind == "stop":
                 await self.stop(message["phase"])
             elif kind == "run_end":
-                self.outbox.pop(f"stopped:{message['phase']}", None)  # the answer to ``stop``
+                self.outbox.run_ended(message["phase"])  # the answer to ``stop`` is done
                 if message.get("url"):
                     for job in list(self.pending):
                         job.cancel()
@@ -182,8 +182,8 @@ class Bot:
         # (a press reacting to the last phase's step must not name that step in this phase)
         last = message.get("last_step")
         self.on_screen = last["step"] if last is not None else -1
-        await self.send(ws, {"type": "ready"})
-        for queued in list(self.outbox.values()):
+        await self.send(ws, client.ready())
+        for queued in self.outbox:
             await self.send(ws, queued)
         if phase == "control" and self.task is not None:
             await self.drive(ws, self.task, message["position"])
@@ -196,9 +196,7 @@ class Bot:
         self.on_screen = step
         shown = time.time()
         self.shown_sent.add((phase, step))
-        await self.send_reliably(
-            f"shown:{phase}:{step}", {"type": "shown", "step": step, "t": shown, "phase": phase}
-        )
+        await self.send_reliably(client.shown(step, shown, phase))
         # as the page does: say when this step's credit window has passed on the bot's clock
         clock = asyncio.create_task(self.report_clock(phase, shown + self.credit_window_s))
         self.pending.add(clock)
@@ -218,43 +216,32 @@ class Bot:
             self.pending.add(job)
             job.add_done_callback(self.pending.discard)
 
-    async def send_reliably(self, key: str, message: dict[str, Any]) -> None:
-        self.outbox[key] = message
+    async def send_reliably(self, message: dict[str, Any]) -> None:
+        self.outbox.put(message)
         if self.ws is not None:
             with contextlib.suppress(websockets.ConnectionClosed):  # resent after the reconnect
                 await self.send(self.ws, message)
-
-    def acknowledge(self, ack: dict[str, Any]) -> None:
-        if "seq" in ack:
-            key = f"feedback:{ack['seq']}"
-        elif "shown" in ack:
-            key = f"shown:{ack.get('phase')}:{ack.get('shown')}"
-        else:
-            return
-        if self.outbox.pop(key, None) is not None:
-            self.result.acknowledged.add(key)
 
     async def drive(self, ws: Any, task: Any, cell: list[int]) -> None:
         """Control period: one move along a shortest path to the water."""
         state = task.state_of(tuple(cell))
         best = optimal_actions(task)[state]
         if best:
-            await self.send(ws, {"type": "move", "action": ACTIONS[best[0]]})
+            await self.send(ws, client.move(ACTIONS[best[0]]))
 
     async def report_clock(self, phase: str, vouch_for: float) -> None:
         await asyncio.sleep(max(0.0, vouch_for + self.clock_guard_s - time.time()))
         if self.ws is not None and phase == self.phase and phase not in self.stopped:
             t = time.time() - self.clock_guard_s
             with contextlib.suppress(websockets.ConnectionClosed):
-                await self.send(self.ws, {"type": "clock", "t": t, "phase": phase})
+                await self.send(self.ws, client.clock(t, phase))
 
     async def stop(self, phase: str) -> None:
         """The run's end: no more presses for it; the time of stopping, sent until answered
         (a repeated ``stop``, after a reconnection, gets the same time)."""
         self.stopped.add(phase)
-        key = f"stopped:{phase}"
-        message = self.outbox.get(key) or {"type": "stopped", "t": time.time(), "phase": phase}
-        await self.send_reliably(key, message)
+        message = self.outbox.get(f"stopped:{phase}") or client.stopped(time.time(), phase)
+        await self.send_reliably(message)
 
     async def press(self, at: float, value: float) -> None:
         await asyncio.sleep(max(0.0, at - time.time()))
@@ -262,16 +249,10 @@ class Bot:
             return  # the page takes no presses before a step is on screen, nor after the end
         self.seq += 1
         self.result.presses += 1
-        message = {
-            "type": "feedback",
-            "seq": self.seq,
-            "value": int(value),
-            "key": "/" if value > 0 else "z",
-            "t": time.time(),
-            "step": self.on_screen,
-            "phase": self.phase,
-        }
-        await self.send_reliably(f"feedback:{self.seq}", message)
+        assert self.phase is not None
+        await self.send_reliably(
+            client.feedback(self.seq, int(value), time.time(), self.on_screen, self.phase)
+        )
 
     async def http(
         self, http: httpx.AsyncClient, method: str, url: str, **options: Any
@@ -287,7 +268,9 @@ class Bot:
                 await asyncio.sleep(0.2)
 
     async def finish(self, http: httpx.AsyncClient, token: str) -> None:
-        answers = {"strategy": "simulated bot", "learning": "3", "problems": ""}
+        answers = {
+            q.key: q.choices[len(q.choices) // 2] if q.choices else "simulated bot" for q in SURVEY
+        }
         response = await self.http(http, "POST", f"/p/{token}/survey", data=answers)
         response.raise_for_status()
         match = CODE_PATTERN.search(response.text)

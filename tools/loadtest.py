@@ -37,6 +37,7 @@ import websockets
 
 from agent.gridworld import ACTIONS, TaskSpec, make_task, optimal_actions
 from agent.timing import seconds_to_next_step
+from tools import client
 
 PRESS_PROBABILITY = 0.4
 
@@ -121,7 +122,7 @@ async def participant(
         # as the page does, once a step's credit window has passed
         if phase_shown == phase:
             t = time.time() - guard_s
-            job = asyncio.ensure_future(ws.send(_text({"type": "clock", "t": t, "phase": phase})))
+            job = asyncio.ensure_future(ws.send(_text(client.clock(t, phase))))
             reports.add(job)
             job.add_done_callback(reports.discard)
 
@@ -143,7 +144,7 @@ async def participant(
                 task = make_task(
                     TaskSpec(map_name=message["map"]["name"], pit=bool(message["map"]["pit"]))
                 )
-                await ws.send(_text({"type": "ready"}))
+                await ws.send(_text(client.ready()))
                 last_step_at = last_sent_at = None
                 if message["phase"] == "control":
                     await move(ws, task, message["position"])
@@ -165,35 +166,18 @@ async def participant(
                 reached_end = bool(message["goal"] or message["pit"])
                 expected_ms = 1000 * seconds_to_next_step(reached_end, out.step_ms / 1000)
                 t = time.time()
-                await ws.send(
-                    _text(
-                        {
-                            "type": "shown",
-                            "step": message["step"],
-                            "t": t,
-                            "phase": message["phase"],
-                        }
-                    )
-                )
+                await ws.send(_text(client.shown(message["step"], t, message["phase"])))
                 loop.call_later(window_s + guard_s, report_clock, message["phase"])
                 if rng.random() < PRESS_PROBABILITY:
                     seq += 1
                     pending[seq] = time.monotonic()
                     timed[seq] = pending[seq] >= window.measure_from
-                    press = {
-                        "type": "feedback",
-                        "seq": seq,
-                        "value": 1,
-                        "key": "/",
-                        "t": t + 0.3,
-                        "step": message["step"],
-                    }
-                    await ws.send(_text({**press, "phase": message["phase"]}))
+                    press = client.feedback(seq, 1, t + 0.3, message["step"], message["phase"])
+                    await ws.send(_text(press))
                     out.sent += 1
             elif kind == "stop":
                 phase = None  # no more clock reports for the stopped run
-                stopped = {"type": "stopped", "t": time.time(), "phase": message["phase"]}
-                await ws.send(_text(stopped))
+                await ws.send(_text(client.stopped(time.time(), message["phase"])))
             elif kind == "ack" and "seq" in message:
                 number = message["seq"]
                 if number in acked:
@@ -225,7 +209,7 @@ async def participant(
 async def move(ws: Any, task: Any, cell: list[int]) -> None:
     best = optimal_actions(task)[task.state_of(tuple(cell))]
     if best:
-        await ws.send(_text({"type": "move", "action": ACTIONS[best[0]]}))
+        await ws.send(_text(client.move(ACTIONS[best[0]])))
 
 
 def worker(args: tuple[list[str], str, list[str], Window, int, int]) -> Measurements:

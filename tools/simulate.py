@@ -1,8 +1,9 @@
 """``kermitbot simulate``: pilot a whole experiment with simulated trainers, into the database.
 
-Each simulated participant is assigned as live ones are (fewest active + completed, ties
-broken by the simulation's seeded generator), trained by a trainer drawn from the named
-population, and written with the same row builders as live sessions, marked ``simulated``.
+Each simulated participant is assigned by the live rule (``app.flow.balanced_choice``:
+fewest active + completed, ties broken by the simulation's seeded generator), trained by a
+trainer drawn from the named population, and written with the same row builders as live
+sessions (``app.runs``), marked ``simulated``.
 Only the training run is simulated: the control period and the practice session do not touch
 the condition's learner, so they change nothing the analysis reads.
 
@@ -19,6 +20,7 @@ import hashlib
 from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -27,7 +29,7 @@ from sqlalchemy.orm import Session
 
 from agent.engine import RunSpec
 from agent.events import KeyPress, RunEnded, Shown, StepDue
-from agent.presets import get_preset
+from agent.presets import AnalysisWindow, get_preset
 from agent.simulation import SimulatedSession, simulate_session
 from agent.timing import timing_of, timing_record
 from agent.trainers import Population, get_population
@@ -44,7 +46,8 @@ from app.db.models import (
 )
 from app.db.session import Database
 from app.experiments import create_from_preset
-from app.runs import feedback_row, step_row
+from app.flow import balanced_choice
+from app.runs import credit_rows, feedback_row, step_row
 
 SIMULATION_EPOCH = datetime(2026, 1, 1, tzinfo=UTC)
 NETWORK_DELAY = 0.02  # virtual seconds from a press to the server, for server_time columns
@@ -60,8 +63,7 @@ class ConditionSummary:
     participants: int
     goals: list[int]
     successes: int
-    threshold: int
-    window: int | None
+    window: AnalysisWindow
 
 
 def default_slug(preset: str, population: str, seed: int) -> str:
@@ -72,19 +74,8 @@ def at(seconds: float) -> datetime:
     return datetime.fromtimestamp(seconds, UTC)
 
 
-def success_rule(preset: str) -> tuple[int, int | None]:
-    """The success threshold (goals) and analysis window (steps) of each preset."""
-    if preset in ("episodic-discount", "continuing-task"):
-        return 5, 300
-    return 10, None
-
-
-def choose_condition(
-    conditions: list[Condition], counts: dict[str, int], rng: np.random.Generator
-) -> tuple[Condition, list[Condition]]:
-    fewest = min(counts.values())
-    candidates = [c for c in conditions if counts[c.name] == fewest]
-    return candidates[int(rng.integers(len(candidates)))], candidates
+def draw_index(rng: np.random.Generator, n: int) -> int:
+    return int(rng.integers(n))
 
 
 def simulate_experiment(
@@ -135,10 +126,10 @@ def simulate_experiment(
         indexes = tqdm(indexes, desc=f"simulating {slug}", unit="session")
     goals: dict[str, list[int]] = {c.name: [] for c in conditions}
     successes = dict.fromkeys(counts, 0)
-    threshold, window = success_rule(preset)
+    window = get_preset(preset).analysis
     for i in indexes:
         rng = np.random.default_rng(children[i + 1])
-        condition, candidates = choose_condition(conditions, counts, rng)
+        condition, candidates = balanced_choice(conditions, counts, partial(draw_index, rng))
         decision = {"counts": dict(counts), "candidates": [c.name for c in candidates]}
         counts[condition.name] += 1
         profile = population.draw(rng)
@@ -159,12 +150,10 @@ def simulate_experiment(
                 session, experiment_id, condition, i, result, population, seed, decision, rng
             )
         goals[condition.name].append(result.engine.goals)
-        in_window = sum(s.goal for s in result.steps if window is None or s.step < window)
-        successes[condition.name] += in_window >= threshold
+        finished = window.episodes_finished([s.goal for s in result.steps])
+        successes[condition.name] += finished >= window.threshold
     summaries = [
-        ConditionSummary(
-            c.name, counts[c.name], goals[c.name], successes[c.name], threshold, window
-        )
+        ConditionSummary(c.name, counts[c.name], goals[c.name], successes[c.name], window)
         for c in conditions
     ]
     return slug, summaries
@@ -245,12 +234,8 @@ def write_session(
     session.execute(insert(Step), steps)
     if presses:
         session.execute(insert(Feedback), presses)
-    finished_steps = [f for s in result.steps for f in s.finished] + list(finished.finished)
-    credits = [
-        {"run_id": run.id, "feedback_seq": seq, "step_index": f.step, "share": share}
-        for f in finished_steps
-        for seq, share in f.credits
-    ]
+    finished_steps = (*(f for s in result.steps for f in s.finished), *finished.finished)
+    credits = credit_rows(run.id, finished_steps)
     if credits:
         session.execute(insert(Credit), credits)
     for kind, t, detail in (

@@ -7,7 +7,6 @@ from typing import Any, ClassVar, Protocol
 import numpy as np
 
 from agent.features import FloatArray
-from agent.gridworld import Task
 
 
 class Planner(Protocol):
@@ -28,22 +27,6 @@ class Planner(Protocol):
         ...
 
     def to_dict(self) -> dict[str, Any]: ...
-
-
-def planner_from_dict(task: Task, data: dict[str, Any]) -> Planner:
-    from agent.planners.relative_value_iteration import RelativeValueIteration
-    from agent.planners.uct import UctValueIteration
-    from agent.planners.value_iteration import ValueIteration
-
-    kinds: dict[str, Any] = {
-        ValueIteration.kind: ValueIteration,
-        UctValueIteration.kind: UctValueIteration,
-        RelativeValueIteration.kind: RelativeValueIteration,
-    }
-    if data.get("kind") not in kinds:
-        raise ValueError(f"unknown planner kind {data.get('kind')!r}")
-    planner: Planner = kinds[data["kind"]].from_dict(task, data)
-    return planner
 
 
 def as_float_array(values: list[float]) -> FloatArray:

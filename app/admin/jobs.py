@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
+from sqlalchemy import Engine
+
 T = TypeVar("T")
 KEEP_JOBS = 20
 
@@ -57,14 +59,14 @@ class ReportJobs:
     def get(self, job_id: str) -> ReportJob | None:
         return self.jobs.get(job_id)
 
-    def start(self, database_url: str, slug: str, include_simulated: bool) -> ReportJob:
+    def start(self, database: Engine, slug: str, include_simulated: bool) -> ReportJob:
         job = ReportJob(secrets.token_urlsafe(9), slug)
         with self.lock:
             self.jobs[job.id] = job
             for old in sorted(self.jobs.values(), key=lambda j: j.started)[:-KEEP_JOBS]:
                 self.forget(old)
         threading.Thread(
-            target=self.run, args=(job, database_url, include_simulated), daemon=True
+            target=self.run, args=(job, database, include_simulated), daemon=True
         ).start()
         return job
 
@@ -73,7 +75,7 @@ class ReportJobs:
         if job.folder is not None:
             shutil.rmtree(job.folder, ignore_errors=True)
 
-    def run(self, job: ReportJob, database_url: str, include_simulated: bool) -> None:
+    def run(self, job: ReportJob, database: Engine, include_simulated: bool) -> None:
         from analysis.analyze import analyze
         from analysis.data import load_from_db
         from analysis.report import write_report
@@ -81,7 +83,7 @@ class ReportJobs:
         job.state = "running"
         try:
             job.stage = "loading the data"
-            tables = load_from_db(database_url, job.slug)
+            tables = load_from_db(database, job.slug)
             analysis = analyze(tables, include_simulated, job.progress)
             job.stage = "writing the report and figures"
             folder = Path(tempfile.mkdtemp(prefix=f"kermitbot-report-{job.slug}-"))

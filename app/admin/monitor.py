@@ -11,10 +11,9 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.db.models import Condition, Experiment, Participant, Refusal, SessionEvent
+from app.flow import DONE_STAGES
 from app.live import DISCONNECTED, HIDDEN, NOT_STARTED
 from app.manager import SessionManager
-
-DONE_STAGES = ("survey", "complete")
 
 
 def condition_counts(db: Session, experiment: Experiment) -> list[dict[str, Any]]:

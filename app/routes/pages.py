@@ -12,21 +12,17 @@ from sqlalchemy import select, text
 from sqlalchemy.orm import Session
 
 from app.db.models import Experiment, Participant, SurveyAnswer, utcnow
-from app.flow import advance, enter_study, record_event
+from app.flow import LIVE_STAGES, advance, enter_study, record_event
 from app.protocol import page_constants
 from app.services import ServicesDep, SessionDep, Slug, Token
 from app.settings import ROOT
+from app.survey import MAX_ANSWER, questions_of, read_answers
 
 router = APIRouter()
 templates = Jinja2Templates(directory=str(ROOT / "templates"))
 
 INSTRUCTION_PAGES = 4
 PROLIFIC_COMPLETE = "https://app.prolific.com/submissions/complete"
-SURVEY_QUESTIONS = {
-    "strategy": "How did you decide when to reward and when to punish Kermitbot?",
-    "learning": "How well did Kermitbot learn from you? (1 = not at all, 5 = very well)",
-    "problems": "Did anything go wrong (for example, the page froze or keys did not work)?",
-}
 REFUSALS = {
     "unknown": (
         "Study not found",
@@ -142,13 +138,15 @@ def stage_page(request: Request, token: Token, db: SessionDep) -> Response:
         return templates.TemplateResponse(request, "consent.html", context)
     if stage == "instructions":
         return RedirectResponse(f"/p/{token}/instructions/1", status_code=303)
-    if stage in ("control", "practice", "training"):
+    if stage in LIVE_STAGES:
         context["pit"] = experiment.settings.get("instruction_variant") == "pit"
         context["protocol"] = page_constants()
         return templates.TemplateResponse(request, "task.html", context)
     if stage == "survey":
         return templates.TemplateResponse(
-            request, "survey.html", {**context, "questions": SURVEY_QUESTIONS}
+            request,
+            "survey.html",
+            {**context, "questions": questions_of(experiment.settings), "max_answer": MAX_ANSWER},
         )
     if stage == "complete":
         return templates.TemplateResponse(
@@ -208,9 +206,10 @@ def finish_instructions(token: Token, db: SessionDep) -> Response:
 async def submit_survey(request: Request, token: Token, db: SessionDep) -> Response:
     participant = participant_or_404(db, token)
     if participant.stage == "survey":
-        form = await request.form()
-        for key in SURVEY_QUESTIONS:
-            answer = str(form.get(key, ""))[:4000]
+        experiment = db.get(Experiment, participant.experiment_id)
+        assert experiment is not None
+        answers = read_answers(questions_of(experiment.settings), await request.form())
+        for key, answer in answers.items():
             db.add(SurveyAnswer(participant_id=participant.id, question=key, answer=answer))
         advance(db, participant, "complete")
         db.commit()

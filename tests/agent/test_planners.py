@@ -295,3 +295,14 @@ def test_rvi_policy_on_loop_maze_prefers_the_better_circuit() -> None:
     assert greedy(planner, H, continuing.start) == LEFT
     assert greedy(planner, H, continuing.state_of((5, 1))) == UP
     assert greedy(planner, H, continuing.state_of((0, 2))) == DOWN
+
+
+def test_every_algorithm_has_a_planner_of_its_kind() -> None:
+    from agent.config import ALGORITHMS, LearnerConfig
+    from agent.planners.registry import PLANNERS, build_planner
+
+    assert tuple(PLANNERS) == ALGORITHMS
+    task = make_task(TaskSpec())
+    for name, entry in PLANNERS.items():
+        planner = build_planner(task, LearnerConfig(algorithm=name))  # type: ignore[arg-type]
+        assert isinstance(planner, entry.planner) and planner.kind == name

@@ -28,3 +28,27 @@ def test_presets_match_reference_table() -> None:
         for p in ("local-bias", "failure-state")
         for c in PRESETS[p].conditions
     )
+
+
+def test_the_continuing_task_window_is_five_episodes_before_step_301() -> None:
+    window = get_preset("continuing-task").analysis
+    goals = [False] * 450
+    for step in (10, 50, 100, 150, 200, 250):
+        goals[step] = True
+    assert window.end(goals) == 201  # cut after the fifth goal, at step 200
+    assert window.episodes_finished(goals) == 5
+    late = [False] * 450
+    late[299] = late[300] = True  # step 300 is outside: the window is steps 0-299
+    assert window.end(late) == 300 and window.episodes_finished(late) == 1
+
+
+def test_the_other_presets_read_whole_runs_with_their_thresholds() -> None:
+    thresholds = {name: PRESETS[name].analysis.threshold for name in PRESETS}
+    assert thresholds == {
+        "episodic-discount": 5,
+        "continuing-task": 5,
+        "local-bias": 10,
+        "failure-state": 10,
+    }
+    goals = [True] * 7 + [False] * 3
+    assert get_preset("local-bias").analysis.end(goals) == 10

@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from agent.presets import get_preset
+from agent.presets import AnalysisWindow, get_preset
 from analysis.data import Tables
-from analysis.metrics import AnalysisWindow, participant_metrics, window_for
+from analysis.metrics import participant_metrics, window_for
 
 SPEC = get_preset("continuing-task").conditions[3].run.to_dict()
 WHOLE_RUN = AnalysisWindow(threshold=2, max_steps=None, max_episodes=None)

@@ -51,3 +51,23 @@ def test_assignment_is_stable_for_a_participant(client: TestClient) -> None:
         assert assign_condition(db, p).id == assign_condition(db, p).id
         assert len(db.scalars(select(Assignment)).all()) == 1
         assert db.get(Condition, p.condition_id) is not None
+
+
+def test_the_balanced_rule_draws_among_the_fewest() -> None:
+    from dataclasses import dataclass
+
+    from app.flow import balanced_choice
+
+    @dataclass
+    class C:
+        name: str
+
+    a, b, c = C("a"), C("b"), C("c")
+    draws: list[int] = []
+
+    def draw(n: int) -> int:
+        draws.append(n)
+        return n - 1
+
+    chosen, candidates = balanced_choice([a, b, c], {"a": 2, "b": 1, "c": 1}, draw)
+    assert (chosen, candidates, draws) == (c, [b, c], [2])

@@ -147,7 +147,7 @@ def test_values_the_database_cannot_store_are_refused_and_the_socket_stays(
         ws.send_json({**press, "key": "\x00"})
         assert trainer.until("error")["code"] == "invalid"
         ws.send_json({**press, "key": "/"})  # the same socket goes on working
-        while not any(a.get("seq") == 900_001 for a in trainer.acks):
+        while 900_001 not in trainer.inbox.acked:
             trainer.receive()
     with services(client).db.session() as db:
         mine = select(Run.id).where(Run.participant_id == participant(db, token).id)

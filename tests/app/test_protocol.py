@@ -32,3 +32,12 @@ def test_bad_messages_are_refused_with_a_code(raw: str, code: str) -> None:
     with pytest.raises(ProtocolError) as error:
         parse_client_message(raw, 4096)
     assert error.value.code == code
+
+
+def test_a_runs_phase_is_a_live_stage() -> None:
+    from typing import get_args
+
+    from app.flow import LIVE_STAGES
+    from app.protocol import Phase
+
+    assert get_args(Phase) == LIVE_STAGES

@@ -64,12 +64,12 @@ def test_a_failed_press_or_report_is_stored_once_when_sent_again(
         assert trainer.until("error")["code"] == "server"
         ws.send_json({**press, "seq": SEQ, "t": T0 + 1.0, "step": 1})
         assert trainer.until("error")["code"] == "server"
-        assert failing.failed >= 2 and not [a for a in trainer.acks if a.get("seq") == SEQ]
+        assert failing.failed >= 2 and SEQ not in trainer.inbox.acked
         failing.on = False
         # the page's outbox sends both again (after a reconnection; here on the same socket)
         ws.send_json(shown)
         ws.send_json({**press, "seq": SEQ, "t": T0 + 1.0, "step": 1})
-        while not [a for a in trainer.acks if a.get("seq") == SEQ]:
+        while SEQ not in trainer.inbox.acked:
             trainer.receive()
         ws.send_json({**press, "seq": SEQ, "t": T0 + 1.0, "step": 1})  # and once more
         trainer.answer_stop = True

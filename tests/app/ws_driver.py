@@ -7,6 +7,9 @@ from typing import Any
 
 from starlette.testclient import WebSocketTestSession
 
+from tools import client
+from tools.client import Inbox
+
 from .factories import SHORTEST_PATH
 
 
@@ -22,25 +25,24 @@ class Trainer:
         self.clock = clock
         self.answer_stop = answer_stop
         self.last_shown: float | None = None
-        self.stops: list[dict[str, Any]] = []
         self.seq = 0
         self.steps: list[dict[str, Any]] = []
-        self.acks: list[dict[str, Any]] = []
-        self.errors: list[dict[str, Any]] = []
+        self.inbox = Inbox()
 
     def receive(self) -> dict[str, Any]:
-        message: dict[str, Any] = self.ws.receive_json()
-        if message["type"] == "ack":
-            self.acks.append(message)
-        self.acks += message.get("acks", [])  # "shown" acknowledgements ride on any message
-        if message["type"] == "error":
-            self.errors.append(message)
-        if message["type"] == "stop":
-            self.stops.append(message)
-            if self.answer_stop:
-                t = (self.last_shown if self.last_shown is not None else self.clock) + 0.8
-                self.ws.send_json({"type": "stopped", "t": t, "phase": message["phase"]})
+        message = self.inbox.take(self.ws.receive_json())
+        if message["type"] == "stop" and self.answer_stop:
+            t = (self.last_shown if self.last_shown is not None else self.clock) + 0.8
+            self.ws.send_json(client.stopped(t, message["phase"]))
         return message
+
+    @property
+    def errors(self) -> list[dict[str, Any]]:
+        return self.inbox.errors
+
+    @property
+    def stops(self) -> list[dict[str, Any]]:
+        return self.inbox.stops
 
     def until(self, kind: str) -> dict[str, Any]:
         while True:
@@ -51,10 +53,10 @@ class Trainer:
     def drive_control(self, goals: int = 2) -> dict[str, Any]:
         hello = self.until("hello")
         assert hello["phase"] == "control"
-        self.ws.send_json({"type": "ready"})
+        self.ws.send_json(client.ready())
         for _ in range(goals):
             for action in SHORTEST_PATH:
-                self.ws.send_json({"type": "move", "action": action})
+                self.ws.send_json(client.move(action))
                 assert self.until("step")["phase"] == "control"
         return self.until("run_end")
 
@@ -66,7 +68,7 @@ class Trainer:
     def settle(self) -> None:
         """Wait until every "shown" report sent so far is acknowledged (all are recorded)."""
         wanted = {(m["phase"], m["step"]) for m in self.steps}
-        while wanted - {(a.get("phase"), a.get("shown")) for a in self.acks}:
+        while wanted - self.inbox.shown_acked:
             self.receive()
 
     def train(
@@ -79,7 +81,7 @@ class Trainer:
         """Start the phase announced by the next hello and answer every step until run_end
         (with ``value``, or with what ``judge`` says of the step)."""
         hello = self.until("hello")
-        self.ws.send_json({"type": "ready"})
+        self.ws.send_json(client.ready())
         count = 0
         while True:
             message = self.receive()
@@ -93,23 +95,13 @@ class Trainer:
             shown = self.clock + 0.8 * message["step"]
             self.last_shown = shown
             phase = message["phase"]
-            self.ws.send_json(
-                {"type": "shown", "step": message["step"], "t": shown, "phase": phase}
-            )
+            self.ws.send_json(client.shown(message["step"], shown, phase))
             if message["step"] % press_every == 0:
                 if judge is not None:
                     value = judge(message)
                 self.seq += 1
                 self.ws.send_json(
-                    {
-                        "type": "feedback",
-                        "seq": self.seq,
-                        "value": value,
-                        "key": "/" if value > 0 else "z",
-                        "t": shown + 0.5,
-                        "step": message["step"],
-                        "phase": phase,
-                    }
+                    client.feedback(self.seq, value, shown + 0.5, message["step"], phase)
                 )
             if max_steps is not None and count >= max_steps:
                 return message

@@ -1,0 +1,242 @@
+"""Creating experiments (from a preset, or condition by condition); their page, status and
+settings."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+from urllib.parse import quote
+
+from fastapi import APIRouter, Form, HTTPException, Request
+from fastapi.responses import HTMLResponse, Response
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from agent.presets import PRESETS, ConditionSpec
+from analysis.data import load_from_db
+from analysis.metrics import participant_metrics, window_for
+from app.admin.auth import CurrentAdmin, audit
+from app.admin.common import back, client_ip, experiment_or_404
+from app.admin.condition_form import COLUMNS, read_condition
+from app.admin.monitor import monitor
+from app.db.models import Experiment
+from app.experiments import create_experiment, create_from_preset
+from app.routes.pages import templates
+from app.services import Services, ServicesDep, SessionDep, Slug
+
+router = APIRouter(prefix="/admin")
+STATUSES = ("open", "paused", "closed")
+CUSTOM_ROWS = 6
+PROLIFIC_PLACEHOLDERS = (
+    "PROLIFIC_PID={{%PROLIFIC_PID%}}&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}"
+)
+
+
+@router.get("", response_class=HTMLResponse)
+def index(request: Request, admin: CurrentAdmin, db: SessionDep) -> HTMLResponse:
+    experiments = db.scalars(select(Experiment).order_by(Experiment.id.desc())).all()
+    return templates.TemplateResponse(
+        request,
+        "admin/index.html",
+        {
+            "admin": admin,
+            "experiments": experiments,
+            "presets": PRESETS,
+            "rows": range(CUSTOM_ROWS),
+            "columns": COLUMNS,
+        },
+    )
+
+
+def check_slug(db: Session, slug: str) -> str:
+    slug = slug.strip().lower()
+    if not slug or not all(ch.isalnum() or ch in "-_" for ch in slug) or len(slug) > 64:
+        raise HTTPException(status_code=400, detail="slug: letters, digits, - and _ only (≤ 64)")
+    if db.scalar(select(Experiment).where(Experiment.slug == slug)):
+        raise HTTPException(status_code=400, detail=f"an experiment {slug!r} exists already")
+    return slug
+
+
+@router.post("/experiments")
+def create_preset_experiment(
+    request: Request,
+    admin: CurrentAdmin,
+    db: SessionDep,
+    preset: Annotated[str, Form()],
+    slug: Annotated[str, Form()],
+    name: Annotated[str, Form()] = "",
+    study: Annotated[str, Form()] = "",
+    target: Annotated[int, Form(ge=1, le=10_000)] = 25,
+    completion_code: Annotated[str, Form()] = "",
+    completion_url: Annotated[str, Form()] = "",
+) -> Response:
+    if preset not in PRESETS:
+        raise HTTPException(status_code=400, detail=f"unknown preset {preset!r}")
+    slug = check_slug(db, slug)
+    experiment = create_from_preset(
+        db,
+        preset,
+        slug,
+        name=name or PRESETS[preset].title,
+        study=study or None,
+        target_per_condition=target,
+        completion_code=completion_code or None,
+        completion_url=completion_url or None,
+    )
+    audit(
+        db, admin, "experiment-created", experiment.id, client_ip(request), preset=preset, slug=slug
+    )
+    db.commit()
+    return back(f"/admin/experiments/{slug}")
+
+
+@router.post("/experiments/custom")
+async def create_custom_experiment(
+    request: Request, admin: CurrentAdmin, db: SessionDep
+) -> Response:
+    form = await request.form()
+    slug = check_slug(db, str(form.get("slug", "")))
+    try:
+        rows = [c for i in range(CUSTOM_ROWS) if (c := condition_row(form, i)) is not None]
+    except ValueError as error:
+        raise HTTPException(status_code=400, detail=str(error)) from error
+    if not rows:
+        raise HTTPException(status_code=400, detail="give at least one condition a name")
+    try:
+        experiment = create_experiment(
+            db,
+            slug,
+            [c for c, _ in rows],
+            name=str(form.get("name", "")) or slug,
+            study=str(form.get("study", "")) or None,
+            completion_code=str(form.get("completion_code", "")) or None,
+            completion_url=str(form.get("completion_url", "")) or None,
+        )
+    except ValueError as error:
+        raise HTTPException(status_code=400, detail=str(error)) from error
+    for condition, (_, target) in zip(experiment.conditions, rows, strict=True):
+        condition.target_participants = target
+    audit(
+        db, admin, "experiment-created", experiment.id, client_ip(request), custom=True, slug=slug
+    )
+    db.commit()
+    return back(f"/admin/experiments/{slug}")
+
+
+def recruitment_links(base: str, slug: str) -> dict[str, str]:
+    study = f"{base}/study/{quote(slug)}"
+    return {
+        "prolific": f"{study}?{PROLIFIC_PLACEHOLDERS}",
+        "mturk": study,
+        "direct": study,
+    }
+
+
+@router.get("/experiments/{slug}", response_class=HTMLResponse)
+def experiment_page(
+    request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
+) -> HTMLResponse:
+    experiment = experiment_or_404(db, slug)
+    return templates.TemplateResponse(
+        request,
+        "admin/experiment.html",
+        {
+            "admin": admin,
+            "experiment": experiment,
+            "links": recruitment_links(services.settings.base_url, slug),
+            "monitor": monitor(db, services.sessions, experiment),
+            "statuses": STATUSES,
+            "exclusions": exclusion_counts(services, slug),
+        },
+    )
+
+
+def exclusion_counts(services: Services, slug: str) -> dict[str, dict[str, int]]:
+    """Exclusions by reason and condition, exactly as the analysis makes them."""
+
+    tables = load_from_db(services.db.engine, slug)
+    window = window_for(tables.experiment.get("preset"), tables["conditions"])
+    counts: dict[str, dict[str, int]] = {}
+    for m in participant_metrics(tables, window, include_simulated=False):
+        if m.excluded and m.excluded != "incomplete":
+            reasons = counts.setdefault(m.condition or "(before training)", {})
+            reasons[m.excluded] = reasons.get(m.excluded, 0) + 1
+    return counts
+
+
+@router.get("/api/experiments/{slug}/monitor")
+def monitor_api(
+    slug: Slug, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
+) -> dict[str, Any]:
+    return monitor(db, services.sessions, experiment_or_404(db, slug))
+
+
+@router.post("/experiments/{slug}/status")
+def set_status(
+    request: Request,
+    slug: Slug,
+    admin: CurrentAdmin,
+    db: SessionDep,
+    status: Annotated[str, Form()],
+) -> Response:
+    if status not in STATUSES:
+        raise HTTPException(status_code=400, detail=f"status must be one of {STATUSES}")
+    experiment = experiment_or_404(db, slug)
+    audit(
+        db,
+        admin,
+        "status-changed",
+        experiment.id,
+        client_ip(request),
+        before=experiment.status,
+        after=status,
+    )
+    experiment.status = status
+    db.commit()
+    return back(f"/admin/experiments/{slug}")
+
+
+@router.post("/experiments/{slug}/settings")
+async def update_settings(
+    request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep
+) -> Response:
+    experiment = experiment_or_404(db, slug)
+    form = await request.form()
+    changes: dict[str, Any] = {}
+    code = str(form.get("completion_code", experiment.completion_code)).strip()
+    if not code:
+        raise HTTPException(status_code=400, detail="the completion code cannot be empty")
+    if code != experiment.completion_code:
+        changes["completion_code"] = [experiment.completion_code, code]
+        experiment.completion_code = code
+    url = str(form.get("completion_url", "")).strip() or None
+    if url != experiment.completion_url:
+        changes["completion_url"] = [experiment.completion_url, url]
+        experiment.completion_url = url
+    for condition in experiment.conditions:
+        value = form.get(f"target_{condition.id}")
+        if value is not None and str(value).strip():
+            try:
+                target = int(str(value))
+            except ValueError as error:
+                raise HTTPException(
+                    status_code=400, detail=f"target of {condition.name}: {error}"
+                ) from error
+            if target < 0:
+                raise HTTPException(status_code=400, detail="targets must be ≥ 0")
+            if target != condition.target_participants:
+                changes[f"target {condition.name}"] = [condition.target_participants, target]
+                condition.target_participants = target
+    audit(db, admin, "settings-changed", experiment.id, client_ip(request), **changes)
+    db.commit()
+    return back(f"/admin/experiments/{slug}")
+
+
+# --- data ------------------------------------------------------------------------------------
+
+
+def condition_row(form: Any, i: int) -> tuple[ConditionSpec, int] | None:
+    name = str(form.get(f"name_{i}", "")).strip()
+    try:
+        return read_condition(form, i)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"condition {name!r}: {error}") from error
