@@ -14,7 +14,7 @@ from typing import Any, Protocol
 
 from agent.config import LearnerConfig
 from agent.credit import FinishedStep
-from agent.events import EngineEvent, KeyPress, Shown, StepDue
+from agent.events import EngineEvent, KeyPress, Paused, Resumed, Shown, StepDue
 from agent.gridworld import Cell, Task, TaskSpec, make_task
 from agent.learner import Learner
 
@@ -142,6 +142,15 @@ class Engine(Protocol):
         ...
 
     @property
+    def paused(self) -> bool:
+        """Between ``pause`` and ``resume``: no step may be taken (``step_due``, ``move``)."""
+        ...
+
+    def pause(self) -> None: ...
+
+    def resume(self) -> None: ...
+
+    @property
     def plans_off_loop(self) -> bool: ...
 
     def move(self, action: int) -> StepTaken: ...
@@ -185,6 +194,13 @@ class SessionEngine:
         self.pits = 0
         self.end_reason: str | None = None
         self.ended = False
+        self.paused = False
+
+    def pause(self) -> None:
+        self.paused = True
+
+    def resume(self) -> None:
+        self.paused = False
 
     @property
     def steps_left(self) -> int:
@@ -223,6 +239,8 @@ class SessionEngine:
         is 0 until the driver runs ``learner.run_pending_plan``; see ``Learner.act``)."""
         if self.end_reason is not None:
             raise RuntimeError("the run is over")
+        if self.paused:
+            raise RuntimeError("the run is paused: no step is due until it resumes")
         state = self.position
         decision = self.learner.act(state, participant_now, plan=plan)
         landed = int(self.task.env_next[state, decision.action])
@@ -281,6 +299,12 @@ class SessionEngine:
         if isinstance(event, KeyPress):
             self.feedback(event.seq, event.value, event.time, event.step_on_screen)
             return None
+        if isinstance(event, Paused):
+            self.pause()
+            return None
+        if isinstance(event, Resumed):
+            self.resume()
+            return None
         return self.end(event.time)
 
 
@@ -303,6 +327,13 @@ class ControlEngine:
         self.episode = 0
         self.goals = 0
         self.ended = False
+        self.paused = False
+
+    def pause(self) -> None:
+        self.paused = True
+
+    def resume(self) -> None:
+        self.paused = False
 
     @property
     def done(self) -> bool:
@@ -347,6 +378,8 @@ class ControlEngine:
     def move(self, action: int) -> StepTaken:
         if self.done:
             raise RuntimeError("the control period is over")
+        if self.paused:
+            raise RuntimeError("the control period is paused")
         state = self.position
         landed = int(self.task.env_next[state, action])
         goal = landed == self.task.goal

@@ -36,6 +36,23 @@ class KeyPress:
 
 
 @dataclass(frozen=True)
+class Paused:
+    """The run stopped moving at ``time``: the page is hidden, gone, or not started. No step
+    is due until it resumes; the step on screen stays there (and creditable) meanwhile."""
+
+    time: float | None = None
+    kind: str = "pause"
+
+
+@dataclass(frozen=True)
+class Resumed:
+    """The run moves again; the step on screen gets its interval afresh from ``time``."""
+
+    time: float | None = None
+    kind: str = "resume"
+
+
+@dataclass(frozen=True)
 class RunEnded:
     """The run ended; its last step was on screen until ``time``."""
 
@@ -43,4 +60,4 @@ class RunEnded:
     kind: str = "end"
 
 
-EngineEvent = StepDue | Shown | KeyPress | RunEnded
+EngineEvent = StepDue | Shown | KeyPress | Paused | Resumed | RunEnded

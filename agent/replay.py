@@ -6,32 +6,69 @@ events lives here once.
 
 from __future__ import annotations
 
+import bisect
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from agent.credit import FinishedStep
 from agent.engine import RunFinished, RunSpec, SessionEngine, StepTaken
-from agent.events import EngineEvent, KeyPress, Shown, StepDue
+from agent.events import EngineEvent, KeyPress, Paused, Resumed, Shown, StepDue
 
 
 def events_from_log(
-    steps: Sequence[Mapping[str, Any]], presses: Sequence[Mapping[str, Any]]
+    steps: Sequence[Mapping[str, Any]],
+    presses: Sequence[Mapping[str, Any]],
+    pauses: Sequence[Mapping[str, Any]] = (),
 ) -> list[EngineEvent]:
     """A run's logged rows (``steps`` and ``feedback``, as mappings of their columns) as
     engine events, in the order the live driver applied them (their ``ordinal`` columns).
     Auto-repeats and presses after the run ended have no ordinal: the learner never saw them.
+
+    ``pauses``: the run's ``pause`` and ``resume`` session events (``kind``, ``server_time``,
+    ``participant_time``), in the order they happened. They carry no ordinal; no step is
+    chosen while a run is paused, so each goes after the last step chosen before it (by the
+    server's clock), which is all the engine needs of its place.
     """
-    events: list[tuple[int, EngineEvent]] = []
+    events: list[tuple[float, int, EngineEvent]] = []
     for s in steps:
-        events.append((s["ordinal"], StepDue(s["participant_now"])))
+        events.append((s["ordinal"], 0, StepDue(s["participant_now"])))
         if s["shown_ordinal"] is not None and s["shown_time"] is not None:
-            events.append((s["shown_ordinal"], Shown(s["index"], s["shown_time"])))
+            events.append((s["shown_ordinal"], 0, Shown(s["index"], s["shown_time"])))
     for f in presses:
         if f["ordinal"] is not None:
             press = KeyPress(f["seq"], f["value"], f["participant_time"], f["step_on_screen"])
-            events.append((f["ordinal"], press))
-    events.sort(key=lambda e: e[0])
-    return [e for _, e in events]
+            events.append((f["ordinal"], 0, press))
+    chosen = sorted((s["server_time"], s["ordinal"]) for s in steps)
+    for number, p in enumerate(pauses, start=1):
+        before = bisect.bisect_right(chosen, (p["server_time"], math.inf))
+        after_ordinal = chosen[before - 1][1] if before else -1
+        kind = Paused if p["kind"] == "pause" else Resumed
+        events.append((after_ordinal + 0.5, number, kind(p.get("participant_time"))))
+    events.sort(key=lambda e: (e[0], e[1]))
+    return _steps_before_pauses([e for _, _, e in events])
+
+
+def _steps_before_pauses(events: list[EngineEvent]) -> list[EngineEvent]:
+    """No step is chosen while a run is paused, so a step placed after a pause was chosen
+    before it (its row stamped later, once planned): the pause goes after that step. A
+    pause changes nothing else the engine does, so it may move later among other events."""
+    ordered: list[EngineEvent] = []
+    pause: Paused | None = None
+    for event in events:
+        if isinstance(event, Paused):
+            pause = pause or event
+            continue
+        if pause is not None and isinstance(event, Resumed):
+            ordered.append(pause)
+            pause = None
+        ordered.append(event)
+        if pause is not None and isinstance(event, StepDue):
+            ordered.append(pause)
+            pause = None
+    if pause is not None:
+        ordered.append(pause)
+    return ordered
 
 
 def replay_run(
@@ -49,11 +86,12 @@ def replay_log(
     steps: Sequence[Mapping[str, Any]],
     presses: Sequence[Mapping[str, Any]],
     end_time: float | None,
+    pauses: Sequence[Mapping[str, Any]] = (),
 ) -> tuple[SessionEngine, list[StepTaken | RunFinished]]:
     """A finished run replayed from its logged rows, ended as it ended (the outputs end with
     the ``RunFinished``)."""
     engine, outputs = replay_run(
-        RunSpec.from_dict(dict(run_spec)), seed, events_from_log(steps, presses)
+        RunSpec.from_dict(dict(run_spec)), seed, events_from_log(steps, presses, pauses)
     )
     outputs.append(engine.end(end_time))
     return engine, outputs

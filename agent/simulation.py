@@ -10,17 +10,30 @@ creditable 2.6 s). A 450-step session costs milliseconds; nothing sleeps.
 from __future__ import annotations
 
 import heapq
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from agent.engine import RunFinished, RunSpec, SessionEngine, StepTaken
-from agent.events import EngineEvent, KeyPress, RunEnded, Shown, StepDue
+from agent.events import EngineEvent, KeyPress, Paused, Resumed, RunEnded, Shown, StepDue
 from agent.timing import EPISODE_END_PAUSE_S, STEP_S, seconds_to_next_step
 from agent.trainers import SeenStep, SimulatedTrainer, TrainerProfile
 
 DISPLAY_LATENCY = (0.004, 0.030)
 """Seconds from a step being due to the frame that shows it (network + one frame)."""
+
+
+@dataclass(frozen=True)
+class Leave:
+    """The simulated participant leaves the page (hides it) ``after`` seconds into step
+    ``step``'s time on screen, and comes back ``away`` seconds later. As the live server does,
+    the run pauses meanwhile and the step on screen gets its interval afresh at the return;
+    a hidden page takes no key presses."""
+
+    step: int
+    after: float
+    away: float
 
 
 @dataclass
@@ -48,8 +61,10 @@ def simulate_session(
     step_s: float = STEP_S,
     pause_s: float = EPISODE_END_PAUSE_S,
     start_time: float = 0.0,
+    leaves: Sequence[Leave] = (),
 ) -> SimulatedSession:
     engine = SessionEngine(spec, engine_seed)
+    leave_after = {leave.step: leave for leave in leaves}
     trainer = SimulatedTrainer(engine.task, profile, trainer_rng)
     session = SimulatedSession(
         engine, profile, start_time=start_time, step_s=step_s, pause_s=pause_s
@@ -81,7 +96,21 @@ def simulate_session(
         for t, value in trainer.react(seen, shown):
             seq += 1
             heapq.heappush(pending, (t, seq, value))
-        now += seconds_to_next_step(step.goal or step.pit, step_s, pause_s)
+        interval = seconds_to_next_step(step.goal or step.pit, step_s, pause_s)
+        leave = leave_after.get(step.step)
+        if leave is None or engine.end_reason is not None:
+            now += interval
+            continue
+        away_from = shown + leave.after
+        if away_from >= now + interval:
+            raise ValueError(f"step {step.step} is on screen {interval} s, less than {leave}")
+        deliver_until(away_from)
+        apply(Paused(away_from))
+        back = away_from + leave.away
+        while pending and pending[0][0] < back:  # pressed on a hidden page: never sent
+            heapq.heappop(pending)
+        apply(Resumed(back))
+        now = back + interval
     deliver_until(now)  # the last step stays on screen for its interval
     session.events.append(RunEnded(now))
     session.finished = engine.end(now)

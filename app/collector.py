@@ -2,31 +2,24 @@
 collections only when they cost the participants nothing, or on a schedule.
 
 Why: a collection holds the interpreter, so every step due meanwhile is sent late, and its
-cost grows with the objects it examines (about 1 µs each on a 2-core virtual machine). Every
-live session holds a few hundred container objects (its socket's protocol objects,
-coroutines, the learner's containers): about 275,000 at 1,000 live participants, so a full
-collection pauses every session for about 250 ms. With CPython's own schedule, measured at
-1,000 participants:
-- a full collection ran every 4–5 s (objects promoted to the oldest generation reach a
-  quarter of its size that fast, since each step keeps a few objects alive for most of a
-  step period), each 100–290 ms: p99 step-interval error ~250 ms;
-- without those, young collections still paused for up to 40 ms: CPython starts one when
-  allocations outnumber deallocations by 700, and while each step frees the last step's
-  objects as it allocates its own, the youngest generation grows to tens of thousands of
-  objects before that happens; and each generation-1 collection re-examined the ~10,000
-  objects that every in-flight step holds (10 ms on average).
-Objects freed by their reference count (almost all: a step leaves no reference cycles behind)
-are freed at once whatever the policy; only cyclic garbage that outlives one young collection
-waits for a full one: measured, about 2 objects per participant who arrived (HTTP
-connections' protocol objects).
+cost grows with the objects it examines. Every live session holds a few hundred container
+objects (its socket's protocol objects, coroutines, the learner's containers), so with many
+live participants a full collection pauses every session for a noticeable part of a step.
+CPython's own schedule makes full collections often under this load (objects promoted to the
+oldest generation reach a quarter of its size quickly, since each step keeps a few objects
+alive for most of a step period), and its young collections grow large (it starts one when
+allocations outnumber deallocations by 700, and each step frees the last step's objects as it
+allocates its own). Objects freed by their reference count (almost all: a step leaves no
+reference cycles behind) are freed at once whatever the policy; only cyclic garbage that
+outlives one young collection waits for a full one (a few objects per HTTP connection).
+The figures are in the README's *Benchmarks*.
 
 So, in a server process:
 - the heap alive after start-up (modules, compiled kernels, caches) is frozen out of the
   collector's sight (``gc.freeze``);
 - the youngest generation is collected every ``YOUNG_EVERY_S`` (and by CPython's own
-  threshold): each examines only what was allocated since and is still alive (at 1,000
-  participants 1.2 ms on average, 17 ms at most; every 50 ms rather than 20 ms took a fifth
-  off the collector's total, since fewer objects live long enough to be examined);
+  threshold): each examines only what was allocated since and is still alive (fewer objects
+  live long enough to be examined at 50 ms than at 20 ms);
 - nothing promoted out of it is examined again until a full collection, which runs when no
   participant is live (at the first check after the last one leaves) and otherwise every
   ``full_every_s`` seconds (the settings' ``gc_full_every_s``), so that a busy server's cyclic

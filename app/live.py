@@ -136,6 +136,7 @@ class ParticipantSession:
         ready."""
         self.run = run
         self.pause_reasons.add(NOT_STARTED)
+        self._engine_follows_pause()
 
     def hello(self) -> dict[str, Any]:
         assert self.run is not None
@@ -192,6 +193,7 @@ class ParticipantSession:
         was_running = not self.pause_reasons
         self.pause_reasons.add(reason)
         self.pauses += 1
+        self._engine_follows_pause()
         if was_running:
             self.manager.spawn(self.event("pause", reason=reason))
         if reason in (DISCONNECTED, HIDDEN) and self.abandon_task is None:
@@ -201,12 +203,23 @@ class ParticipantSession:
         if reason not in self.pause_reasons:
             return
         self.pause_reasons.discard(reason)
+        self._engine_follows_pause()
         if not self.pause_reasons:
             self.manager.spawn(self.event("resume", reason=reason))
             self.stepper.resumed()
         if not self.pause_reasons & {DISCONNECTED, HIDDEN} and self.abandon_task is not None:
             self.abandon_task.cancel()
             self.abandon_task = None
+
+    def _engine_follows_pause(self) -> None:
+        """The run's engine is paused while the session is, for whatever reasons (it takes no
+        step meanwhile), as the simulation and the replay pause it."""
+        engine = self.run.engine if self.run is not None else None
+        if engine is not None and not engine.ended:
+            if self.pause_reasons:
+                engine.pause()
+            else:
+                engine.resume()
 
     async def _abandon_later(self) -> None:
         await asyncio.sleep(self.settings.abandon_after_s)

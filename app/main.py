@@ -58,7 +58,7 @@ def prepare_database(settings: Settings) -> Database:
 def create_app(settings: Settings | None = None, *, manage_collector: bool = False) -> FastAPI:
     """The app. ``manage_collector`` (for a server process, not for tests that make many apps)
     installs the server's garbage-collection policy (``app.collector``): CPython's own full
-    collections would stall every session's step loop for 100 ms or more under load."""
+    collections would stall every session's step loop under load."""
     settings = settings or get_settings()
 
     @asynccontextmanager

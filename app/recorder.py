@@ -67,8 +67,8 @@ def _tuples(order: Sequence[str]) -> Callable[[dict[str, Any]], tuple[Any, ...]]
 class DriverStatements:
     """The hot path's statements compiled once each for one dialect, executed as one
     ``executemany`` on the driver's cursor; on PostgreSQL (psycopg) inserts go as one
-    ``COPY … FROM STDIN`` each instead, whose rows the driver encodes in its C code (measured
-    at 1,000 participants: the server's CPU per step 1.18 → 0.98 ms against executemany)."""
+    ``COPY … FROM STDIN`` each instead, whose rows the driver encodes in its C code (cheaper
+    per step than executemany: README, *Benchmarks*)."""
 
     def __init__(self, dialect: Dialect) -> None:
         self.dialect = dialect

@@ -53,13 +53,12 @@ class Settings(BaseSettings):
     """Per connection; a held key auto-repeats about 30 times a second. Beyond this (with a
     burst of twice as many) messages are dropped, counted and recorded, never credited."""
     group_commit_ms: float = Field(default=2.0, ge=0)
-    """The recorder waits this long to gather rows from many sessions into one commit (8 ms
-    saved no CPU that could be measured at 1,000 participants, and delays every press's
-    acknowledgement by as much)."""
+    """The recorder waits this long to gather rows from many sessions into one commit; a
+    longer wait delays every press's acknowledgement by as much."""
     gc_full_every_s: float = Field(default=600.0, gt=0)
     """A busy server process collects its oldest generation of objects this often (and at
-    once whenever no participant is live); each such collection pauses every session, about
-    250 ms at 1,000 live participants on a 2-core machine (``app.collector``)."""
+    once whenever no participant is live); each such collection pauses every session
+    (``app.collector``)."""
     lease_ttl_s: float = Field(default=15.0, gt=0)
     """How long a server process's hold on a live session lasts unrenewed: after a process
     dies, its participants can resume on another process sharing the database this much later."""

@@ -65,3 +65,49 @@ def test_stop_rule_ends_the_session() -> None:
     session = run(6, "episodic-discount", 0)
     assert session.finished is not None
     assert session.engine.steps == 300 or session.engine.goals == 5
+
+
+def test_a_participant_who_leaves_pauses_the_run() -> None:
+    from agent.events import Paused, Resumed
+    from agent.simulation import Leave
+
+    spec = get_preset("continuing-task").conditions[3].run
+    rng = np.random.default_rng(8)
+    profile = get_population("crowd").draw(rng)
+    leave = Leave(step=20, after=0.3, away=12.0)
+    session = simulate_session(spec, 8, profile, rng, start_time=1000.0, leaves=[leave])
+    kinds = [type(e) for e in session.events]
+    assert kinds.count(Paused) == 1 and kinds.count(Resumed) == 1
+    at = kinds.index(Paused)
+    paused, resumed = session.events[at], session.events[at + 1]
+    assert isinstance(paused, Paused) and isinstance(resumed, Resumed)
+    shown_20 = next(e.time for e in session.events if isinstance(e, Shown) and e.step == 20)
+    assert paused.time == shown_20 + 0.3 and resumed.time == paused.time + 12.0
+    # the step on screen gets its interval afresh: the next step is due one interval later
+    due = [e.now for e in session.events if isinstance(e, StepDue)]
+    interval = seconds_to_next_step(session.steps[20].goal or session.steps[20].pit)
+    assert resumed.time is not None and due[21] == resumed.time + interval
+    # a hidden page takes no keys; presses on either side of the absence are kept
+    presses = [e.time for e in session.events if isinstance(e, KeyPress)]
+    assert not [t for t in presses if paused.time <= t < resumed.time]
+    # the replay sees the same timeline and ends where the simulation did
+    engine, outputs = replay_run(spec, 8, session.events)
+    assert [o for o in outputs if o is not outputs[-1]] == session.steps
+    np.testing.assert_array_equal(
+        engine.learner.model.weights, session.engine.learner.model.weights
+    )
+
+
+def test_no_step_is_taken_while_the_run_is_paused() -> None:
+    import pytest
+
+    from agent.engine import SessionEngine
+    from agent.events import Paused, Resumed
+
+    engine = SessionEngine(get_preset("continuing-task").conditions[3].run, 1)
+    engine.apply(StepDue(0.0))
+    engine.apply(Paused(0.5))
+    with pytest.raises(RuntimeError, match="paused"):
+        engine.apply(StepDue(1.0))
+    engine.apply(Resumed(5.0))
+    assert engine.apply(StepDue(5.8)) is not None and engine.steps == 2

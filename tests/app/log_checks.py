@@ -8,7 +8,7 @@ from sqlalchemy.orm import Session
 
 from agent.engine import RunFinished, SessionEngine, StepTaken
 from agent.replay import credits_of, replay_log
-from app.db.models import Credit, Feedback, Participant, Run, Step
+from app.db.models import Credit, Feedback, Participant, Run, SessionEvent, Step
 from app.runs import as_row, rebuild
 from tools.bots import BotResult
 
@@ -22,11 +22,18 @@ def stored_credits(session: Session, run: Run) -> dict[tuple[int, int], float]:
 def replay_stored(
     session: Session, run: Run
 ) -> tuple[SessionEngine, list[StepTaken | RunFinished]]:
-    """A fresh replay of a finished run from its logged rows (``agent.replay.replay_log``)."""
+    """A fresh replay of a finished run from its logged rows, its pauses included
+    (``agent.replay.replay_log``)."""
     steps = session.scalars(select(Step).where(Step.run_id == run.id).order_by(Step.index))
     presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id))
+    pauses = session.scalars(
+        select(SessionEvent)
+        .where(SessionEvent.run_id == run.id, SessionEvent.kind.in_(("pause", "resume")))
+        .order_by(SessionEvent.server_time, SessionEvent.id)
+    )
     rows = [as_row(s) for s in steps], [as_row(f) for f in presses]
-    return replay_log(run.run_spec, run.seed, *rows, run.end_participant_time)
+    pause_rows = [as_row(p) for p in pauses]
+    return replay_log(run.run_spec, run.seed, *rows, run.end_participant_time, pause_rows)
 
 
 def replayed_credits(session: Session, run: Run) -> dict[tuple[int, int], float]:

@@ -22,6 +22,7 @@ from app.db.models import Assignment, Credit, Feedback, Run, SessionEvent, Step
 from app.main import create_app
 from app.runs import rebuild
 from app.settings import Settings
+from tools import client as client_messages
 
 from .conftest import make_settings
 from .factories import (
@@ -32,6 +33,7 @@ from .factories import (
     start_in_one_condition,
     to_control,
 )
+from .log_checks import replay_stored
 from .ws_driver import Trainer
 
 
@@ -252,6 +254,45 @@ def test_hidden_page_pauses_stepping(client: TestClient) -> None:
         assert training_steps_stored(client) == count
         ws.send_json({"type": "visibility", "hidden": False, "t": 3.5})
         assert trainer.until("step")["step"] == count
+
+
+def test_the_engine_is_paused_with_the_session_and_the_log_replays_its_pauses(
+    client: TestClient,
+) -> None:
+    token = start(client, max_steps=8)
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        trainer.through_practice()
+        trainer.train(max_steps=3)
+        session = next(iter(services(client).sessions.sessions.values()))
+        assert session.run is not None and not session.run.engine.paused
+        ws.send_json({"type": "visibility", "hidden": True, "t": 3.0})
+        ws.send_json({"type": "ping", "id": 1, "t": 3.1})
+        trainer.until("pong")
+        assert session.run.engine.paused
+        ws.send_json({"type": "visibility", "hidden": False, "t": 3.5})
+        ws.send_json({"type": "ping", "id": 2, "t": 3.6})
+        trainer.until("pong")
+        assert not session.run.engine.paused
+        while (message := trainer.receive())["type"] != "run_end":
+            if message["type"] == "step":
+                trainer.steps.append(message)
+                shown = trainer.clock + 0.8 * message["step"]
+                trainer.last_shown = shown
+                ws.send_json(client_messages.shown(message["step"], shown, "training"))
+        trainer.settle()
+    with services(client).db.session() as db:
+        run = db.scalar(select(Run).where(Run.phase == "training"))
+        assert run is not None and run.final_snapshot is not None
+        logged = db.scalars(
+            select(SessionEvent.kind).where(
+                SessionEvent.run_id == run.id, SessionEvent.kind.in_(("pause", "resume"))
+            )
+        ).all()
+        assert logged.count("pause") >= 1 and logged.count("resume") >= 2
+        engine, outputs = replay_stored(db, run)
+        assert engine.learner.snapshot()["weights"] == run.final_snapshot["weights"]
+        assert len(outputs) == run.steps + 1
 
 
 def test_steps_keep_to_a_drift_free_schedule(database_url: str) -> None:
