@@ -174,7 +174,23 @@ def columns_of(name: str) -> list[str]:
     return names
 
 
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+"""A spreadsheet reads a cell starting with one of these as a formula (OWASP, "CSV
+Injection")."""
+
+
+def escape_cell(text: str) -> str:
+    """A text cell a spreadsheet shows as text: one starting like a formula, or with the
+    escape itself, gets a leading ``'`` (reversed by ``unescape_cell``)."""
+    return "'" + text if text.startswith((*FORMULA_STARTS, "'")) else text
+
+
+def unescape_cell(text: str) -> str:
+    return text[1:] if text.startswith("'") else text
+
+
 def to_text(value: Any) -> str:
+    """A value as its CSV cell (``docs/export.md``); text is escaped against formulas."""
     if value is None:
         return ""
     if isinstance(value, bool):
@@ -185,6 +201,8 @@ def to_text(value: Any) -> str:
         return value.isoformat()
     if isinstance(value, float):
         return repr(value)
+    if isinstance(value, str):
+        return escape_cell(value)
     return str(value)
 
 
@@ -204,7 +222,7 @@ def from_text(name: str, column: str, text: str) -> Any:
         return json.loads(text) if text else None
     if isinstance(kind, DateTime):
         return datetime.fromisoformat(text)
-    return text
+    return unescape_cell(text)
 
 
 def write_export(tables: Tables, folder: Path) -> list[Path]:

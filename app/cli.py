@@ -69,6 +69,8 @@ def serve(args: argparse.Namespace) -> int:
         log_level=args.log_level,
         # messages are a few hundred bytes: compressing each costs more CPU than it saves
         ws_per_message_deflate=False,
+        # a frame larger than the protocol allows is refused as it is read, never buffered
+        ws_max_size=settings.max_frame_bytes,
     )
     return 0
 

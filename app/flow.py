@@ -30,6 +30,7 @@ from app.db.models import (
 )
 from app.keys import server_key
 from app.recorder import Rows
+from app.throttle import allow, throttle_key
 
 STAGES = ("consent", "instructions", "control", "practice", "training", "survey", "complete")
 """A participant's way through a study, in order (``advance``: one stage at a time);
@@ -48,6 +49,8 @@ PROLIFIC_KEYS = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID")
 MTURK_KEYS = ("workerId", "assignmentId", "hitId", "turkSubmitTo")
 MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"
 MAX_PARAM_LENGTH = 128
+MAX_PARAMS = 32
+"""A study link's parameters kept: this many, each key and value cut at ``MAX_PARAM_LENGTH``."""
 
 
 def new_token() -> str:
@@ -130,6 +133,14 @@ def refuse(
     return Entry(None, reason)
 
 
+@dataclass(frozen=True)
+class NewcomerLimit:
+    """How many new participants one address may start in one experiment per window."""
+
+    per_window: int
+    window_s: float
+
+
 def enter_study(
     session: Session,
     experiment: Experiment,
@@ -137,9 +148,18 @@ def enter_study(
     user_agent: str | None,
     secret_key: str,
     resume_token: str | None = None,
+    address: str | None = None,
+    newcomers: NewcomerLimit | None = None,
 ) -> Entry:
-    """Admit, resume or refuse someone arriving by ``experiment``'s recruitment link."""
-    params = {k[:MAX_PARAM_LENGTH]: v[:MAX_PARAM_LENGTH] for k, v in params.items()}
+    """Admit, resume or refuse someone arriving by ``experiment``'s recruitment link.
+
+    A returning worker (the same worker id) is resumed only with something that only their
+    own first visit had: the cookie it set (``resume_token``), or the same Prolific
+    ``SESSION_ID`` or MTurk ``assignmentId``; a worker id alone is refused
+    (``identity-unconfirmed``), so that knowing someone's id does not give their session.
+    A new participant counts against ``newcomers`` for their ``address``."""
+    kept = list(params.items())[:MAX_PARAMS]
+    params = {k[:MAX_PARAM_LENGTH]: v[:MAX_PARAM_LENGTH] for k, v in kept}
     identity = identify(params)
     if identity.preview:
         return Entry(None, "preview")
@@ -161,6 +181,11 @@ def enter_study(
                 session, experiment, "other-experiment", params, user_agent, hashed, others[0]
             )
         if same:
+            finished = same[0].stage in ("complete", "abandoned")  # refused as a repeat
+            if not finished and not confirms(same[0], params, resume_token):
+                return refuse(
+                    session, experiment, "identity-unconfirmed", params, user_agent, hashed, same[0]
+                )
             return resume(session, experiment, same[0], params, user_agent, hashed)
     elif resume_token:
         existing = session.scalar(select(Participant).where(Participant.token == resume_token))
@@ -168,6 +193,10 @@ def enter_study(
             return resume(session, experiment, existing, params, user_agent, None)
     if experiment.status != "open":
         return refuse(session, experiment, experiment.status, params, user_agent, hashed)
+    if newcomers is not None and address is not None:
+        key = throttle_key("enter", str(experiment.id), address)
+        if not allow(session, key, newcomers.per_window, newcomers.window_s, time.time()):
+            return refuse(session, experiment, "rate-limited", params, user_agent, hashed)
     participant = Participant(
         token=new_token(),
         experiment_id=experiment.id,
@@ -183,6 +212,19 @@ def enter_study(
     session.flush()
     record_event(session, participant, "entered", detail={"params": params})
     return Entry(participant)
+
+
+def confirms(participant: Participant, params: dict[str, str], resume_token: str | None) -> bool:
+    """Whether a returning visit shows what the participant's first visit had: its cookie,
+    or the platform's id of this very session (Prolific) or assignment (MTurk)."""
+    if resume_token is not None and hmac.compare_digest(resume_token, participant.token):
+        return True
+    session_id, assignment_id = params.get("SESSION_ID"), params.get("assignmentId")
+    if participant.platform == "prolific" and session_id and participant.session_id:
+        return hmac.compare_digest(session_id, participant.session_id)
+    if participant.platform == "mturk" and assignment_id and participant.assignment_id:
+        return hmac.compare_digest(assignment_id, participant.assignment_id)
+    return False
 
 
 def resume(

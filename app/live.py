@@ -47,6 +47,7 @@ from app.protocol import (
     grid_description,
     server_message,
 )
+from app.ratelimit import TokenBucket
 from app.recorder import Recorder, Rows
 from app.runs import OpenedRun, close_run, feedback_rows, open_run, shown_rows, step_rows
 from app.schedule import ScheduleState
@@ -77,6 +78,9 @@ class ParticipantSession:
         self.rtt_ms: float | None = None
         self.channel = PageChannel(participant_id, manager.spawn, manager.ticker, manager.step_s)
         """The socket to the page, when there is one, and what waits to be sent on it."""
+        self.inbound = TokenBucket(manager.settings.max_messages_per_s)
+        """The participant's message budget, kept across reconnections (a new connection
+        gets no fresh burst)."""
         self.stepper = Stepper(self)
         """Practice and training's steps, on their schedule."""
 

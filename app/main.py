@@ -25,7 +25,7 @@ from app.keys import ensure_server_keys
 from app.manager import SessionManager
 from app.recorder import Recorder
 from app.routes import pages, ws
-from app.security import SecurityHeaders
+from app.security import BodyLimit, SecurityHeaders
 from app.services import Services
 from app.settings import ROOT, Settings, get_settings
 
@@ -88,6 +88,7 @@ def create_app(settings: Settings | None = None, *, manage_collector: bool = Fal
             db.dispose()
 
     app = FastAPI(title="Kermitbot", lifespan=lifespan, docs_url=None, redoc_url=None)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(SecurityHeaders)
     app.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
     app.include_router(pages.router)

@@ -35,6 +35,7 @@ class CloseCode(IntEnum):
     ABANDONED = 4001  # the page was away longer than the abandonment limit
     ELSEWHERE = 4003  # another server process drives the session
     NOT_LIVE = 4100  # the participant is not in a live stage: follow the redirect
+    FORBIDDEN_ORIGIN = 4403  # the page is not of this server
     UNKNOWN_PARTICIPANT = 4404
 
 
@@ -42,6 +43,7 @@ FINAL_CLOSE_CODES = (
     CloseCode.REPLACED,
     CloseCode.ABANDONED,
     CloseCode.NOT_LIVE,
+    CloseCode.FORBIDDEN_ORIGIN,
     CloseCode.UNKNOWN_PARTICIPANT,
 )
 

@@ -47,11 +47,30 @@ class Settings(BaseSettings):
     """Threads that run aVI-TAMER's planning off the event loop (default: one per core)."""
     practice_steps: int = Field(default=60, ge=1)
     control_goals: int = Field(default=2, ge=1)
+    completion_hosts: list[str] = Field(
+        default_factory=lambda: ["app.prolific.com", "www.mturk.com", "workersandbox.mturk.com"]
+    )
+    """Hosts an experiment's completion redirect URL may lead to (``https`` only; a JSON list,
+    e.g. to add a university's survey host)."""
+    allowed_origins: list[str] = Field(default_factory=list)
+    """Sites besides this server's own (its public URL, or the host a page asked for) whose
+    pages may open its websockets, e.g. ``["https://study.example.org"]``."""
     max_message_bytes: int = Field(default=4096, ge=256)
     """Websocket messages larger than this are refused (and recorded)."""
+    newcomers_per_address: int = Field(default=30, ge=1)
+    """New participants one network address may start in one experiment per
+    ``newcomer_window_s`` (a lab's shared address needs more: raise it for lab studies)."""
+    newcomer_window_s: float = Field(default=3600.0, gt=0)
+    max_body_bytes: int = Field(default=262144, ge=4096)
+    """HTTP request bodies larger than this are refused (413) before they are read whole: the
+    largest form, the survey, holds a few answers of at most 4,000 characters."""
+    max_frame_bytes: int = Field(default=65536, ge=1024)
+    """A websocket frame larger than this closes its connection as it is read (the page
+    reconnects): no frame is ever buffered whole beyond it."""
     max_messages_per_s: float = Field(default=60.0, gt=0)
-    """Per connection; a held key auto-repeats about 30 times a second. Beyond this (with a
-    burst of twice as many) messages are dropped, counted and recorded, never credited."""
+    """Per participant, whichever connection; a held key auto-repeats about 30 times a
+    second. Beyond this (with a burst of twice as many) messages are dropped, counted and
+    recorded, never credited; the page sends again what was not acknowledged."""
     group_commit_ms: float = Field(default=2.0, ge=0)
     """The recorder waits this long to gather rows from many sessions into one commit; a
     longer wait delays every press's acknowledgement by as much."""

@@ -24,7 +24,10 @@ def free_port() -> int:
 
 def start_server(database_url: str, port: int, **env: str) -> subprocess.Popen[bytes]:
     """``kermitbot serve`` in a new process, settings given as KERMITBOT_* variables."""
-    variables = {**os.environ, **{f"KERMITBOT_{k.upper()}": v for k, v in env.items()}}
+    # every test client and load generator comes from the loopback address: one address
+    defaults = {"newcomers_per_address": "1000000"}
+    settings = {**defaults, **env}
+    variables = {**os.environ, **{f"KERMITBOT_{k.upper()}": v for k, v in settings.items()}}
     command = [sys.executable, "-m", "app", "serve", "--port", str(port), "--db", database_url]
     # a file, not a pipe: a chatty server never blocks on it; closed by stop_server
     log = tempfile.TemporaryFile()  # noqa: SIM115

@@ -51,7 +51,6 @@ def export_csv(
 def export_json(
     request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
 ) -> Response:
-
     experiment = experiment_or_404(db, slug)
     tables = load_from_db(services.db.engine, slug)
 

@@ -20,6 +20,7 @@ from app.admin.condition_form import COLUMNS, read_condition
 from app.admin.monitor import monitor
 from app.db.models import Experiment
 from app.experiments import create_experiment, create_from_preset
+from app.links import UnsafeLinkError, checked_link
 from app.routes.pages import templates
 from app.services import Services, ServicesDep, SessionDep, Slug
 
@@ -56,11 +57,22 @@ def check_slug(db: Session, slug: str) -> str:
     return slug
 
 
+def check_completion_url(url: str, services: Services) -> str | None:
+    """A completion redirect URL as given (``None`` if blank), or a 400 saying why not."""
+    if not url.strip():
+        return None
+    try:
+        return checked_link(url, services.settings.completion_hosts)
+    except UnsafeLinkError as error:
+        raise HTTPException(status_code=400, detail=f"completion URL: {error}") from error
+
+
 @router.post("/experiments")
 def create_preset_experiment(
     request: Request,
     admin: CurrentAdmin,
     db: SessionDep,
+    services: ServicesDep,
     preset: Annotated[str, Form()],
     slug: Annotated[str, Form()],
     name: Annotated[str, Form()] = "",
@@ -80,7 +92,7 @@ def create_preset_experiment(
         study=study or None,
         target_per_condition=target,
         completion_code=completion_code or None,
-        completion_url=completion_url or None,
+        completion_url=check_completion_url(completion_url, services),
     )
     audit(
         db, admin, "experiment-created", experiment.id, client_ip(request), preset=preset, slug=slug
@@ -91,7 +103,7 @@ def create_preset_experiment(
 
 @router.post("/experiments/custom")
 async def create_custom_experiment(
-    request: Request, admin: CurrentAdmin, db: SessionDep
+    request: Request, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
 ) -> Response:
     form = await request.form()
     slug = check_slug(db, str(form.get("slug", "")))
@@ -109,7 +121,7 @@ async def create_custom_experiment(
             name=str(form.get("name", "")) or slug,
             study=str(form.get("study", "")) or None,
             completion_code=str(form.get("completion_code", "")) or None,
-            completion_url=str(form.get("completion_url", "")) or None,
+            completion_url=check_completion_url(str(form.get("completion_url", "")), services),
         )
     except ValueError as error:
         raise HTTPException(status_code=400, detail=str(error)) from error
@@ -197,7 +209,7 @@ def set_status(
 
 @router.post("/experiments/{slug}/settings")
 async def update_settings(
-    request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep
+    request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
 ) -> Response:
     experiment = experiment_or_404(db, slug)
     form = await request.form()
@@ -208,7 +220,7 @@ async def update_settings(
     if code != experiment.completion_code:
         changes["completion_code"] = [experiment.completion_code, code]
         experiment.completion_code = code
-    url = str(form.get("completion_url", "")).strip() or None
+    url = check_completion_url(str(form.get("completion_url", "")), services)
     if url != experiment.completion_url:
         changes["completion_url"] = [experiment.completion_url, url]
         experiment.completion_url = url

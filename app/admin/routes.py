@@ -35,6 +35,7 @@ def login(
     username: Annotated[str, Form()] = "",
     password: Annotated[str, Form()] = "",
 ) -> Response:
+    username = username[:64]  # no account has a longer name; the audit log keeps no more
     limiter: LoginLimiter = request.app.state.login_limiter
     ip = client_ip(request)
     if limiter.blocked(ip, username):

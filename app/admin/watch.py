@@ -10,6 +10,8 @@ from fastapi.responses import HTMLResponse
 
 from app.admin.auth import COOKIE, CurrentAdmin, read_cookie
 from app.db.models import AdminUser, Participant
+from app.origins import origin_allowed
+from app.protocol import CloseCode
 from app.routes.pages import templates
 from app.services import RowId, Services, SessionDep
 
@@ -32,6 +34,9 @@ def watch_page(
 async def watch_socket(websocket: WebSocket, participant_id: RowId) -> None:
     """Read-only: the participant's grid, moves and key presses as they happen."""
     services: Services = websocket.app.state.services
+    if not origin_allowed(websocket, services.settings):
+        await websocket.close(code=CloseCode.FORBIDDEN_ORIGIN)
+        return
     data = read_cookie(services, websocket.cookies.get(COOKIE, ""))
     with services.db.session() as db:
         admin = db.get(AdminUser, data.get("admin")) if data else None

@@ -22,16 +22,37 @@ from sqlalchemy import (
     String,
     Text,
     UniqueConstraint,
+    event,
 )
-from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+from sqlalchemy.orm import DeclarativeBase, Mapped, Mapper, mapped_column, relationship
 
 
 def utcnow() -> datetime:
     return datetime.now(UTC)
 
 
+MAX_TEXT_CHARS = 4000
+"""The longest text any ``Text`` column keeps (``String(n)`` columns keep ``n``)."""
+
+
 class Base(DeclarativeBase):
     type_annotation_map: ClassVar[dict[Any, Any]] = {dict[str, Any]: JSON, list[Any]: JSON}
+
+
+@event.listens_for(Base, "before_insert", propagate=True)
+@event.listens_for(Base, "before_update", propagate=True)
+def cap_strings(_: Mapper[Any], __: Any, row: Base) -> None:
+    """Every string a row stores is cut to its column's length: nothing anyone sends (a user
+    agent, a user name, an answer) is ever stored beyond it, on any database."""
+    for column in row.__table__.columns:
+        value = getattr(row, column.key, None)
+        if not isinstance(value, str):
+            continue
+        limit = getattr(column.type, "length", None)
+        if limit is None and isinstance(column.type, Text):
+            limit = MAX_TEXT_CHARS
+        if limit is not None and len(value) > limit:
+            setattr(row, column.key, value[:limit])
 
 
 class ServerKey(Base):
@@ -274,3 +295,14 @@ class SessionLease(Base):
     """Unix time (the servers' clocks must agree to well within the lease's length)."""
     epoch: Mapped[int] = mapped_column(Integer, default=1)
     """Incremented at every change of owner."""
+
+
+class Throttle(Base):
+    """A count of events under a key (an address entering an experiment, a login name) in
+    the current fixed window: the limits shared by every server process on the database."""
+
+    __tablename__ = "throttles"
+    key: Mapped[str] = mapped_column(String(160), primary_key=True)
+    window_start: Mapped[float] = mapped_column(Double)
+    """Unix time the window began (a multiple of its length)."""
+    count: Mapped[int] = mapped_column(Integer)

@@ -12,7 +12,8 @@ from sqlalchemy import select, text
 from sqlalchemy.orm import Session
 
 from app.db.models import Experiment, Participant, SurveyAnswer, utcnow
-from app.flow import LIVE_STAGES, advance, enter_study, record_event
+from app.flow import LIVE_STAGES, NewcomerLimit, advance, enter_study, record_event
+from app.links import MTURK_HOSTS, safe_link
 from app.protocol import page_constants
 from app.services import ServicesDep, SessionDep, Slug, Token
 from app.settings import ROOT
@@ -51,6 +52,17 @@ REFUSALS = {
         "Thank you",
         "Our records show that you have already taken part in a related study, so you cannot "
         "take part in this one. Thank you for your interest.",
+    ),
+    "identity-unconfirmed": (
+        "Please continue in your first browser",
+        "This study was started with your ID in another browser or window. Please continue "
+        "it there, or open it again from the study's page on your recruiting site. If you "
+        "think this is a mistake, please contact the researcher.",
+    ),
+    "rate-limited": (
+        "Please try again later",
+        "Many people have started this study from your network in a short time. Please try "
+        "again in a while.",
     ),
     "abandoned": (
         "Session ended",
@@ -115,6 +127,10 @@ def enter(request: Request, slug: Slug, db: SessionDep, services: ServicesDep) -
         request.headers.get("user-agent"),
         services.settings.secret_key,
         resume_token=request.cookies.get(cookie),
+        address=request.client.host if request.client else None,
+        newcomers=NewcomerLimit(
+            services.settings.newcomers_per_address, services.settings.newcomer_window_s
+        ),
     )
     db.commit()
     if entry.participant is None:
@@ -127,7 +143,7 @@ def enter(request: Request, slug: Slug, db: SessionDep, services: ServicesDep) -
 
 
 @router.get("/p/{token}", response_class=HTMLResponse)
-def stage_page(request: Request, token: Token, db: SessionDep) -> Response:
+def stage_page(request: Request, token: Token, db: SessionDep, services: ServicesDep) -> Response:
     participant = participant_or_404(db, token)
     experiment = experiment_of(db, participant)
     participant.last_seen_at = utcnow()
@@ -150,7 +166,9 @@ def stage_page(request: Request, token: Token, db: SessionDep) -> Response:
         )
     if stage == "complete":
         return templates.TemplateResponse(
-            request, "complete.html", {**context, **completion(participant, experiment)}
+            request,
+            "complete.html",
+            {**context, **completion(participant, experiment, services.settings.completion_hosts)},
         )
     return message_page(request, "abandoned")
 
@@ -216,16 +234,22 @@ async def submit_survey(request: Request, token: Token, db: SessionDep) -> Respo
     return to_stage(token)
 
 
-def completion(participant: Participant, experiment: Experiment) -> dict[str, Any]:
+def completion(
+    participant: Participant, experiment: Experiment, hosts: list[str]
+) -> dict[str, Any]:
+    """Where a finished participant goes: only safe links (``app.links``); an unsafe one
+    stored before links were checked, or sent in a crafted study link, falls back to the
+    platform's own."""
     code = experiment.completion_code
     if participant.platform == "prolific":
         url = (
-            experiment.completion_url
+            safe_link(experiment.completion_url, hosts)
             or f"https://app.prolific.com/submissions/complete?cc={quote(code)}"
         )
         return {"code": code, "redirect_url": url}
     if participant.platform == "mturk":
-        base = (participant.turk_submit_to or "https://www.mturk.com").rstrip("/")
+        submit_to = safe_link(participant.turk_submit_to, MTURK_HOSTS)
+        base = (submit_to or "https://www.mturk.com").rstrip("/")
         return {
             "code": code,
             "mturk_action": f"{base}/mturk/externalSubmit",

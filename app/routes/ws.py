@@ -5,13 +5,13 @@ replied to and recorded, never fatal) → disconnect (pause; always cleaned up).
 from __future__ import annotations
 
 import logging
-import time
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from sqlalchemy import select
 
 from app.db.models import Participant
 from app.leases import LeaseHeldError
+from app.origins import origin_allowed
 from app.protocol import CloseCode, ProtocolError, parse_client_message, server_message
 from app.services import Services, Token
 
@@ -19,39 +19,13 @@ log = logging.getLogger(__name__)
 router = APIRouter()
 
 
-class TokenBucket:
-    """Messages per second per connection, with a burst of twice the rate."""
-
-    def __init__(self, rate: float) -> None:
-        self.rate = rate
-        self.capacity = 2 * rate
-        self.tokens = self.capacity
-        self.updated = time.monotonic()
-        self.dropped = 0
-        self.reported_at = 0.0
-
-    def take(self) -> bool:
-        now = time.monotonic()
-        self.tokens = min(self.capacity, self.tokens + (now - self.updated) * self.rate)
-        self.updated = now
-        if self.tokens >= 1:
-            self.tokens -= 1
-            return True
-        self.dropped += 1
-        return False
-
-    def should_report(self) -> bool:
-        """At most one error reply (and record) per second while a flood lasts."""
-        now = time.monotonic()
-        if now - self.reported_at >= 1.0:
-            self.reported_at = now
-            return True
-        return False
-
-
 @router.websocket("/ws/{token}")
 async def participant_socket(websocket: WebSocket, token: Token) -> None:
     services: Services = websocket.app.state.services
+    if not origin_allowed(websocket, services.settings):
+        log.warning("websocket refused: origin %s", websocket.headers.get("origin"))
+        await websocket.close(code=CloseCode.FORBIDDEN_ORIGIN)
+        return
     with services.db.session() as db:
         participant = db.scalar(select(Participant).where(Participant.token == token))
     await websocket.accept()
@@ -82,7 +56,7 @@ async def participant_socket(websocket: WebSocket, token: Token) -> None:
         return
     await session.attach(websocket)
     limit = services.settings.max_message_bytes
-    bucket = TokenBucket(services.settings.max_messages_per_s)
+    bucket = session.inbound  # the participant's, whichever connection: reconnecting
     try:
         while True:
             frame = await websocket.receive()

@@ -18,6 +18,7 @@ def make_settings(database_url: str, **overrides: object) -> Settings:
         "abandon_after_s": 30.0,
         "secret_key": "test-key",
         "group_commit_ms": 1.0,
+        "newcomers_per_address": 1_000_000,  # every test client has the same address
         "admin_username": "admin",
         "admin_password": "correct horse battery",
     }

@@ -214,7 +214,7 @@ def test_pause_settings_links_and_audit(client: TestClient) -> None:
     settings = {
         "csrf": csrf,
         "completion_code": "NEWCODE",
-        "completion_url": "https://example.org/done",
+        "completion_url": "https://app.prolific.com/submissions/complete?cc=NEWCODE",
         f"target_{first.id}": "30",
     }
     client.post("/admin/experiments/lb/settings", data=settings)

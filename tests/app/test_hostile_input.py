@@ -94,8 +94,11 @@ def test_a_flood_of_presses_is_throttled_recorded_and_not_credited(sqlite_url: s
 
 @pytest.fixture(scope="module")
 def fuzz_target(module_database_url: str) -> Iterator[tuple[TestClient, str]]:
-    """One participant in a long training run, shared by all fuzzing examples."""
-    with TestClient(create_app(make_settings(module_database_url, step_ms=20))) as client:
+    """One participant in a long training run, shared by all fuzzing examples (whose
+    thousands of messages in a few seconds would otherwise meet the participant's rate
+    limit, which has tests of its own)."""
+    settings = make_settings(module_database_url, step_ms=20, max_messages_per_s=100_000)
+    with TestClient(create_app(settings)) as client:
         token, _ = in_training(client, max_steps=100_000)
         with client.websocket_connect(f"/ws/{token}") as ws:
             trainer = Trainer(ws)
@@ -208,3 +211,28 @@ def test_a_participant_reaches_only_their_own_run(sqlite_url: str) -> None:
             trainer.settle()
         after = feedback_by_participant(client)
         assert after[mine_id] > 0 and after[theirs_id] == theirs_before
+
+
+def test_reconnecting_gives_no_fresh_burst(sqlite_url: str) -> None:
+    """The budget is the participant's: a flood split over many connections is throttled
+    as one (a new connection used to start with a full burst of its own)."""
+    rate = 20.0
+    app = create_app(make_settings(sqlite_url, max_messages_per_s=rate))
+    with TestClient(app) as client:
+        token, _ = in_training(client, max_steps=400)
+        refused_on = None
+        for connection in range(4):
+            with client.websocket_connect(f"/ws/{token}") as ws:
+                trainer = Trainer(ws)
+                trainer.until("hello")
+                for n in range(int(rate)):  # half a burst on each connection
+                    ws.send_json({"type": "ping", "id": n, "t": 1.0})
+                ws.send_json({"type": "ping", "id": 999, "t": 1.0})
+                while (message := trainer.receive())["type"] != "pong" or message["id"] != 999:
+                    if message["type"] == "error" and message["code"] == "rate-limited":
+                        refused_on = connection
+                        break
+            if refused_on is not None:
+                break
+        # 21 messages a connection: each within a burst of 40, 84 in all far beyond it
+        assert refused_on is not None and refused_on >= 1

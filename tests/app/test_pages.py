@@ -200,5 +200,5 @@ def test_the_task_page_carries_the_servers_close_codes(client: TestClient) -> No
     constants = json.loads(found.group(1))
     assert constants["close_codes"]["replaced"] == int(CloseCode.REPLACED) == 4000
     # after these the page must not reconnect; after "elsewhere" it must
-    assert sorted(constants["final_close_codes"]) == [4000, 4001, 4100, 4404]
+    assert sorted(constants["final_close_codes"]) == [4000, 4001, 4100, 4403, 4404]
     assert CloseCode.ELSEWHERE not in constants["final_close_codes"]
