@@ -41,6 +41,7 @@ def serve(args: argparse.Namespace) -> int:
     """Run the study server (SQLite by default, with a ready demo study)."""
     import uvicorn
 
+    from app.leases import seat_of
     from app.main import create_app, prepare_database
     from app.settings import Settings
 
@@ -63,7 +64,7 @@ def serve(args: argparse.Namespace) -> int:
     )
     print(f"(or without a platform id: {settings.base_url}/study/demo)")
     uvicorn.run(
-        create_app(settings, manage_collector=True),
+        create_app(settings, manage_collector=True, seat=seat_of(settings.port)),
         host=settings.host,
         port=settings.port,
         log_level=args.log_level,

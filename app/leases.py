@@ -25,9 +25,34 @@ from sqlalchemy.orm import Session
 from app.db.models import SessionLease
 
 
-def new_owner_id() -> str:
-    """This process's name in the leases: host, pid and a random part (pids are reused)."""
-    return f"{socket.gethostname()[:60]}:{os.getpid()}:{secrets.token_hex(4)}"
+def new_owner_id(seat: str | None = None) -> str:
+    """This process's name in the leases: host, pid and a random part (pids are reused);
+    a server process listening on a port begins with its seat, ``host:port/``
+    (``seat_of``)."""
+    process = f"{os.getpid()}:{secrets.token_hex(4)}"
+    return f"{seat}/{process}" if seat else f"{socket.gethostname()[:60]}:{process}"
+
+
+def seat_of(port: int) -> str:
+    """Where a server process listens: one process at a time on a host's port, so a process
+    that starts there succeeds whichever was there before."""
+    return f"{socket.gethostname()[:60]}:{port}"
+
+
+def take_over_seat(session: Session, owner: str, seat: str) -> int:
+    """Let the leases of this seat's earlier processes go at once: a server restarted after a
+    crash serves its participants without waiting for its own dead leases to lapse. Returns
+    how many."""
+    taken = session.execute(
+        update(SessionLease)
+        .where(
+            SessionLease.owner.startswith(f"{seat}/", autoescape=True),
+            SessionLease.owner != owner,
+            SessionLease.expires_at > 0.0,
+        )
+        .values(expires_at=0.0)
+    )
+    return int(taken.rowcount)  # type: ignore[attr-defined]
 
 
 class LeaseHeldError(Exception):

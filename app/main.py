@@ -16,7 +16,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from agent.planners.kernels import warm_up
 from app.admin import routes as admin_routes
-from app.admin.auth import LoginLimiter, NotLoggedInError, ensure_first_admin
+from app.admin.auth import NotLoggedInError, ensure_first_admin
 from app.admin.jobs import ReportJobs
 from app.collector import CollectorPolicy
 from app.db.session import Database, upgrade_schema
@@ -55,10 +55,13 @@ def prepare_database(settings: Settings) -> Database:
     return db
 
 
-def create_app(settings: Settings | None = None, *, manage_collector: bool = False) -> FastAPI:
+def create_app(
+    settings: Settings | None = None, *, manage_collector: bool = False, seat: str | None = None
+) -> FastAPI:
     """The app. ``manage_collector`` (for a server process, not for tests that make many apps)
     installs the server's garbage-collection policy (``app.collector``): CPython's own full
-    collections would stall every session's step loop under load."""
+    collections would stall every session's step loop under load. ``seat``: where a server
+    process listens (``app.leases.seat_of``); it takes over its predecessor's leases there."""
     settings = settings or get_settings()
 
     @asynccontextmanager
@@ -67,10 +70,9 @@ def create_app(settings: Settings | None = None, *, manage_collector: bool = Fal
         db = prepare_database(settings)
         recorder = Recorder(db, settings.group_commit_ms / 1000)
         await recorder.start()
-        manager = SessionManager(settings, recorder)
-        manager.start()
+        manager = SessionManager(settings, recorder, seat)
+        await manager.start()
         app.state.services = Services(settings, db, recorder, manager)
-        app.state.login_limiter = LoginLimiter(settings.login_attempts, settings.login_window_s)
         app.state.report_jobs = ReportJobs()
         collector = CollectorPolicy(settings.gc_full_every_s) if manage_collector else None
         if collector is not None:

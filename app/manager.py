@@ -61,10 +61,12 @@ class SessionManager:
     database (``app.leases``) so that processes sharing the database never drive one
     session twice."""
 
-    def __init__(self, settings: Settings, recorder: Recorder) -> None:
+    def __init__(self, settings: Settings, recorder: Recorder, seat: str | None = None) -> None:
         self.settings = settings
         self.recorder = recorder
-        self.owner = leases.new_owner_id()
+        self.seat = seat
+        """Where this process listens (``leases.seat_of``), if it is a server process."""
+        self.owner = leases.new_owner_id(seat)
         self.sessions: dict[int, ParticipantSession] = {}
         self.tasks: set[asyncio.Task[Any]] = set()
         self.renewal_task: asyncio.Task[None] | None = None
@@ -97,7 +99,13 @@ class SessionManager:
         task.add_done_callback(self.tasks.discard)
         return task
 
-    def start(self) -> None:
+    async def start(self) -> None:
+        if self.seat is not None:
+            taken = await self.recorder.write(
+                partial(leases.take_over_seat, owner=self.owner, seat=self.seat)
+            )
+            if taken:
+                log.info("took over %s sessions of this seat's previous process", taken)
         self.renewal_task = self.spawn(self._renew_leases())
 
     async def _acquire(self, participant_id: int) -> int | leases.LeaseHeldError:

@@ -27,6 +27,15 @@ dispatches a key press a few milliseconds after it went down, so a press just be
 may still be on its way into the page (``docs/protocol.md``, Timing). Sent in ``hello``."""
 
 
+RESEND_PER_S = 20.0
+"""A page sends reports again (its outbox) at most this many a second: a third of the server's
+default rate limit, so that a long outage's backlog drains beside live presses, never into
+the limit."""
+RESEND_AFTER_S = 3.0
+"""A report unacknowledged this long is sent again (a write that failed, a message dropped
+by the rate limit): the page never waits for a reconnection to retry."""
+
+
 class CloseCode(IntEnum):
     """The server's websocket close codes. The page reconnects after any other close, and
     after ``ELSEWHERE``; it stops after the others (``FINAL``)."""
@@ -55,6 +64,8 @@ def page_constants() -> dict[str, Any]:
         "version": PROTOCOL_VERSION,
         "close_codes": {code.name.lower(): int(code) for code in CloseCode},
         "final_close_codes": [int(code) for code in FINAL_CLOSE_CODES],
+        "resend_per_s": RESEND_PER_S,
+        "resend_after_ms": 1000 * RESEND_AFTER_S,
     }
 
 

@@ -87,7 +87,8 @@ class Settings(BaseSettings):
     """Its password; if empty, a one-time password is generated and printed at first start."""
     admin_session_hours: float = Field(default=12.0, gt=0)
     login_attempts: int = Field(default=5, ge=1)
-    """Failed logins allowed per address and name within ``login_window_s``."""
+    """Login attempts checked per address and name within a window of ``login_window_s``
+    (counted in the database, for every server process; a success starts afresh)."""
     login_window_s: float = Field(default=900.0, gt=0)
     demo_study: bool = True
     """On first start with an empty database, create the ``demo`` study."""

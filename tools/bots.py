@@ -183,8 +183,9 @@ class Bot:
         last = message.get("last_step")
         self.on_screen = last["step"] if last is not None else -1
         await self.send(ws, client.ready())
-        for queued in self.outbox:
+        for queued in self.outbox:  # paced, as the page resends
             await self.send(ws, queued)
+            await asyncio.sleep(1 / client.RESEND_PER_S)
         if phase == "control" and self.task is not None:
             await self.drive(ws, self.task, message["position"])
         elif last is not None and (phase, last["step"]) not in self.shown_sent:

@@ -10,10 +10,11 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
-from app.protocol import FINAL_CLOSE_CODES, PROTOCOL_VERSION, CloseCode
+from app.protocol import FINAL_CLOSE_CODES, PROTOCOL_VERSION, RESEND_PER_S, CloseCode
 
 __all__ = [
     "FINAL_CLOSE_CODES",
+    "RESEND_PER_S",
     "CloseCode",
     "Inbox",
     "Outbox",

@@ -1,28 +1,30 @@
-"""Admin accounts: argon2 passwords, signed HTTP-only session cookies, CSRF tokens, login
-rate limiting, and the ``CurrentAdmin`` dependency every admin route takes."""
+"""Admin accounts: argon2 passwords, sessions held in the database (an HTTP-only cookie holds
+only a random secret), CSRF tokens, login attempts counted in the database, and the
+``CurrentAdmin`` dependency every admin route takes."""
 
 from __future__ import annotations
 
+import hashlib
 import hmac
 import secrets
 import time
-from collections import defaultdict, deque
 from dataclasses import dataclass
 from typing import Annotated, Any
 
 from argon2 import PasswordHasher
 from argon2.exceptions import InvalidHashError, VerificationError
 from fastapi import Depends, HTTPException, Request
-from itsdangerous import BadSignature, URLSafeTimedSerializer
-from sqlalchemy import func, select
+from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
-from app.db.models import AdminUser, AuditEntry
-from app.keys import server_key
-from app.services import Services, ServicesDep, SessionDep
+from app.db.models import AdminSession, AdminUser, AuditEntry, Throttle, utcnow
+from app.services import SessionDep
+from app.throttle import allow, throttle_key
 
 COOKIE = "kb_admin"
 CSRF_HEADER = "x-csrf-token"
+SEEN_EVERY_S = 60.0
+"""How often a session's ``last_seen_at`` is brought up to date."""
 hasher = PasswordHasher()
 
 
@@ -53,40 +55,69 @@ def ensure_first_admin(session: Session, username: str, password: str) -> str | 
     return generated
 
 
-def serializer(services: Services) -> URLSafeTimedSerializer:
-    with services.db.session() as session:
-        key = server_key(session, "admin_session", services.settings.secret_key)
-    return URLSafeTimedSerializer(key, salt="kermitbot-admin")
-
-
 @dataclass(frozen=True)
 class Admin:
     id: int
     username: str
     csrf: str
+    session_id: str
 
 
-def make_cookie(services: Services, admin_id: int) -> str:
-    return str(serializer(services).dumps({"admin": admin_id, "csrf": secrets.token_urlsafe(24)}))
+def session_id_of(secret: str) -> str:
+    """The stored name of a session: the cookie's secret itself is never stored."""
+    return hashlib.sha256(secret.encode()).hexdigest()
 
 
-def read_cookie(services: Services, value: str) -> dict[str, Any] | None:
-    try:
-        data = serializer(services).loads(
-            value, max_age=int(services.settings.admin_session_hours * 3600)
+def open_session(
+    db: Session, admin_id: int, hours: float, ip: str | None, user_agent: str | None
+) -> str:
+    """A new session for ``admin_id`` in the transaction; returns the cookie's secret."""
+    secret = secrets.token_urlsafe(32)
+    now = time.time()
+    db.add(
+        AdminSession(
+            id=session_id_of(secret),
+            admin_id=admin_id,
+            csrf=secrets.token_urlsafe(24),
+            expires_at=now + hours * 3600,
+            last_seen_at=now,
+            ip=ip,
+            user_agent=user_agent,
         )
-    except BadSignature:
+    )
+    return secret
+
+
+def live_session(db: Session, secret: str) -> tuple[AdminSession, AdminUser] | None:
+    """The open, unexpired session a cookie names, and its admin; seen now."""
+    if not secret:
         return None
-    return data if isinstance(data, dict) else None
+    found = db.get(AdminSession, session_id_of(secret))
+    now = time.time()
+    if found is None or found.ended_at is not None or found.expires_at <= now:
+        return None
+    user = db.get(AdminUser, found.admin_id)
+    if user is None:
+        return None
+    if now - found.last_seen_at > SEEN_EVERY_S:  # one write a minute, not one a request
+        found.last_seen_at = now
+        db.commit()
+    return found, user
 
 
-def current_admin(request: Request, services: ServicesDep, db: SessionDep) -> Admin:
+def end_session(db: Session, session_id: str) -> None:
+    found = db.get(AdminSession, session_id)
+    if found is not None and found.ended_at is None:
+        found.ended_at = utcnow()
+
+
+def current_admin(request: Request, db: SessionDep) -> Admin:
     """The logged-in admin; state-changing requests must carry the session's CSRF token."""
-    data = read_cookie(services, request.cookies.get(COOKIE, ""))
-    user = db.get(AdminUser, data.get("admin")) if data else None
-    if data is None or user is None:
+    found = live_session(db, request.cookies.get(COOKIE, ""))
+    if found is None:
         raise NotLoggedInError()
-    return Admin(user.id, user.username, str(data["csrf"]))
+    session, user = found
+    return Admin(user.id, user.username, session.csrf, session.id)
 
 
 async def check_csrf(request: Request, admin: Annotated[Admin, Depends(current_admin)]) -> Admin:
@@ -105,28 +136,31 @@ async def check_csrf(request: Request, admin: Annotated[Admin, Depends(current_a
 CurrentAdmin = Annotated[Admin, Depends(check_csrf)]
 
 
-class LoginLimiter:
-    """Failed logins per (address, name) in a sliding window; in memory, per server process."""
+# A known name is checked against its hash, an unknown one against this: both cost one
+# argon2 verification, so the time of an answer does not say whether the name exists.
+UNKNOWN_USER_HASH = hasher.hash(secrets.token_urlsafe(16))
 
-    def __init__(self, attempts: int, window_s: float) -> None:
-        self.attempts = attempts
-        self.window_s = window_s
-        self.failures: dict[tuple[str, str], deque[float]] = defaultdict(deque)
 
-    def _recent(self, key: tuple[str, str]) -> deque[float]:
-        times = self.failures[key]
-        while times and times[0] < time.monotonic() - self.window_s:
-            times.popleft()
-        return times
+def login_key(ip: str, username: str) -> str:
+    return throttle_key("login", ip, username)
 
-    def blocked(self, ip: str, username: str) -> bool:
-        return len(self._recent((ip, username))) >= self.attempts
 
-    def failed(self, ip: str, username: str) -> None:
-        self._recent((ip, username)).append(time.monotonic())
+def login_allowed(db: Session, ip: str, username: str, attempts: int, window_s: float) -> bool:
+    """Count a login attempt for (address, name) in the database, before its password is
+    checked: attempts running at once each count, so no more than ``attempts`` are ever
+    checked in a window, and every server process counts together."""
+    return allow(db, login_key(ip, username), attempts, window_s, time.time())
 
-    def succeeded(self, ip: str, username: str) -> None:
-        self.failures.pop((ip, username), None)
+
+def login_succeeded(db: Session, ip: str, username: str) -> None:
+    db.execute(delete(Throttle).where(Throttle.key == login_key(ip, username)))
+
+
+def verify_login(db: Session, username: str, password: str) -> AdminUser | None:
+    """The account whose name and password these are; the same work whether it exists."""
+    user = db.scalar(select(AdminUser).where(AdminUser.username == username))
+    matches = check_password(user.password_hash if user else UNKNOWN_USER_HASH, password)
+    return user if user is not None and matches else None
 
 
 def audit(

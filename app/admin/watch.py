@@ -8,8 +8,8 @@ from typing import Any
 from fastapi import APIRouter, HTTPException, Request, WebSocket
 from fastapi.responses import HTMLResponse
 
-from app.admin.auth import COOKIE, CurrentAdmin, read_cookie
-from app.db.models import AdminUser, Participant
+from app.admin.auth import COOKIE, CurrentAdmin, live_session
+from app.db.models import Participant
 from app.origins import origin_allowed
 from app.protocol import CloseCode
 from app.routes.pages import templates
@@ -37,9 +37,8 @@ async def watch_socket(websocket: WebSocket, participant_id: RowId) -> None:
     if not origin_allowed(websocket, services.settings):
         await websocket.close(code=CloseCode.FORBIDDEN_ORIGIN)
         return
-    data = read_cookie(services, websocket.cookies.get(COOKIE, ""))
     with services.db.session() as db:
-        admin = db.get(AdminUser, data.get("admin")) if data else None
+        admin = live_session(db, websocket.cookies.get(COOKIE, ""))
     await websocket.accept()
     if admin is None:
         await websocket.send_json(

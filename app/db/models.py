@@ -268,6 +268,25 @@ class AdminUser(Base):
     last_login_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
 
 
+class AdminSession(Base):
+    """A logged-in admin's session, held in the database: the cookie carries only a random
+    secret, whose SHA-256 is ``id``, so a session can be listed, expires, and ends for good
+    at logout or when revoked."""
+
+    __tablename__ = "admin_sessions"
+    id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    admin_id: Mapped[int] = mapped_column(ForeignKey("admin_users.id"), index=True)
+    csrf: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    expires_at: Mapped[float] = mapped_column(Double)
+    """Unix time."""
+    last_seen_at: Mapped[float] = mapped_column(Double)
+    ip: Mapped[str | None] = mapped_column(String(64))
+    user_agent: Mapped[str | None] = mapped_column(String(256))
+    ended_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    """Set at logout or revocation: the session is over, whatever its expiry."""
+
+
 class AuditEntry(Base):
     """Every admin action (and every login attempt), for accountability."""
 

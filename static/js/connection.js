@@ -1,6 +1,8 @@
 // A reconnecting websocket: derives ws/wss from the page's location, retries with backoff,
 // reports its state for the page to show, and keeps an outbox of messages the server must
-// acknowledge (feedback by seq, "shown" by step), resent after every reconnect.
+// acknowledge (feedback by seq, "shown" by step). What is not acknowledged is sent again
+// after every reconnect and whenever it has waited resend_after_ms, paced at resend_per_s so
+// that a long outage's backlog never meets the server's rate limit all at once.
 // The protocol's constants, as the server renders them into the page (app/protocol.py).
 const PROTOCOL = JSON.parse(document.getElementById("protocol").textContent);
 
@@ -9,8 +11,11 @@ export class Connection {
     this.url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}${path}`;
     this.onMessage = onMessage;
     this.onState = onState;
-    this.outbox = new Map();
+    this.outbox = new Map(); // key → {message, sentAt}
+    this.resendQueue = []; // keys to send again, in order, at most resend_per_s
+    this.resendTimer = null;
     this.retryMs = 500;
+    this.checkTimer = setInterval(() => this.resendOverdue(), PROTOCOL.resend_after_ms / 2);
     this.stopped = false;
     this.open();
   }
@@ -45,7 +50,32 @@ export class Connection {
   }
 
   resendOutbox() {
-    for (const message of this.outbox.values()) this.sendNow(message);
+    this.queueResends([...this.outbox.keys()]);
+  }
+
+  // Reports that have waited for their acknowledgement longer than resend_after_ms.
+  resendOverdue() {
+    const now = performance.now();
+    const overdue = [...this.outbox].filter(([, e]) => now - e.sentAt >= PROTOCOL.resend_after_ms);
+    this.queueResends(overdue.map(([key]) => key));
+  }
+
+  queueResends(keys) {
+    for (const key of keys) if (!this.resendQueue.includes(key)) this.resendQueue.push(key);
+    if (this.resendTimer === null) this.drainResends();
+  }
+
+  drainResends() {
+    this.resendTimer = null;
+    if (!this.socket || this.socket.readyState !== WebSocket.OPEN) return; // again on reconnect
+    while (this.resendQueue.length) {
+      const entry = this.outbox.get(this.resendQueue.shift());
+      if (entry === undefined) continue; // acknowledged meanwhile
+      entry.sentAt = performance.now();
+      this.sendNow(entry.message);
+      this.resendTimer = setTimeout(() => this.drainResends(), 1000 / PROTOCOL.resend_per_s);
+      return;
+    }
   }
 
   acknowledge(ack) {
@@ -60,7 +90,7 @@ export class Connection {
 
   sendReliably(key, message) {
     const full = { v: 1, ...message };
-    this.outbox.set(key, full);
+    this.outbox.set(key, { message: full, sentAt: performance.now() });
     this.sendNow(full);
   }
 
@@ -68,5 +98,9 @@ export class Connection {
     if (this.socket && this.socket.readyState === WebSocket.OPEN) this.socket.send(JSON.stringify(message));
   }
 
-  stop() { this.stopped = true; if (this.socket) this.socket.close(1000); }
+  stop() {
+    this.stopped = true;
+    clearInterval(this.checkTimer);
+    if (this.socket) this.socket.close(1000);
+  }
 }

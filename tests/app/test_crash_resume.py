@@ -69,3 +69,40 @@ def test_sigkill_at_random_moments_loses_nothing_acknowledged(sqlite_url: str) -
         for result in results:
             assert_nothing_lost(session, result, training_steps=80)
     db.dispose()
+
+
+@pytest.mark.slow
+def test_a_restarted_server_serves_its_participants_at_once(sqlite_url: str) -> None:
+    """After a crash, the process restarted on the same port takes its predecessor's leases
+    at once: the participant is not kept waiting the lease's time (60 s here)."""
+    import httpx
+    import websockets
+
+    prepare_database(Settings(database_url=sqlite_url)).dispose()
+    port = free_port()
+    base = f"http://127.0.0.1:{port}"
+    server = start_server(sqlite_url, port, lease_ttl_s="60")
+    wait_for_port(server, port)
+    try:
+        with httpx.Client(base_url=base) as http:
+            entered = http.get("/study/demo", params={"PROLIFIC_PID": "restart"})
+            token = entered.headers["location"].rsplit("/", 1)[-1]
+            http.post(f"/p/{token}/consent", data={"agree": "yes"})
+            http.post(f"/p/{token}/instructions")
+        url = f"ws://127.0.0.1:{port}/ws/{token}"
+
+        async def first_message() -> str:
+            async with websockets.connect(url) as ws:
+                return str(await asyncio.wait_for(ws.recv(), 10))
+
+        assert '"hello"' in asyncio.run(first_message())  # the lease is this process's
+        server.kill()
+        stop_server(server)
+        server = start_server(sqlite_url, port, lease_ttl_s="60")
+        wait_for_port(server, port)
+        started = time.monotonic()
+        again = asyncio.run(first_message())
+        assert '"hello"' in again, again  # not "elsewhere", retry in 60 s
+        assert time.monotonic() - started < 5
+    finally:
+        stop_server(server)

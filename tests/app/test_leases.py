@@ -133,3 +133,29 @@ def test_a_second_process_refuses_a_live_session_then_takes_it_over(sqlite_url: 
         with first.websocket_connect(f"/ws/{token}") as stale:
             assert stale.receive_json()["code"] == "elsewhere"
         assert pid not in services(first).sessions.sessions
+
+
+def test_a_restarted_process_takes_over_its_seats_leases_at_once(client: TestClient) -> None:
+    db = services(client).db
+    create_short_experiment(client)
+    ids = []
+    for name in ("s1", "s2", "s3"):
+        token = enter(client, "short", PROLIFIC_PID=name)
+        with db.session() as session:
+            ids.append(participant(session, token).id)
+    seat, other_seat = "host_a:8001", "host_a:8002"
+    dead = leases.new_owner_id(seat)
+    elsewhere = leases.new_owner_id(other_seat)
+    lookalike = "host_aX8001/1:abcd"  # '_' and ':' taken literally, not as patterns
+    with db.transaction() as session:
+        assert leases.acquire(session, ids[0], dead, TTL, NOW) == 1
+        assert leases.acquire(session, ids[1], elsewhere, TTL, NOW) == 1
+        assert leases.acquire(session, ids[2], lookalike, TTL, NOW) == 1
+    successor = leases.new_owner_id(seat)
+    assert successor.startswith(f"{seat}/") and successor != dead
+    with db.transaction() as session:
+        assert leases.take_over_seat(session, successor, seat) == 1
+    with db.transaction() as session:
+        assert leases.acquire(session, ids[0], successor, TTL, NOW + 1) == 2  # at once
+        for held in ids[1:]:  # other seats' leases still hold
+            assert isinstance(leases.acquire(session, held, successor, TTL, NOW + 1), Exception)
