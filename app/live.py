@@ -22,7 +22,6 @@ import contextlib
 import logging
 import time
 from collections.abc import Awaitable, Callable
-from functools import partial
 from typing import TYPE_CHECKING, Any
 
 from fastapi import WebSocket
@@ -33,7 +32,6 @@ from agent.timing import timing_record
 from app.db.models import Participant
 from app.flow import LIVE_STAGES, event_rows, record_event, release_assignment
 from app.protocol import (
-    CLOCK_GUARD_S,
     ClockMsg,
     CloseCode,
     FeedbackMsg,
@@ -44,12 +42,12 @@ from app.protocol import (
     ShownMsg,
     StoppedMsg,
     VisibilityMsg,
-    grid_description,
+    hello_message,
     server_message,
 )
 from app.ratelimit import TokenBucket
 from app.recorder import Recorder, Rows
-from app.runs import OpenedRun, close_run, feedback_rows, open_run, shown_rows, step_rows
+from app.runs import OpenedRun, feedback_rows, open_run, shown_rows, step_rows
 from app.schedule import ScheduleState
 from app.sending import PageChannel
 from app.settings import Settings
@@ -143,32 +141,18 @@ class ParticipantSession:
         self._engine_follows_pause()
 
     def hello(self) -> dict[str, Any]:
-        assert self.run is not None
-        engine = self.run.engine
-        last = self.run.last_step
-        position = engine.task.cells[engine.position]
-        window = engine.credit_window_s
-        return server_message(
-            "hello",
-            phase=self.phase,
-            map=grid_description(engine.task.grid, engine.task.pit is not None),
-            position=list(position),
-            last_step=self.manager.step_message(last, self.phase) if last else None,
-            goals=engine.goals,
-            goals_needed=engine.goals_needed,
-            steps_left=engine.steps_left,
+        run = self.run
+        assert run is not None
+        last = run.last_step
+        return hello_message(
+            run.phase,
+            run.engine,
+            self.manager.step_message(last, run.phase) if last else None,
             step_ms=self.settings.step_ms,
             episode_end_pause_ms=self.settings.episode_end_pause_ms,
-            credit_window_ms=None if window is None else 1000 * window,
-            clock_guard_ms=1000 * CLOCK_GUARD_S,
             started=NOT_STARTED not in self.pause_reasons,
-            next_seq=max([*self.run.feedback_seqs, *self.unsaved_seqs()], default=0) + 1,
+            next_seq=run.next_seq,
         )
-
-    def unsaved_seqs(self) -> list[int]:
-        """Presses given to the learner whose rows are not committed yet."""
-        assert self.run is not None
-        return [n for kind, n in self.run.unsaved if kind == "feedback"]
 
     # --- connection -----------------------------------------------------------------------
     async def attach(self, ws: WebSocket) -> None:
@@ -248,7 +232,7 @@ class ParticipantSession:
                 assert participant is not None
                 if run is not None:
                     end = run.engine.reported_clock
-                    self._close(run, "abandoned", end, advance_stage=False)(session)
+                    run.closing(self.participant_id, "abandoned", end, advance_stage=False)(session)
                 participant.stage = "abandoned"
                 release_assignment(session, participant)
                 record_event(session, participant, "abandoned")
@@ -269,25 +253,6 @@ class ParticipantSession:
         if ws is not None:
             with contextlib.suppress(Exception):
                 await ws.close(code=CloseCode.ELSEWHERE)
-
-    def _close(
-        self, run: OpenedRun, reason: str, end_time: float | None, *, advance_stage: bool
-    ) -> Callable[[Session], str]:
-        """End the run's engine now; the returned op records it (and moves the stage on)."""
-        engine = run.engine
-        finished = None if engine.ended else engine.end(end_time, reason)
-        return partial(
-            close_run,
-            participant_id=self.participant_id,
-            run_id=run.run_id,
-            reason=reason,
-            steps=engine.steps,
-            goals=engine.goals,
-            finished=finished.finished if finished else (),
-            snapshot=engine.snapshot(),
-            end_time=end_time,
-            advance_stage=advance_stage,
-        )
 
     # --- messages ---------------------------------------------------------------------------
     async def handle(self, message: object) -> None:
@@ -421,7 +386,7 @@ class ParticipantSession:
             run = self.run
             assert run is not None
             engine = run.engine
-            close = self._close(run, reason, end_time, advance_stage=True)
+            close = run.closing(self.participant_id, reason, end_time, advance_stage=True)
 
             def close_and_open(session: Session) -> tuple[str, OpenedRun | None]:
                 stage = close(session)

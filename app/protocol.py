@@ -15,7 +15,7 @@ from typing import Annotated, Any, Literal
 import orjson
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
 
-from agent.engine import StepTaken
+from agent.engine import Engine, StepTaken
 from agent.gridworld import ACTIONS, GridMap
 from agent.timing import seconds_to_start_drawn
 
@@ -235,4 +235,34 @@ def step_message(step: StepTaken, phase: str, step_s: float, pause_s: float) -> 
             round(1000 * seconds_to_start_drawn(step_s, pause_s)) if reached_end else None
         ),
         server_time=time.time(),
+    )
+
+
+def hello_message(
+    phase: str,
+    engine: Engine,
+    last_step: dict[str, Any] | None,
+    *,
+    step_ms: float,
+    episode_end_pause_ms: float,
+    started: bool,
+    next_seq: int,
+) -> dict[str, Any]:
+    """What a page is told when it connects to a run (``docs/protocol.md``)."""
+    window = engine.credit_window_s
+    return server_message(
+        "hello",
+        phase=phase,
+        map=grid_description(engine.task.grid, engine.task.pit is not None),
+        position=list(engine.task.cells[engine.position]),
+        last_step=last_step,
+        goals=engine.goals,
+        goals_needed=engine.goals_needed,
+        steps_left=engine.steps_left,
+        step_ms=step_ms,
+        episode_end_pause_ms=episode_end_pause_ms,
+        credit_window_ms=None if window is None else 1000 * window,
+        clock_guard_ms=1000 * CLOCK_GUARD_S,
+        started=started,
+        next_seq=next_seq,
     )

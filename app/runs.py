@@ -9,6 +9,7 @@ import secrets
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 from sqlalchemy import bindparam, insert, select, update
@@ -49,6 +50,33 @@ class OpenedRun:
     written again from these, and never given to the engine twice."""
     writing: dict[tuple[str, int], asyncio.Future[None]] = field(default_factory=dict)
     """Writes of those rows in flight."""
+
+    @property
+    def next_seq(self) -> int:
+        """The page's next press number: after every press given to the learner, committed
+        or not yet."""
+        unsaved = [n for kind, n in self.unsaved if kind == "feedback"]
+        return max([*self.feedback_seqs, *unsaved], default=0) + 1
+
+    def closing(
+        self, participant_id: int, reason: str, end_time: float | None, *, advance_stage: bool
+    ) -> Callable[[Session], str]:
+        """End the run's engine now; the returned op records it (``close_run``: and moves
+        the stage on)."""
+        engine = self.engine
+        finished = None if engine.ended else engine.end(end_time, reason)
+        return partial(
+            close_run,
+            participant_id=participant_id,
+            run_id=self.run_id,
+            reason=reason,
+            steps=engine.steps,
+            goals=engine.goals,
+            finished=finished.finished if finished else (),
+            snapshot=engine.snapshot(),
+            end_time=end_time,
+            advance_stage=advance_stage,
+        )
 
     def take_ordinal(self) -> int:
         """The place of the next event the engine is given, in the order the replay applies."""
