@@ -67,6 +67,8 @@ class Bot:
         self.goals_needed = 0
         self.reconnect_for = reconnect_for
         self.ws: Any = None
+        self.greeted = False
+        """The current connection has been sent a ``hello``: it serves the session."""
         self.phase: str | None = None
         self.task: Task | None = None
         self.trainer: SimulatedTrainer | None = None
@@ -117,7 +119,7 @@ class Bot:
         """The live stages over one websocket, reconnecting (and resending every message the
         server has not acknowledged) whenever the connection or the server goes away."""
         url = re.sub(r"^http", "ws", self.base_url) + f"/ws/{token}"
-        deadline = time.monotonic() + self.reconnect_for
+        away_since: float | None = None  # since when no connection has served the session
         while True:
             try:
                 async with websockets.connect(url, max_size=2**20, open_timeout=5) as ws:
@@ -133,7 +135,10 @@ class Bot:
                 pass
             self.ws = None
             self.result.reconnects += 1
-            if time.monotonic() > deadline:
+            if self.greeted:  # the last connection served the session: away from now on
+                away_since, self.greeted = None, False
+            away_since = away_since if away_since is not None else time.monotonic()
+            if time.monotonic() - away_since > self.reconnect_for:
                 raise RuntimeError("the server stayed away too long")
             await asyncio.sleep(0.2)
 
@@ -166,6 +171,7 @@ class Bot:
                 raise RuntimeError(message["message"])
 
     async def on_hello(self, ws: Any, message: dict[str, Any]) -> None:
+        self.greeted = True
         phase = message["phase"]
         if phase != self.phase:  # a new phase (not a reconnect into the same one)
             self.phase = phase
