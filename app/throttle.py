@@ -1,13 +1,15 @@
 """Limits counted in the database, so that every server process sharing it counts together:
 ``allow`` counts one event under a key and says whether it is within the limit of the
-current fixed window (a window of ``window_s`` seconds starting at a multiple of it)."""
+current fixed window (a window of ``window_s`` seconds starting at a multiple of it). A key
+keeps one row, its current window's, so the table holds one row per address and experiment
+(and per address and login name) ever counted."""
 
 from __future__ import annotations
 
 import hashlib
 import math
 
-from sqlalchemy import delete, insert, update
+from sqlalchemy import insert, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -49,8 +51,3 @@ def allow(session: Session, key: str, limit: int, window_s: float, now: float) -
         except IntegrityError:
             continue  # another process inserted it first: count on it
     return False
-
-
-def forget_old(session: Session, now: float, older_than_s: float) -> None:
-    """Drop windows that ended long ago."""
-    session.execute(delete(Throttle).where(Throttle.window_start < now - older_than_s))
