@@ -22,7 +22,6 @@ from app.db.models import Assignment, Credit, Feedback, Run, SessionEvent, Step
 from app.main import create_app
 from app.runs import rebuild
 from app.settings import Settings
-from tools import client as client_messages
 
 from .conftest import make_settings
 from .factories import (
@@ -274,12 +273,7 @@ def test_the_engine_is_paused_with_the_session_and_the_log_replays_its_pauses(
         ws.send_json({"type": "ping", "id": 2, "t": 3.6})
         trainer.until("pong")
         assert not session.run.engine.paused
-        while (message := trainer.receive())["type"] != "run_end":
-            if message["type"] == "step":
-                trainer.steps.append(message)
-                shown = trainer.clock + 0.8 * message["step"]
-                trainer.last_shown = shown
-                ws.send_json(client_messages.shown(message["step"], shown, "training"))
+        assert trainer.answer()["type"] == "run_end"
         trainer.settle()
     with services(client).db.session() as db:
         run = db.scalar(select(Run).where(Run.phase == "training"))

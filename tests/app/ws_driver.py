@@ -82,11 +82,24 @@ class Trainer:
         (with ``value``, or with what ``judge`` says of the step)."""
         hello = self.until("hello")
         self.ws.send_json(client.ready())
+        last = self.answer(press_every, value, max_steps, judge)
+        if last["type"] == "run_end":
+            last["hello"] = hello
+        return last
+
+    def answer(
+        self,
+        press_every: int = 1,
+        value: int = 1,
+        max_steps: int | None = None,
+        judge: Callable[[dict[str, Any]], int] | None = None,
+    ) -> dict[str, Any]:
+        """Report every step as shown and press on every ``press_every``-th, until run_end
+        (or ``max_steps`` steps); returns that last message."""
         count = 0
         while True:
             message = self.receive()
             if message["type"] == "run_end":
-                message["hello"] = hello
                 return message
             if message["type"] != "step":
                 continue
