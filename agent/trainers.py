@@ -1,37 +1,41 @@
 """Simulated human trainers: they watch the steps a participant would see and press keys.
 
-Pure and seeded: every random draw comes from the generator passed in. What the parameters
-rest on (seeds in ``shared/seeds``):
+Pure and seeded: every random draw comes from the generator passed in. A trainer is a
+``TrainerProfile`` (one person's habits); a population draws profiles. The built-in
+``crowd`` population is calibrated on what the papers measured about how people *trained*
+(never on how well their agents did): every parameter, its value and its source are in
+``docs/calibration.md``, written by ``kermitbot calibrate`` (``tools/calibrate.py``), which
+also fits the free ones. The habits:
 
-* **Reaction delay.** TAMER models the delay between the event a trainer reacts to and the
-  press as Uniform(0.15 s, 0.40 s) (001, fn. 10; the authors' code) and proposes
-  Gamma(2.0, 0.28) (002); the robot study used Uniform(0.2 s, 0.8 s) (003). Default here:
-  0.10 s + Gamma(2, 0.16), mean 0.42 s, about 90 % within 0.15–0.8 s.
-* **Positive bias.** Trainers give more positive than negative reward (001: the premise of
-  the positive-circuits problem; the issue quotes 45 of 46 trainers), and 66.7 % of trainers
-  in the grid-world study created at least one positive circuit (000), i.e. rewarded some
-  move that does not lead towards the goal. Modelled by ``positive_bias``: a harmless
-  non-optimal move is rewarded instead of punished with that probability.
+* **Reaction delay** from the move shown to the press: 002's Gamma(2.0, 0.28) s, fitted by
+  its authors to human reaction times in a visual search (Hockley 1984).
 * **Policy shaping.** Trainers reward moves "as they would have acted" and punish others
-  (000, "The experiment": "rewarding every time the agent acts as they would have acted").
+  (000, "The experiment"); a bump into a wall or a move into the pit is always punished.
+* **Positive bias.** Trainers give more positive than negative reward (001, section II-A):
+  a harmless move off the shortest path is rewarded with the trainer's ``positive_bias``.
+* **Adaptation.** Trainers adjust to an unresponsive agent (001: "Only [the punishment] key
+  stroke worked"): after ``patience`` steps without reaching the water, a trainer's
+  positive bias shrinks and punishment grows by ``adaptation``.
 * **Goal celebration.** "Rewarding highly when the agent reaches the goal" (000): a burst.
-* **Rate conveys intensity.** Presses come in bursts (002: frequency of feedback as
-  intensity), so a response is sometimes several presses ``burst_gap`` apart.
-* **Adaptation.** Successful trainers at low γ gave more negative reward (000), and a trainer
-  facing an unresponsive agent punishes more: after ``patience`` steps without reaching the
-  water, punishment becomes more likely by ``adaptation``.
+* **Rate conveys intensity.** Presses sometimes come in bursts (002).
 * **Mistakes.** A press of the wrong key with probability ``mistake_rate``.
-* **Inattention.** Not every step gets a response (``react_probability``): the papers'
-  exclusion of trainers with fewer than 2 presses per 100 steps shows rates vary widely.
+* **Inattention.** Not every step gets a response (``react_probability``); a few trainers
+  barely press at all (001, fn. 11: 3 of 45 removed for insufficient feedback).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+import math
+from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numpy as np
 
 from agent.gridworld import Cell, Task, optimal_actions
+
+DELAY_SHAPE = 2.0
+DELAY_SCALE = 0.28
+"""002's reaction-delay density, Gamma(2.0, 0.28) seconds (its Figure 2)."""
 
 
 @dataclass(frozen=True)
@@ -41,31 +45,32 @@ class TrainerProfile:
     name: str
     react_probability: float = 0.6
     """Chance of responding at all to a given step."""
-    delay_offset: float = 0.10
+    delay_offset: float = 0.0
     """Shortest possible reaction, seconds."""
-    delay_shape: float = 2.0
-    delay_scale: float = 0.16
+    delay_shape: float = DELAY_SHAPE
+    delay_scale: float = DELAY_SCALE
     """Reaction delay = offset + Gamma(shape, scale) seconds."""
     burst_probability: float = 0.15
     """Chance a response is a burst of 2 … ``burst_max`` presses."""
     burst_max: int = 3
     burst_gap: float = 0.12
     """Seconds between the presses of a burst."""
-    reward_optimal: float = 0.9
+    reward_optimal: float = 1.0
     """Chance a move along a shortest path to the water is rewarded (if reacted to)."""
-    punish_suboptimal: float = 0.8
+    punish_suboptimal: float = 1.0
     """Chance any other move is punished (if reacted to and not forgiven by positive bias)."""
     positive_bias: float = 0.3
     """Chance a harmless non-optimal move (not a bump into a wall, not into the pit) is
     rewarded instead."""
     celebration_presses: int = 3
     """Rewards pressed when the robot reaches the water (0: none)."""
-    mistake_rate: float = 0.03
+    mistake_rate: float = 0.02
     """Chance a press has the wrong sign."""
-    patience: int = 60
+    patience: int = 40
     """Steps without reaching the water before the trainer adapts."""
     adaptation: float = 0.0
-    """Extra chance of punishing non-optimal moves, and less positive bias, once impatient."""
+    """Once impatient, the positive bias is multiplied by 1 − ``adaptation`` and the chance
+    of not punishing a non-optimal move likewise."""
 
     def jittered(self, rng: np.random.Generator, spread: float = 0.2) -> TrainerProfile:
         """An individual: rates and delays varied by up to ±``spread`` (relative)."""
@@ -113,13 +118,16 @@ class SimulatedTrainer:
         state = self.task.state_of(seen.prev)
         if seen.action in self.best[state]:
             return 1.0 if rng.random() < p.reward_optimal else 0.0
-        impatient = self.steps_since_goal > p.patience
-        punish = min(1.0, p.punish_suboptimal + (p.adaptation if impatient else 0.0))
-        bias = max(0.0, p.positive_bias - (p.adaptation if impatient else 0.0))
+        keep = 1.0 - p.adaptation if self.steps_since_goal > p.patience else 1.0
+        punish = 1.0 - (1.0 - p.punish_suboptimal) * keep
         harmless = seen.prev != seen.cell
-        if harmless and rng.random() < bias:
+        if harmless and rng.random() < p.positive_bias * keep:
             return 1.0
         return -1.0 if rng.random() < punish else 0.0
+
+    def delay(self) -> float:
+        p = self.profile
+        return p.delay_offset + float(self.rng.gamma(p.delay_shape, p.delay_scale))
 
     def react(self, seen: SeenStep, shown_at: float) -> list[tuple[float, float]]:
         """The presses (time, value) this trainer makes in response to ``seen``."""
@@ -127,7 +135,7 @@ class SimulatedTrainer:
         self.steps_since_goal = 0 if seen.goal else self.steps_since_goal + 1
         presses: list[tuple[float, float]] = []
         if seen.goal and p.celebration_presses:
-            start = shown_at + p.delay_offset + rng.gamma(p.delay_shape, p.delay_scale)
+            start = shown_at + self.delay()
             presses += [(start + i * p.burst_gap, 1.0) for i in range(p.celebration_presses)]
         elif rng.random() < p.react_probability:
             sign = self._sign(seen)
@@ -135,13 +143,25 @@ class SimulatedTrainer:
                 count = 1
                 if rng.random() < p.burst_probability:
                     count = int(rng.integers(2, p.burst_max + 1))
-                start = shown_at + p.delay_offset + rng.gamma(p.delay_shape, p.delay_scale)
+                start = shown_at + self.delay()
                 presses += [(start + i * p.burst_gap, sign) for i in range(count)]
         return [(t, -v if rng.random() < p.mistake_rate else v) for t, v in presses]
 
 
+class Population(Protocol):
+    """Where simulated participants come from: each draw is one individual."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def description(self) -> str: ...
+
+    def draw(self, rng: np.random.Generator) -> TrainerProfile: ...
+
+
 @dataclass(frozen=True)
-class Population:
+class ArchetypeMix:
     """A named mix of trainer archetypes; each simulated participant draws one and varies it."""
 
     name: str
@@ -154,8 +174,89 @@ class Population:
         return self.archetypes[index][1].jittered(rng)
 
 
-POSITIVE_SHAPER = TrainerProfile("positive-shaper", positive_bias=0.45, punish_suboptimal=0.55)
-BALANCED_SHAPER = TrainerProfile("balanced-shaper", positive_bias=0.05, punish_suboptimal=0.9)
+def beta(rng: np.random.Generator, mean: float, concentration: float) -> float:
+    """A Beta draw of this mean and concentration α + β (the mean itself at 0 or 1)."""
+    if mean <= 0.0 or mean >= 1.0:
+        return float(min(1.0, max(0.0, mean)))
+    return float(rng.beta(mean * concentration, (1.0 - mean) * concentration))
+
+
+@dataclass(frozen=True)
+class CrowdPopulation:
+    """Trainers whose habits vary as distributions, each parameter with a source
+    (``docs/calibration.md``). The positivity and adaptation parameters are fitted to 001's
+    measurements of trainer behaviour by ``kermitbot calibrate``."""
+
+    name: str = "crowd"
+    description: str = (
+        "Calibrated on how the papers' trainers behaved (docs/calibration.md): reaction "
+        "delays of 002, positive bias and adaptation fitted to 001's reward ratios and "
+        "positive circuits, a few barely compliant."
+    )
+    bias_mean: float = 0.5
+    """Mean of the Beta distribution of ``positive_bias`` over trainers (fitted)."""
+    bias_concentration: float = 2.0
+    """Its concentration α + β (fitted): low means trainers differ a lot."""
+    reward_mean: float = 1.0
+    """Mean of the Beta distribution (same concentration) of ``reward_optimal`` over
+    trainers, the chance of rewarding a shortest-path move when responding (fitted)."""
+    adaptation: float = 0.9
+    """Every trainer's ``adaptation`` (fitted)."""
+    noncompliant_share: float = 3 / 45
+    """001, fn. 11: 3 of 45 subjects removed for insufficient feedback."""
+    noncompliant_rate: float = 0.01
+    """Their chance of responding to a step (001, fn. 11: the one who pressed at all had
+    0.01 feedback instances a step)."""
+    react_range: tuple[float, float] = (0.15, 0.9)
+    """Compliant trainers respond to a step with a chance drawn uniformly in this range
+    (assumption; 001, fn. 11: every retained trainer had more than 0.1 presses a step)."""
+    delay_scale_spread: float = 0.2
+    """Individual reaction speed: 002's Gamma scale varied by up to ±20 % (assumption)."""
+    celebration_mean: float = 2.0
+    """Rewards at the water: 1 + Poisson(mean − 1) presses (assumption; 000: trainers
+    rewarded "highly" at the goal)."""
+
+    def draw(self, rng: np.random.Generator) -> TrainerProfile:
+        bias = beta(rng, self.bias_mean, self.bias_concentration)
+        reward = beta(rng, self.reward_mean, self.bias_concentration)
+        noncompliant = rng.random() < self.noncompliant_share
+        react = self.noncompliant_rate if noncompliant else float(rng.uniform(*self.react_range))
+        scale = DELAY_SCALE * (1 + rng.uniform(-self.delay_scale_spread, self.delay_scale_spread))
+        celebration = 1 + int(rng.poisson(max(0.0, self.celebration_mean - 1.0)))
+        if noncompliant:
+            celebration = 0  # they barely press at all (001, fn. 11)
+        return TrainerProfile(
+            "noncompliant" if noncompliant else "crowd",
+            react_probability=react,
+            delay_scale=float(scale),
+            positive_bias=bias,
+            reward_optimal=reward,
+            adaptation=self.adaptation,
+            celebration_presses=celebration,
+        )
+
+
+@dataclass(frozen=True)
+class FittedPopulation:
+    """Trainers fitted to real participants' logs (``agent.fitting``): each draw is one of
+    them, chosen uniformly (a bootstrap of the pilot)."""
+
+    name: str
+    description: str
+    profiles: tuple[TrainerProfile, ...] = field(default_factory=tuple)
+
+    def draw(self, rng: np.random.Generator) -> TrainerProfile:
+        if not self.profiles:
+            raise ValueError(f"population {self.name!r} has no fitted trainers")
+        return self.profiles[int(rng.integers(len(self.profiles)))]
+
+
+POSITIVE_SHAPER = TrainerProfile(
+    "positive-shaper", react_probability=0.6, positive_bias=0.45, punish_suboptimal=0.55
+)
+BALANCED_SHAPER = TrainerProfile(
+    "balanced-shaper", positive_bias=0.05, reward_optimal=0.9, punish_suboptimal=0.9
+)
 CELEBRATOR = TrainerProfile(
     "celebrator",
     react_probability=0.45,
@@ -164,39 +265,27 @@ CELEBRATOR = TrainerProfile(
     celebration_presses=6,
     burst_probability=0.35,
 )
-ADAPTER = TrainerProfile("adapter", positive_bias=0.4, punish_suboptimal=0.5, adaptation=0.4)
 PUNISHER = TrainerProfile(
     "punisher", reward_optimal=0.3, positive_bias=0.0, punish_suboptimal=0.95, celebration_presses=1
 )
-SPARSE = TrainerProfile("sparse", react_probability=0.08, positive_bias=0.3)
+
+CROWD = CrowdPopulation()
 
 POPULATIONS: dict[str, Population] = {
     p.name: p
     for p in (
-        Population(
-            "crowd",
-            "As the seeds describe crowd trainers: mostly positive, many rewarding harmless "
-            "moves (positive circuits), some celebrating, some adapting; a few barely "
-            "compliant.",
-            (
-                (0.45, POSITIVE_SHAPER),
-                (0.2, BALANCED_SHAPER),
-                (0.15, CELEBRATOR),
-                (0.15, ADAPTER),
-                (0.05, SPARSE),
-            ),
-        ),
-        Population(
+        CROWD,
+        ArchetypeMix(
             "balanced",
             "Careful shapers: reward shortest-path moves, punish the rest, little bias.",
             ((1.0, BALANCED_SHAPER),),
         ),
-        Population(
+        ArchetypeMix(
             "negative",
             "Trainers who mostly punish mistakes and rarely reward.",
             ((1.0, PUNISHER),),
         ),
-        Population(
+        ArchetypeMix(
             "positive",
             "Trainers who reward generously: the positive-circuits worst case.",
             ((0.5, CELEBRATOR), (0.5, POSITIVE_SHAPER)),
@@ -209,3 +298,21 @@ def get_population(name: str) -> Population:
     if name not in POPULATIONS:
         raise KeyError(f"unknown population {name!r}; populations: {', '.join(POPULATIONS)}")
     return POPULATIONS[name]
+
+
+def misplaced_credit(
+    shape: float = DELAY_SHAPE,
+    scale: float = DELAY_SCALE,
+    window: tuple[float, float] = (0.15, 0.40),
+    step_s: float = 0.8,
+) -> tuple[float, float]:
+    """Expected shares of a press's credit that the credit window puts on the moves before
+    and after the one reacted to, for a Gamma(shape, scale) delay and moves ``step_s`` apart."""
+    low, high = window
+    width = high - low
+    xs = np.linspace(0.0, 15.0 * shape * scale, 30001)
+    density = xs ** (shape - 1) * np.exp(-xs / scale) / (math.gamma(shape) * scale**shape)
+    # A press d seconds after its move began credits [d − high, d − low] of that timeline.
+    before = np.clip((high - xs) / width, 0.0, 1.0)
+    after = np.clip((xs - low - step_s) / width, 0.0, 1.0)
+    return float(np.trapezoid(before * density, xs)), float(np.trapezoid(after * density, xs))

@@ -152,6 +152,26 @@ def gamma_tests(
     return tests
 
 
+def named_tests(
+    conditions: list[dict[str, Any]], metrics: list[ParticipantMetrics], window: AnalysisWindow
+) -> list[TestResult]:
+    """Every named test of the papers on the analysed (not excluded) participants."""
+    names = [c["name"] for c in conditions]
+    analysed = [m for m in metrics if m.excluded is None]
+    groups = {n: [m for m in analysed if m.condition == n] for n in names}
+    tests = pairwise_tests(names, groups, window.threshold)
+    for n in names:
+        tests.append(
+            spearman(
+                f"Spearman Success ({n})",
+                [n],
+                [m.ratio for m in groups[n]],
+                [float(m.success_rank) for m in groups[n]],
+            )
+        )
+    return tests + gamma_tests(conditions, analysed)
+
+
 def post_training(
     tables: Tables, metrics: list[ParticipantMetrics], progress: Progress[Any]
 ) -> dict[str, dict[str, Any]]:
@@ -227,19 +247,7 @@ def analyze(
     conditions = tables["conditions"]
     window = window_for(experiment.get("preset"), conditions)
     metrics = participant_metrics(tables, window, include_simulated)
-    names = [c["name"] for c in conditions]
-    groups = {n: [m for m in metrics if m.excluded is None and m.condition == n] for n in names}
-    tests = pairwise_tests(names, groups, window.threshold)
-    for n in names:
-        tests.append(
-            spearman(
-                f"Spearman Success ({n})",
-                [n],
-                [m.ratio for m in groups[n]],
-                [float(m.success_rank) for m in groups[n]],
-            )
-        )
-    tests += gamma_tests(conditions, [m for m in metrics if m.excluded is None])
+    tests = named_tests(conditions, metrics, window)
     post = post_training(tables, metrics, progress)
     maps: list[HeatMap] = []
     if heat_maps:

@@ -52,6 +52,47 @@ def export(args: argparse.Namespace) -> int:
     return 0
 
 
+def power(args: argparse.Namespace) -> int:
+    """Participants per condition for a named test to reach a power, by simulation."""
+    import json
+
+    from analysis.power import (
+        POWER_TESTS,
+        power_curve,
+        power_figure,
+        power_markdown,
+        simulated_pools,
+    )
+    from tools.populations import population_named
+
+    if args.test not in POWER_TESTS:
+        raise DataError(f"unknown test {args.test!r}; tests: {', '.join(POWER_TESTS)}")
+    try:
+        population = population_named(args.population, args.db)
+        pools = simulated_pools(
+            args.preset, population, tuple(args.pair), args.pool, args.seed, args.workers,
+            not args.quiet,
+        )  # fmt: skip
+        ns = list(range(args.n_min, args.n_max + 1, args.n_step))
+        bar = progress_bar(args.quiet)
+        curve = power_curve(
+            args.test, (args.pair[0], args.pair[1]), pools, ns, args.studies, args.alpha,
+            args.power, args.seed, progress=lambda items: bar(items, "power by N"),
+        )  # fmt: skip
+    except (KeyError, ValueError) as error:
+        raise DataError(str(error)) from error
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    text = power_markdown(curve, args.preset, population.name, population.description)
+    (out / "power.md").write_text(text)
+    (out / "power.json").write_text(json.dumps(curve.to_dict(), indent=2))
+    power_figure(curve, out / "power.png")
+    print(text)
+    for name in ("power.md", "power.json", "power.png"):
+        print(out / name)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="analysis", description="Analyse a Kermitbot experiment.")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -74,6 +115,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--experiment", required=True)
     p.add_argument("--out", required=True)
     p.set_defaults(run=export)
+    p = commands.add_parser("power", help=power.__doc__)
+    p.add_argument("--preset", required=True)
+    p.add_argument("--population", default="crowd", help="built-in, or fitted:SLUG (with --db)")
+    p.add_argument("--pair", nargs=2, required=True, metavar=("A", "B"), help="two conditions")
+    p.add_argument(
+        "--test",
+        default="fisher-success",
+        help="fisher-success, mwu-episodes-finished or mwu-time-to-goal",
+    )
+    p.add_argument("--alpha", type=float, default=0.05)
+    p.add_argument("--power", type=float, default=0.8, help="the power to reach")
+    p.add_argument("--n-min", type=int, default=5)
+    p.add_argument("--n-max", type=int, default=60)
+    p.add_argument("--n-step", type=int, default=5)
+    p.add_argument("--studies", type=int, default=200, help="simulated studies per N")
+    p.add_argument("--pool", type=int, default=300, help="simulated trainers per condition")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, help="processes (default: every core)")
+    p.add_argument("--db", help="database of a fitted population")
+    p.add_argument("--out", default="power", help="output folder (default ./power)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(run=power)
     return parser
 
 

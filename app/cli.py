@@ -13,6 +13,11 @@ from agent.presets import PRESETS
 from agent.timing import seconds_to_next_step
 from agent.trainers import POPULATIONS
 
+POPULATION_HELP = (
+    f"trainers: {', '.join(sorted(POPULATIONS))}, or fitted:SLUG (fitted to that experiment's "
+    "participants in the database)"
+)
+
 
 def demo(args: argparse.Namespace) -> int:
     """Train VI-TAMER on Loop-Maze with a scripted trainer on a virtual clock."""
@@ -185,6 +190,70 @@ def loadtest(args: argparse.Namespace) -> int:
     return 0 if not report["failed_participants"] and not report["presses_lost"] else 1
 
 
+def calibrate(args: argparse.Namespace) -> int:
+    """Fit the crowd population to the papers' trainer behaviour; write docs/calibration.md."""
+    from pathlib import Path
+
+    from tools.calibrate import FIT_PER_CONDITION, FIT_SEED, main_calibrate
+
+    if args.search:
+        per_condition, seed = args.per_condition or FIT_PER_CONDITION, args.seed or FIT_SEED
+    else:
+        per_condition, seed = args.per_condition or 100, args.seed or 2
+    main_calibrate(Path(args.out), per_condition, seed, args.workers, args.search)
+    print(args.out)
+    return 0
+
+
+def replicate(args: argparse.Namespace) -> int:
+    """Simulate every paper experiment at its sample sizes for K seeds: the replication table."""
+    from pathlib import Path
+
+    from tools.populations import population_named
+    from tools.replicate import replicate as run_replication
+    from tools.replicate import write_replication
+
+    try:
+        population = population_named(args.population, args.db or _server_db())
+        presets = args.preset or None
+        replication = run_replication(
+            population,
+            args.seeds,
+            **({"presets": presets} if presets else {}),
+            workers=args.workers,
+            base_seed=args.seed,
+            progress=not args.quiet,
+        )
+    except (KeyError, ValueError) as error:
+        print(f"kermitbot replicate: {error}")
+        return 2
+    for path in write_replication(replication, Path(args.out)):
+        print(path)
+    return 0
+
+
+def fit_trainers(args: argparse.Namespace) -> int:
+    """Fit trainer profiles to an experiment's participants; check them on held-out ones."""
+    from analysis.data import DataError, load_from_db
+    from tools.populations import fitted_population_summary, held_out_check, trainer_logs
+
+    try:
+        logs = trainer_logs(load_from_db(args.db or _server_db(), args.experiment))
+        print(fitted_population_summary(logs, args.experiment))
+        if len(logs) >= 2:
+            print(held_out_check(logs, repeats=args.repeats, seed=args.seed).markdown())
+    except (DataError, ValueError) as error:
+        print(f"kermitbot fit-trainers: {error}")
+        return 2
+    return 0
+
+
+def _server_db() -> str:
+    from app.settings import Settings
+
+    return Settings().database_url
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="kermitbot", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -204,7 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = commands.add_parser("simulate", help=simulate.__doc__)
     p.add_argument("--preset", required=True, choices=sorted(PRESETS))
     p.add_argument("--per-condition", type=int, default=25)
-    p.add_argument("--population", default="crowd", choices=sorted(POPULATIONS))
+    p.add_argument("--population", default="crowd", help=POPULATION_HELP)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--db", help="SQLAlchemy database URL (default: the server's)")
     p.add_argument("--slug", help="experiment slug (default sim-PRESET-POPULATION-sSEED)")
@@ -243,6 +312,37 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="also print the figures as JSON")
     p.set_defaults(run=loadtest)
+    p = commands.add_parser("calibrate", help=calibrate.__doc__)
+    p.add_argument("--out", default="docs/calibration.md")
+    p.add_argument(
+        "--per-condition", type=int, help="trainers per γ (default 100; 40 with --search)"
+    )
+    p.add_argument("--seed", type=int, help="default 2; 1 with --search")
+    p.add_argument("--workers", type=int, help="processes (default: every core)")
+    p.add_argument(
+        "--search",
+        action="store_true",
+        help="search the grid for the best fit (minutes) instead of measuring the built-in one",
+    )
+    p.set_defaults(run=calibrate)
+    p = commands.add_parser("replicate", help=replicate.__doc__)
+    p.add_argument("--population", default="crowd", help=POPULATION_HELP)
+    p.add_argument("--seeds", type=int, default=10, help="replications of each experiment")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument(
+        "--preset", action="append", choices=sorted(PRESETS), help="only these (repeatable)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="base seed")
+    p.add_argument("--workers", type=int, help="processes (default: every core)")
+    p.add_argument("--db", help="database of a fitted population (default: the server's)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=replicate)
+    p = commands.add_parser("fit-trainers", help=fit_trainers.__doc__)
+    p.add_argument("experiment", help="experiment slug")
+    p.add_argument("--db", help="SQLAlchemy database URL (default: the server's)")
+    p.add_argument("--repeats", type=int, default=5, help="simulated trainers per held-out one")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(run=fit_trainers)
     return parser
 
 

@@ -1,8 +1,10 @@
-"""Wall time of simulating a whole experiment into a fresh SQLite database.
+"""Simulation speed: sessions per second on one core and on every core, and the wall time
+of simulating a whole experiment into a fresh SQLite database.
 
 Run: ``python benchmarks/simulate.py [--preset continuing-task] [--per-condition 25]``.
-Prints the time for the agent and trainer work alone, and for the whole command with every
-row written (the issue's target: continuing-task, 25 per condition, under 60 s).
+Prints sessions per second of ``tools.batch`` (what calibration, replication and power
+planning run) on 1 process and on ``--workers`` processes, the time for the agent and
+trainer work alone, and for ``kermitbot simulate`` with every row written.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from agent.presets import get_preset
 from agent.simulation import simulate_session
 from agent.trainers import get_population
 from app.db.session import Database, upgrade_schema
+from tools.batch import SessionJob, default_workers, run_jobs
 from tools.simulate import simulate_experiment
 
 
@@ -26,6 +29,7 @@ def main() -> None:
     parser.add_argument("--preset", default="continuing-task")
     parser.add_argument("--per-condition", type=int, default=25)
     parser.add_argument("--population", default="crowd")
+    parser.add_argument("--workers", type=int, default=default_workers())
     args = parser.parse_args()
     preset = get_preset(args.preset)
     population = get_population(args.population)
@@ -42,6 +46,20 @@ def main() -> None:
     print(
         f"  engine + trainers only : {engine_s:6.2f} s ({1e6 * engine_s / steps:.0f} µs per step)"
     )
+
+    jobs = [
+        SessionJob(c.name, c.run.to_dict(), population, sequence, c.run.learner.gamma)
+        for c, sequence in zip(
+            (preset.conditions[i % len(preset.conditions)] for i in range(sessions)),
+            np.random.SeedSequence(0).spawn(sessions),
+            strict=True,
+        )
+    ]
+    for workers in sorted({1, args.workers}):
+        began = time.perf_counter()
+        run_jobs(jobs, workers)
+        elapsed = time.perf_counter() - began
+        print(f"  tools.batch, {workers} process(es): {sessions / elapsed:7.1f} sessions/s")
 
     with tempfile.TemporaryDirectory() as folder:
         url = f"sqlite:///{Path(folder) / 'bench.db'}"

@@ -32,7 +32,7 @@ from agent.events import KeyPress, RunEnded, Shown, StepDue
 from agent.presets import AnalysisWindow, get_preset
 from agent.simulation import SimulatedSession, simulate_session
 from agent.timing import timing_of, timing_record
-from agent.trainers import Population, get_population
+from agent.trainers import Population
 from app.db.models import (
     Assignment,
     Condition,
@@ -48,6 +48,7 @@ from app.db.session import Database
 from app.experiments import create_from_preset
 from app.flow import balanced_choice
 from app.runs import credit_rows, feedback_row, step_row
+from tools.populations import population_named
 
 SIMULATION_EPOCH = datetime(2026, 1, 1, tzinfo=UTC)
 NETWORK_DELAY = 0.02  # virtual seconds from a press to the server, for server_time columns
@@ -67,7 +68,7 @@ class ConditionSummary:
 
 
 def default_slug(preset: str, population: str, seed: int) -> str:
-    return f"sim-{preset}-{population}-s{seed}"
+    return f"sim-{preset}-{population.replace(':', '-')}-s{seed}"
 
 
 def at(seconds: float) -> datetime:
@@ -87,8 +88,11 @@ def simulate_experiment(
     slug: str | None = None,
     progress: bool = True,
 ) -> tuple[str, list[ConditionSummary]]:
-    population = get_population(population_name)
     get_preset(preset)
+    try:
+        population = population_named(population_name, db.url)
+    except ValueError as error:
+        raise SimulationError(str(error)) from error
     slug = slug or default_slug(preset, population_name, seed)
     children = np.random.SeedSequence(seed).spawn(
         1 + per_condition * len(get_preset(preset).conditions)

@@ -2,13 +2,23 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from agent.credit import UniformDelay, interval_credit
 from agent.gridworld import DOWN, LEFT, RIGHT, UP, Task
-from agent.trainers import POPULATIONS, SeenStep, SimulatedTrainer, TrainerProfile, get_population
+from agent.trainers import (
+    POPULATIONS,
+    CrowdPopulation,
+    SeenStep,
+    SimulatedTrainer,
+    TrainerProfile,
+    get_population,
+    misplaced_credit,
+)
 
 STRICT = TrainerProfile(
     "strict",
@@ -38,14 +48,29 @@ def test_policy_shaping_rewards_shortest_path_moves_and_punishes_others(loop_maz
     assert [v for _, v in t.react(move(loop_maze, (4, 0), UP), 0.0)] == [-1.0]  # a bump
 
 
-def test_reaction_delays_are_a_few_hundred_milliseconds(loop_maze: Task) -> None:
+def test_reaction_delays_follow_the_gamma_density_of_002(loop_maze: Task) -> None:
     t = trainer(loop_maze, STRICT, seed=3)
     delays = np.array(
-        [t.react(move(loop_maze, (4, 0), LEFT), 10.0)[0][0] - 10.0 for _ in range(5000)]
+        [t.react(move(loop_maze, (4, 0), LEFT), 10.0)[0][0] - 10.0 for _ in range(20000)]
     )
-    assert delays.min() >= 0.10
-    assert delays.mean() == pytest.approx(0.10 + 2 * 0.16, abs=0.01)  # offset + shape·scale
-    assert 0.85 < np.mean((delays > 0.15) & (delays < 0.8)) < 0.95
+    assert delays.min() > 0.0
+    assert delays.mean() == pytest.approx(2.0 * 0.28, rel=0.02)  # shape · scale
+    for x in (0.15, 0.4, 0.8):  # Gamma(2, θ) by hand: 1 − e^(−x/θ)(1 + x/θ)
+        cdf = 1 - math.exp(-x / 0.28) * (1 + x / 0.28)
+        assert np.mean(delays <= x) == pytest.approx(cdf, abs=0.01)
+
+
+def test_misplaced_credit_matches_the_credit_module_on_sampled_delays() -> None:
+    """The closed-form shares against the credit module's own shares of sampled presses:
+    the move reacted to is shown during [0.8, 1.6), the one before during [0, 0.8)."""
+    rng = np.random.default_rng(12)
+    delays = rng.gamma(2.0, 0.28, 20000)
+    window = UniformDelay()
+    before = np.mean([interval_credit(window, 0.8 + d, 0.0, 0.8) for d in delays])
+    after = np.mean([interval_credit(window, 0.8 + d, 1.6, 1e9) for d in delays])
+    expected_before, expected_after = misplaced_credit()
+    assert before == pytest.approx(expected_before, abs=0.006)
+    assert after == pytest.approx(expected_after, abs=0.006)
 
 
 def test_goal_celebration_is_a_burst_of_rewards(loop_maze: Task) -> None:
@@ -77,11 +102,13 @@ def test_impatient_trainer_punishes_more(loop_maze: Task) -> None:
         values = [t.react(move(loop_maze, (0, 0), RIGHT, k), 0.0) for k in range(n)]
         return float(np.mean([bool(v) and v[0][1] < 0 for v in values]))
 
-    patient = punish_rate(trainer(loop_maze, profile, 6), 20)
+    patient = np.mean([punish_rate(trainer(loop_maze, profile, k), 20) for k in range(150)])
     impatient_trainer = trainer(loop_maze, profile, 6)
     punish_rate(impatient_trainer, 21)
-    later = punish_rate(impatient_trainer, 2000)
-    assert patient < 0.6 < later
+    later = punish_rate(impatient_trainer, 4000)
+    # by hand: patient (1 − 0.3) · 0.3; impatient (1 − 0.3 · 0.5) · (1 − 0.7 · 0.5)
+    assert patient == pytest.approx(0.7 * 0.3, abs=0.02)
+    assert later == pytest.approx(0.85 * 0.65, abs=0.02)
 
 
 def test_react_probability_and_bursts(loop_maze: Task) -> None:
@@ -94,15 +121,35 @@ def test_react_probability_and_bursts(loop_maze: Task) -> None:
 
 
 def test_populations_by_name_and_reproducible_draws() -> None:
-    assert {"crowd", "balanced", "negative"} <= set(POPULATIONS)
+    assert {"crowd", "balanced", "negative", "positive"} <= set(POPULATIONS)
     crowd = get_population("crowd")
     a = [crowd.draw(np.random.default_rng(9)) for _ in range(3)]
     b = [crowd.draw(np.random.default_rng(9)) for _ in range(3)]
     assert a == b
-    names = {crowd.draw(np.random.default_rng(s)).name for s in range(200)}
-    assert {"positive-shaper", "balanced-shaper", "celebrator", "adapter"} <= names
     with pytest.raises(KeyError):
         get_population("robots")
+
+
+def test_the_crowd_draws_its_parameters_from_their_distributions() -> None:
+    crowd = CrowdPopulation(bias_mean=0.3, bias_concentration=4.0, adaptation=0.5)
+    rng = np.random.default_rng(13)
+    profiles = [crowd.draw(rng) for _ in range(6000)]
+    noncompliant = [p for p in profiles if p.name == "noncompliant"]
+    assert len(noncompliant) / len(profiles) == pytest.approx(3 / 45, abs=0.01)
+    assert {p.react_probability for p in noncompliant} == {0.01}
+    compliant = [p for p in profiles if p.name == "crowd"]
+    react = np.array([p.react_probability for p in compliant])
+    assert react.min() >= 0.15 and react.max() <= 0.9
+    assert react.mean() == pytest.approx(0.525, abs=0.01)
+    bias = np.array([p.positive_bias for p in profiles])
+    assert bias.mean() == pytest.approx(0.3, abs=0.01)  # Beta(1.2, 2.8): mean 0.3
+    assert bias.var() == pytest.approx(0.3 * 0.7 / 5.0, rel=0.08)  # μ(1 − μ)/(κ + 1)
+    assert {p.adaptation for p in profiles} == {0.5}
+    scales = np.array([p.delay_scale for p in profiles])
+    assert scales.min() >= 0.28 * 0.8 and scales.max() <= 0.28 * 1.2
+    celebrations = np.array([p.celebration_presses for p in compliant])
+    assert celebrations.min() >= 1 and celebrations.mean() == pytest.approx(2.0, abs=0.05)
+    assert {p.celebration_presses for p in noncompliant} == {0}
 
 
 def test_negative_population_punishes_more_than_it_rewards(loop_maze: Task) -> None:

@@ -1,0 +1,389 @@
+"""Trainer profiles fitted to real participants' logs (``kermitbot simulate --population
+fitted:<experiment>``).
+
+A trainer's press answers one of the moves shown shortly before it, but the log does not say
+which. The fit is a mixture model solved by expectation–maximisation over *responses* (a
+press, or a burst of same-sign presses less than ``BURST_GAP_MAX`` apart, counted once):
+
+* a response at time τ answers move j (shown at t_j, on the participant's own clock) with
+  probability ∝ f(τ − t_j) · P(sign | kind of move j), over the moves shown in the
+  ``LOOKBACK_S`` before it; f is a Gamma reaction-delay density (002's family), and the kinds
+  of move are: along a shortest path, a harmless detour, a bump into a wall, into the pit,
+  into the water;
+* the M-step refits the Gamma by weighted maximum likelihood (Minka's closed-form
+  approximation of the shape) on the whole pilot, and each trainer's P(reward | kind) with a
+  uniform prior.
+
+The delay distribution is fitted for the population (individual delays are not identifiable
+from a few hundred presses at 0.8 s steps); everything else per trainer: the chance of
+responding to a move, the sign of feedback given the kind of move (as ``positive_bias`` and
+``mistake_rate`` of ``agent.trainers``), bursts, celebration at the water, and adaptation
+(the positive bias after ``patience`` steps without the water against before).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy import special
+
+from agent.engine import RunSpec
+from agent.events import KeyPress, Shown
+from agent.gridworld import Cell, Task, optimal_actions
+from agent.simulation import SimulatedSession
+from agent.timing import EPISODE_END_PAUSE_S, STEP_S
+from agent.trainers import DELAY_SCALE, DELAY_SHAPE, FittedPopulation, TrainerProfile
+
+BURST_GAP_MAX = 0.3
+"""Same-sign presses closer than this (seconds) are one response."""
+LOOKBACK_S = 3.0
+"""A response may answer any move shown in the 3 s before it."""
+KINDS = ("shortest", "detour", "bump", "pit", "goal")
+EM_ROUNDS = 40
+MIN_EVIDENCE = 5.0
+"""Responses (summed responsibilities) needed to estimate a habit from one stretch."""
+PATIENCE = TrainerProfile("default").patience
+
+
+@dataclass(frozen=True)
+class LoggedStep:
+    """One move as the participant saw it: shown at ``shown`` on their own clock."""
+
+    shown: float
+    prev: Cell
+    cell: Cell
+    action: int
+    goal: bool
+    pit: bool
+
+
+@dataclass(frozen=True)
+class TrainerLog:
+    participant: str
+    task: Task
+    steps: Sequence[LoggedStep]
+    presses: Sequence[tuple[float, float]]
+    """(time on the participant's clock, value) of each press, auto-repeats excluded."""
+    run: RunSpec | None = None
+    """The run they trained (to simulate fitted trainers in the same condition)."""
+    timing: tuple[float, float] = (STEP_S, EPISODE_END_PAUSE_S)
+    """The step period and the pause after the water it was driven at (``agent.timing``)."""
+
+
+@dataclass(frozen=True)
+class Response:
+    time: float
+    sign: int
+    presses: int
+    gaps: tuple[float, ...]
+
+
+def responses(presses: Sequence[tuple[float, float]]) -> list[Response]:
+    """Presses grouped into responses: same sign, each less than ``BURST_GAP_MAX`` after
+    the one before."""
+    found: list[Response] = []
+    times: list[float] = []
+    sign = 0
+    for t, value in sorted(presses):
+        s = 1 if value > 0 else -1
+        if times and s == sign and t - times[-1] < BURST_GAP_MAX:
+            times.append(t)
+            continue
+        if times:
+            found.append(Response(times[0], sign, len(times), tuple(np.diff(times))))
+        times, sign = [t], s
+    if times:
+        found.append(Response(times[0], sign, len(times), tuple(np.diff(times))))
+    return found
+
+
+def move_kinds(log: TrainerLog) -> list[int]:
+    best = optimal_actions(log.task)
+    kinds = []
+    for step in log.steps:
+        if step.goal:
+            kinds.append(KINDS.index("goal"))
+        elif step.pit:
+            kinds.append(KINDS.index("pit"))
+        elif step.action in best[log.task.state_of(step.prev)]:
+            kinds.append(KINDS.index("shortest"))
+        elif step.prev == step.cell:
+            kinds.append(KINDS.index("bump"))
+        else:
+            kinds.append(KINDS.index("detour"))
+    return kinds
+
+
+def impatience(log: TrainerLog) -> list[bool]:
+    """Whether each move came more than ``PATIENCE`` steps after the last water."""
+    since, flags = 0, []
+    for step in log.steps:
+        since = 0 if step.goal else since + 1
+        flags.append(since > PATIENCE)
+    return flags
+
+
+@dataclass
+class Candidates:
+    """For each response of one trainer: the moves it may answer and their delays."""
+
+    log: TrainerLog
+    responses: list[Response]
+    kinds: np.ndarray
+    impatient: np.ndarray
+    response_index: np.ndarray
+    step_index: np.ndarray
+    delay: np.ndarray
+
+    @classmethod
+    def of(cls, log: TrainerLog) -> Candidates:
+        found = responses(log.presses)
+        shown = np.array([s.shown for s in log.steps])
+        rows, cols, delays = [], [], []
+        for i, r in enumerate(found):
+            last = int(np.searchsorted(shown, r.time, side="left"))
+            for j in range(last - 1, -1, -1):
+                d = r.time - shown[j]
+                if d > LOOKBACK_S:
+                    break
+                if d > 0:
+                    rows.append(i)
+                    cols.append(j)
+                    delays.append(d)
+        return cls(
+            log,
+            found,
+            np.array(move_kinds(log), dtype=int),
+            np.array(impatience(log), dtype=bool),
+            np.array(rows, dtype=int),
+            np.array(cols, dtype=int),
+            np.array(delays, dtype=float),
+        )
+
+
+def gamma_logpdf(x: np.ndarray, shape: float, scale: float) -> np.ndarray:
+    return np.asarray(
+        (shape - 1) * np.log(x) - x / scale - special.gammaln(shape) - shape * math.log(scale)
+    )
+
+
+def weighted_gamma(x: np.ndarray, w: np.ndarray) -> tuple[float, float]:
+    """Weighted maximum-likelihood Gamma (Minka 2002's approximation of the shape)."""
+    total = w.sum()
+    mean = float((w * x).sum() / total)
+    s = math.log(mean) - float((w * np.log(x)).sum() / total)
+    shape = (3 - s + math.sqrt((s - 3) ** 2 + 24 * s)) / (12 * s)
+    return shape, mean / shape
+
+
+@dataclass
+class Fit:
+    delay_shape: float
+    delay_scale: float
+    positive: list[np.ndarray]
+    """Per trainer: P(reward | kind of move), in the order of ``KINDS``."""
+    responsibilities: list[np.ndarray]
+
+
+def expectation_maximisation(trainers: Sequence[Candidates], rounds: int = EM_ROUNDS) -> Fit:
+    shape, scale = DELAY_SHAPE, DELAY_SCALE
+    positive = [np.array([0.9, 0.5, 0.2, 0.1, 0.95]) for _ in trainers]
+    weights: list[np.ndarray] = [np.zeros(0) for _ in trainers]
+    for _ in range(rounds):
+        for k, c in enumerate(trainers):
+            if not len(c.delay):
+                weights[k] = np.zeros(0)
+                continue
+            signs = np.array([r.sign for r in c.responses])[c.response_index]
+            p = positive[k][c.kinds[c.step_index]]
+            like = np.exp(gamma_logpdf(c.delay, shape, scale)) * np.where(signs > 0, p, 1 - p)
+            totals = np.bincount(c.response_index, like, minlength=len(c.responses))
+            weights[k] = like / np.where(totals > 0, totals, 1.0)[c.response_index]
+        delays = np.concatenate([c.delay for c in trainers])
+        w = np.concatenate(weights)
+        if w.sum() > 0:
+            shape, scale = weighted_gamma(delays, w)
+        for k, c in enumerate(trainers):
+            if not len(c.delay):
+                continue
+            signs = np.array([r.sign for r in c.responses])[c.response_index]
+            kinds = c.kinds[c.step_index]
+            plus = np.bincount(kinds, weights[k] * (signs > 0), minlength=len(KINDS))
+            every = np.bincount(kinds, weights[k], minlength=len(KINDS))
+            positive[k] = (plus + 1) / (every + 2)
+    return Fit(shape, scale, positive, weights)
+
+
+@dataclass(frozen=True)
+class SignEvidence:
+    """One trainer's answers, summed over responsibilities: how often a kind of move was
+    answered and how often with a reward; detours split by impatience."""
+
+    answered: np.ndarray
+    rewarded: np.ndarray
+    detours: tuple[float, float, float, float]
+    """(answered, rewarded) while patient, then (answered, rewarded) while impatient."""
+
+    @property
+    def mistake_rate(self) -> float:
+        """Punished shortest-path moves and rewarded bumps: wrong keys (capped at 0.45)."""
+        shortest, bump = KINDS.index("shortest"), KINDS.index("bump")
+        answered = self.answered[shortest] + self.answered[bump]
+        if not answered:
+            return 0.0
+        wrong = self.answered[shortest] - self.rewarded[shortest] + self.rewarded[bump]
+        return float(min(0.45, wrong / answered))
+
+    def unmistaken(self, answered: float, rewarded: float) -> float:
+        """Rewards the trainer meant, of ``rewarded`` among ``answered`` answers."""
+        m = self.mistake_rate
+        return (rewarded - answered * m) / (1 - 2 * m)
+
+
+def sign_evidence(c: Candidates, weights: np.ndarray) -> SignEvidence:
+    n_kind = len(KINDS)
+    if not len(weights):
+        return SignEvidence(np.zeros(n_kind), np.zeros(n_kind), (0.0, 0.0, 0.0, 0.0))
+    signs = np.array([r.sign for r in c.responses])[c.response_index]
+    kinds = c.kinds[c.step_index]
+    rewarded = weights * (signs > 0)
+    detour = kinds == KINDS.index("detour")
+    late = c.impatient[c.step_index] & detour
+    early = ~c.impatient[c.step_index] & detour
+    return SignEvidence(
+        np.bincount(kinds, weights, minlength=n_kind),
+        np.bincount(kinds, rewarded, minlength=n_kind),
+        (
+            float(weights[early].sum()),
+            float(rewarded[early].sum()),
+            float(weights[late].sum()),
+            float(rewarded[late].sum()),
+        ),
+    )
+
+
+def pooled_adaptation(evidence: Sequence[SignEvidence]) -> float:
+    """The pilot's adaptation: 1 − (meant rewards of detours while impatient) / (while
+    patient), each a share of the answered detours, summed over trainers."""
+    early_n = sum(e.detours[0] for e in evidence)
+    late_n = sum(e.detours[2] for e in evidence)
+    if early_n < MIN_EVIDENCE or late_n < MIN_EVIDENCE:
+        return 0.0
+    early = sum(e.unmistaken(e.detours[0], e.detours[1]) for e in evidence) / early_n
+    late = sum(e.unmistaken(e.detours[2], e.detours[3]) for e in evidence) / late_n
+    return float(np.clip(1 - late / early, 0.0, 1.0)) if early > 0 else 0.0
+
+
+def profile_of(
+    c: Candidates, weights: np.ndarray, shape: float, scale: float, adaptation: float
+) -> TrainerProfile:
+    """One trainer's ``TrainerProfile`` from their responsibilities and the pilot's
+    adaptation. The positive bias is the one before adapting: an impatient answer counts as
+    1 / (1 − adaptation) of a patient one."""
+    evidence = sign_evidence(c, weights)
+    goal, shortest = KINDS.index("goal"), KINDS.index("shortest")
+    answered = evidence.answered
+    moves = np.bincount(c.kinds, minlength=len(KINDS))
+    # Answers to moves off the shortest path give the chance of responding at all; answers
+    # to shortest-path moves, relative to it, the chance of rewarding one.
+    off_path = [KINDS.index(k) for k in ("detour", "bump", "pit")]
+    off_moves = moves[off_path].sum()
+    react = float(min(1.0, answered[off_path].sum() / off_moves)) if off_moves else 0.0
+    on_path = float(answered[shortest] / moves[shortest]) if moves[shortest] else 0.0
+    if not off_moves:
+        react = on_path
+    reward_optimal = float(min(1.0, on_path / react)) if react > 0 else 1.0
+    mistake = evidence.mistake_rate
+    early_n, early_plus, late_n, late_plus = evidence.detours
+    keep = max(1.0 - adaptation, 0.05)
+    meant = evidence.unmistaken(early_n, early_plus) + evidence.unmistaken(late_n, late_plus) / keep
+    bias = float(np.clip(meant / (early_n + late_n), 0.0, 1.0)) if early_n + late_n else 0.0
+    goal_steps = int(np.sum(c.kinds == goal))
+    presses_at_goal = 0.0
+    if len(weights) and goal_steps:
+        sizes = np.array([r.presses for r in c.responses])[c.response_index]
+        at_goal = c.kinds[c.step_index] == goal
+        answered_goals = float(weights[at_goal].sum())
+        # a celebrating trainer answers most arrivals; their burst is the mean answer's size
+        if answered_goals / goal_steps >= 0.5:
+            presses_at_goal = float(weights[at_goal] @ sizes[at_goal]) / answered_goals
+    answers_goal = np.zeros(len(c.responses), dtype=bool)
+    if len(weights):
+        best = np.full(len(c.responses), -1.0)
+        for row, col, w in zip(c.response_index, c.step_index, weights, strict=True):
+            if w > best[row]:
+                best[row] = w
+                answers_goal[row] = c.kinds[col] == goal
+    non_goal = [r for r, g in zip(c.responses, answers_goal, strict=True) if not g]
+    bursts = [r for r in non_goal if r.presses > 1]
+    gaps = [g for r in bursts for g in r.gaps]
+    return TrainerProfile(
+        f"fitted:{c.log.participant}",
+        react_probability=react,
+        delay_shape=shape,
+        delay_scale=scale,
+        burst_probability=len(bursts) / len(non_goal) if non_goal else 0.0,
+        burst_max=max([2, *(r.presses for r in bursts)]),
+        burst_gap=float(np.median(gaps)) if gaps else TrainerProfile("default").burst_gap,
+        reward_optimal=reward_optimal,
+        punish_suboptimal=1.0,
+        positive_bias=bias,
+        celebration_presses=round(presses_at_goal),
+        mistake_rate=mistake,
+        adaptation=adaptation,
+    )
+
+
+def fit_profiles(
+    logs: Sequence[TrainerLog], rounds: int = EM_ROUNDS
+) -> tuple[list[TrainerProfile], Fit]:
+    trainers = [Candidates.of(log) for log in logs]
+    fit = expectation_maximisation(trainers, rounds)
+    pairs = list(zip(trainers, fit.responsibilities, strict=True))
+    adaptation = pooled_adaptation([sign_evidence(c, w) for c, w in pairs])
+    profiles = [profile_of(c, w, fit.delay_shape, fit.delay_scale, adaptation) for c, w in pairs]
+    # A habit a trainer had no occasion to show (no water reached, no detour answered) is
+    # the pilot's median habit, not zero.
+    goal, detour = KINDS.index("goal"), KINDS.index("detour")
+    saw_goal = [bool(np.any(c.kinds == goal)) for c in trainers]
+    saw_detour = [bool(np.any(c.kinds[c.step_index] == detour)) for c in trainers]
+    celebration = [
+        p.celebration_presses for p, seen in zip(profiles, saw_goal, strict=True) if seen
+    ]
+    bias = [p.positive_bias for p, seen in zip(profiles, saw_detour, strict=True) if seen]
+    for k, p in enumerate(profiles):
+        if not saw_goal[k] and celebration:
+            p = replace(p, celebration_presses=round(float(np.median(celebration))))
+        if not saw_detour[k] and bias:
+            p = replace(p, positive_bias=float(np.median(bias)))
+        profiles[k] = p
+    return profiles, fit
+
+
+def fitted_population(name: str, logs: Sequence[TrainerLog]) -> FittedPopulation:
+    profiles, fit = fit_profiles(logs)
+    return FittedPopulation(
+        name,
+        f"{len(profiles)} trainers fitted to their logs; reaction delay "
+        f"Gamma({fit.delay_shape:.2f}, {fit.delay_scale:.3f}) s",
+        tuple(profiles),
+    )
+
+
+def log_of_simulation(
+    participant: str, session: SimulatedSession, run: RunSpec | None = None
+) -> TrainerLog:
+    """The log a simulated session leaves: what a fit of real participants reads."""
+    shown = {e.step: e.time for e in session.events if isinstance(e, Shown)}
+    logged = [
+        LoggedStep(shown[s.step], s.cell, s.next_cell, s.action, s.goal, s.pit)
+        for s in session.steps
+        if s.step in shown
+    ]
+    presses = [(e.time, e.value) for e in session.events if isinstance(e, KeyPress)]
+    return TrainerLog(
+        participant, session.engine.task, logged, presses, run, (session.step_s, session.pause_s)
+    )

@@ -1,0 +1,89 @@
+"""Trainer profiles fitted to logs: the parts by hand, the whole by recovering known trainers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from agent.fitting import fit_profiles, log_of_simulation, responses, weighted_gamma
+from agent.presets import get_preset
+from agent.simulation import simulate_session
+from agent.trainers import TrainerProfile
+
+
+def test_presses_of_one_sign_close_together_are_one_response() -> None:
+    presses = [(1.0, 1.0), (1.1, 1.0), (1.35, 1.0), (1.7, 1.0), (1.75, -1.0), (3.0, -1.0)]
+    found = responses(presses)
+    assert [(r.time, r.sign, r.presses) for r in found] == [
+        (1.0, 1, 3),
+        (1.7, 1, 1),
+        (1.75, -1, 1),
+        (3.0, -1, 1),
+    ]
+    assert found[0].gaps == pytest.approx((0.1, 0.25))
+
+
+def test_weighted_gamma_is_the_maximum_likelihood_fit() -> None:
+    rng = np.random.default_rng(1)
+    x = rng.gamma(2.5, 0.2, 20000)
+    shape, scale = weighted_gamma(x, np.ones_like(x))
+    mle_shape, _, mle_scale = stats.gamma.fit(x, floc=0)
+    assert shape == pytest.approx(mle_shape, rel=0.01)
+    assert scale == pytest.approx(mle_scale, rel=0.01)
+    # weights act as repetitions: half the sample counted twice
+    doubled = np.concatenate([x, x[:10000]])
+    weights = np.concatenate([np.ones(10000) * 2, np.ones(10000)])
+    assert weighted_gamma(x, weights) == pytest.approx(weighted_gamma(doubled, np.ones(30000)))
+
+
+TRUTH = TrainerProfile(
+    "truth",
+    react_probability=0.5,
+    delay_shape=3.0,
+    delay_scale=0.15,
+    positive_bias=0.25,
+    reward_optimal=0.8,
+    mistake_rate=0.03,
+    celebration_presses=2,
+    burst_probability=0.2,
+    burst_gap=0.1,
+    adaptation=0.5,
+)
+
+
+def test_the_fit_recovers_the_trainers_that_made_the_logs() -> None:
+    """Twenty pilots simulated from one known profile: the fit, which sees only their logs
+    (shown times and presses), finds that profile again."""
+    run = get_preset("continuing-task").conditions[3].run
+    logs = []
+    for i in range(20):
+        rng = np.random.default_rng(100 + i)
+        session = simulate_session(run, i, TRUTH, rng)
+        logs.append(log_of_simulation(f"p{i}", session, run))
+    profiles, fit = fit_profiles(logs)
+    assert fit.delay_shape * fit.delay_scale == pytest.approx(0.45, rel=0.05)  # mean delay
+    assert fit.delay_shape == pytest.approx(3.0, rel=0.15)
+
+    def mean(field: str) -> float:
+        return float(np.mean([getattr(p, field) for p in profiles]))
+
+    assert mean("react_probability") == pytest.approx(0.5, abs=0.04)
+    assert mean("positive_bias") == pytest.approx(0.25, abs=0.06)
+    assert mean("mistake_rate") == pytest.approx(0.03, abs=0.02)  # answers misattributed count
+    assert mean("burst_probability") == pytest.approx(0.2, abs=0.04)
+    assert mean("reward_optimal") == pytest.approx(0.8, abs=0.06)
+    adaptations = {p.adaptation for p in profiles}  # one, the pilot's
+    assert len(adaptations) == 1 and adaptations.pop() == pytest.approx(0.5, abs=0.15)
+    assert {p.celebration_presses for p in profiles} == {2}
+    assert [p.burst_gap for p in profiles] == pytest.approx([0.1] * len(profiles))
+
+
+def test_a_trainer_who_never_pressed_is_fitted_as_one_who_does_not_respond() -> None:
+    run = get_preset("continuing-task").conditions[3].run
+    rng = np.random.default_rng(3)
+    silent = TrainerProfile("silent", react_probability=0.0, celebration_presses=0)
+    log = log_of_simulation("p", simulate_session(run, 3, silent, rng), run)
+    assert log.presses == []
+    (profile,), _ = fit_profiles([log])
+    assert profile.react_probability == 0.0 and profile.celebration_presses == 0

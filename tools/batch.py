@@ -1,0 +1,151 @@
+"""Many simulated sessions at once, on every core, measured as the analysis measures them.
+
+Calibration, replication and power planning all need thousands of simulated sessions and
+nothing but what the analysis reads of them, so a session here comes back as a
+``SessionOutcome`` (its steps' goal and pit flags, its presses, its final Ĥ) instead of
+rows in a database. Each session is seeded by its own ``SeedSequence``: the outcome of a job
+does not depend on which process ran it or in what order, so results are the same on one
+core or many.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from multiprocessing import get_context
+from typing import Any, TypeVar
+
+import numpy as np
+
+from agent.engine import RunSpec
+from agent.events import KeyPress
+from agent.posttraining import has_positive_circuit
+from agent.presets import AnalysisWindow
+from agent.simulation import simulate_session
+from agent.timing import timing_of
+from agent.trainers import Population, TrainerProfile
+from analysis.metrics import ParticipantMetrics, exclusion, measure
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+@dataclass(frozen=True)
+class SessionJob:
+    """One simulated participant: a condition's run, a trainer drawn from ``population``."""
+
+    condition: str
+    run_spec: dict[str, Any]
+    population: Population
+    seed: np.random.SeedSequence
+    gamma: float | None = None
+
+
+@dataclass(frozen=True)
+class SessionOutcome:
+    condition: str
+    gamma: float | None
+    profile: TrainerProfile
+    run_spec: dict[str, Any]
+    goals: tuple[bool, ...]
+    pits: tuple[bool, ...]
+    td_updates: tuple[int, ...]
+    presses: tuple[tuple[float, int], ...]
+    """(value, step on screen) of every press."""
+    end_reason: str
+    positive_circuit: bool
+    """Does the final Ĥ have a net-positive circuit reachable from the start (001)?"""
+
+    @property
+    def steps(self) -> int:
+        return len(self.goals)
+
+    def metrics(self, window: AnalysisWindow, index: int = 0) -> ParticipantMetrics:
+        """The analysis's own measures and exclusions (``analysis.metrics``)."""
+        spec = RunSpec.from_dict(self.run_spec)
+        m = ParticipantMetrics(
+            participant_id=index,
+            condition=self.condition,
+            algorithm=spec.learner.algorithm,
+            gamma=spec.learner.gamma,
+            episodic=spec.task.episodic,
+            simulated=True,
+            run_id=index,
+        )
+        run = {"run_spec": self.run_spec, "end_reason": self.end_reason}
+        steps = [
+            {"goal": g, "pit": p, "td_updates": u}
+            for g, p, u in zip(self.goals, self.pits, self.td_updates, strict=True)
+        ]
+        presses = [{"value": v, "step_on_screen": s} for v, s in self.presses]
+        measure(m, run, steps, presses, window, {})
+        m.excluded = exclusion({"simulated": True}, run, m, include_simulated=True)
+        m.extra["positive_circuit"] = self.positive_circuit
+        return m
+
+
+def run_job(job: SessionJob) -> SessionOutcome:
+    rng = np.random.default_rng(job.seed)
+    profile = job.population.draw(rng)
+    engine_seed = int(rng.integers(2**31))
+    step_s, pause_s = timing_of(job.run_spec)
+    result = simulate_session(
+        RunSpec.from_dict(job.run_spec), engine_seed, profile, rng, step_s=step_s, pause_s=pause_s
+    )
+    engine = result.engine
+    finished = result.finished
+    assert finished is not None
+    return SessionOutcome(
+        condition=job.condition,
+        gamma=job.gamma,
+        profile=profile,
+        run_spec=job.run_spec,
+        goals=tuple(s.goal for s in result.steps),
+        pits=tuple(s.pit for s in result.steps),
+        td_updates=tuple(s.td_updates for s in result.steps),
+        presses=tuple(
+            (e.value, e.step_on_screen) for e in result.events if isinstance(e, KeyPress)
+        ),
+        end_reason=finished.reason,
+        positive_circuit=has_positive_circuit(engine.task, engine.learner.reward_table()),
+    )
+
+
+def default_workers() -> int:
+    return max(1, min(os.cpu_count() or 1, 8))
+
+
+def parallel_map(
+    work: Callable[[T], R],
+    items: Sequence[T],
+    workers: int | None = None,
+    progress: Callable[[Iterable[R], int], Iterable[R]] | None = None,
+) -> list[R]:
+    """``[work(i) for i in items]`` on ``workers`` processes, in order."""
+    workers = default_workers() if workers is None else workers
+    results: Iterator[R]
+    if workers <= 1 or len(items) <= 1:
+        results = map(work, items)
+        return list(progress(results, len(items)) if progress else results)
+    chunk = max(1, min(16, math.ceil(len(items) / (workers * 8))))
+    with ProcessPoolExecutor(workers, mp_context=get_context("fork")) as pool:
+        results = pool.map(work, items, chunksize=chunk)
+        return list(progress(results, len(items)) if progress else results)
+
+
+def run_jobs(
+    jobs: Sequence[SessionJob], workers: int | None = None, desc: str | None = None
+) -> list[SessionOutcome]:
+    """Every job's outcome, in the jobs' order; a progress bar when ``desc`` is given."""
+    progress = None
+    if desc is not None:
+        from tqdm import tqdm
+
+        def progress(items: Iterable[SessionOutcome], total: int) -> Iterable[SessionOutcome]:
+            bar: Iterable[SessionOutcome] = tqdm(items, total=total, desc=desc, unit="session")
+            return bar
+
+    return parallel_map(run_job, jobs, workers, progress)

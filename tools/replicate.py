@@ -1,0 +1,336 @@
+"""``kermitbot replicate``: would the papers' results replicate, and with what variance?
+
+Every preset is simulated at the papers' sample sizes (subjects after filtering) for K
+seeds: each condition enrols trainers until as many as the paper analysed are retained by
+the papers' exclusions, then the analysis's own measures and named tests
+(``analysis.analyze.named_tests``) are computed exactly as for a real experiment. The result
+sets, for each condition, the paper's success count beside the simulated mean and spread,
+and for each named test the paper's p-value and direction beside the share of seeds that
+reproduce it.
+
+**Reproduces**, at α = 0.05: where the paper's test was significant, a seed's test is
+significant with the same better condition (or the same sign of ρ); where it was not, a
+seed's test is not significant either. The share with the same direction, significant or
+not, is given beside it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agent.presets import PRESETS, get_preset
+from agent.trainers import Population
+from analysis.analyze import named_tests
+from analysis.metrics import ParticipantMetrics
+from analysis.papers import PAPER_RESULTS, PaperTest
+from analysis.stats import TestResult
+from tools.batch import SessionJob, SessionOutcome, run_jobs
+
+ALPHA = 0.05
+ENROL_MARGIN = 1.25
+"""Trainers enrolled per analysed one: enough that exclusions almost never leave a
+condition short (a short condition is reported)."""
+
+
+@dataclass
+class StudyResult:
+    """One simulated replication of one paper experiment."""
+
+    preset: str
+    seed: int
+    analysed: dict[str, int]
+    successes: dict[str, int]
+    tests: list[TestResult]
+
+
+@dataclass
+class ReplicatedTest:
+    paper: PaperTest
+    p_values: list[float | None] = field(default_factory=list)
+    directions: list[str | None] = field(default_factory=list)
+
+    def expected_direction(self) -> str | None:
+        if self.paper.rho_sign is not None:
+            return "positive" if self.paper.rho_sign > 0 else "negative"
+        return self.paper.better
+
+    def paper_significant(self) -> bool:
+        return self.paper.p < ALPHA
+
+    def reproduced(self) -> list[bool]:
+        same = [d == self.expected_direction() for d in self.directions]
+        significant = [p is not None and p < ALPHA for p in self.p_values]
+        if self.paper_significant():
+            return [s and d for s, d in zip(significant, same, strict=True)]
+        return [p is not None and not s for p, s in zip(self.p_values, significant, strict=True)]
+
+    def summary(self) -> dict[str, Any]:
+        computed = [p for p in self.p_values if p is not None]
+        return {
+            "test": self.paper.name,
+            "groups": list(self.paper.groups),
+            "paper": self.paper.printed(),
+            "paper_p": self.paper.p,
+            "paper_direction": self.expected_direction(),
+            "source": self.paper.source,
+            "seeds": len(self.p_values),
+            "computed": len(computed),
+            "median_p": float(np.median(computed)) if computed else None,
+            "share_significant": float(np.mean([p < ALPHA for p in computed]))
+            if computed
+            else None,
+            "share_same_direction": float(
+                np.mean([d == self.expected_direction() for d in self.directions])
+            ),
+            "share_reproduced": float(np.mean(self.reproduced())),
+        }
+
+
+def condition_rows(preset: str) -> list[dict[str, Any]]:
+    """A preset's conditions as the analysis reads them from the database."""
+    return [
+        {
+            "name": c.name,
+            "algorithm": c.run.learner.algorithm,
+            "gamma": c.run.learner.gamma,
+            "episodic": c.run.task.episodic,
+            "pit": c.run.task.pit,
+        }
+        for c in get_preset(preset).conditions
+    ]
+
+
+def study_jobs(preset: str, population: Population, seed: int, base_seed: int) -> list[SessionJob]:
+    paper = PAPER_RESULTS[preset]
+    jobs = []
+    for k, condition in enumerate(get_preset(preset).conditions):
+        enrol = math.ceil(paper.condition(condition.name).analysed * ENROL_MARGIN) + 2
+        key = [base_seed, sorted(PRESETS).index(preset), seed, k]
+        for sequence in np.random.SeedSequence(key).spawn(enrol):
+            jobs.append(
+                SessionJob(
+                    condition.name,
+                    condition.run.to_dict(),
+                    population,
+                    sequence,
+                    gamma=condition.run.learner.gamma,
+                )
+            )
+    return jobs
+
+
+def analyse_study(preset: str, seed: int, outcomes: Sequence[SessionOutcome]) -> StudyResult:
+    """The first trainers retained in each condition, up to the paper's count, analysed."""
+    paper = PAPER_RESULTS[preset]
+    window = get_preset(preset).analysis
+    kept: list[ParticipantMetrics] = []
+    for condition in paper.conditions:
+        retained = [
+            m
+            for m in (
+                o.metrics(window, i)
+                for i, o in enumerate(outcomes)
+                if o.condition == condition.name
+            )
+            if m.excluded is None
+        ]
+        kept += retained[: condition.analysed]
+    tests = named_tests(condition_rows(preset), kept, window)
+    return StudyResult(
+        preset,
+        seed,
+        {c.name: sum(m.condition == c.name for m in kept) for c in paper.conditions},
+        {
+            c.name: sum(m.condition == c.name and m.success == "full" for m in kept)
+            for c in paper.conditions
+        },
+        tests,
+    )
+
+
+@dataclass
+class Replication:
+    population: str
+    seeds: int
+    base_seed: int
+    studies: dict[str, list[StudyResult]]
+
+    def tests(self, preset: str) -> list[ReplicatedTest]:
+        found = []
+        for paper_test in PAPER_RESULTS[preset].tests:
+            replication = ReplicatedTest(paper_test)
+            for study in self.studies[preset]:
+                match = next(
+                    (
+                        t
+                        for t in study.tests
+                        if t.name == paper_test.name and set(t.groups) == set(paper_test.groups)
+                    ),
+                    None,
+                )
+                replication.p_values.append(match.p_value if match else None)
+                replication.directions.append(match.better if match else None)
+            found.append(replication)
+        return found
+
+    def conditions(self, preset: str) -> list[dict[str, Any]]:
+        rows = []
+        for c in PAPER_RESULTS[preset].conditions:
+            counts = [s.successes[c.name] for s in self.studies[preset]]
+            analysed = [s.analysed[c.name] for s in self.studies[preset]]
+            rows.append(
+                {
+                    "condition": c.name,
+                    "paper_analysed": c.analysed,
+                    "paper_successes": c.successes,
+                    "paper_source": c.source,
+                    "simulated_mean": float(np.mean(counts)),
+                    "simulated_sd": float(np.std(counts, ddof=1)) if len(counts) > 1 else 0.0,
+                    "simulated_min": int(min(counts)),
+                    "simulated_max": int(max(counts)),
+                    "short_seeds": sum(a < c.analysed for a in analysed),
+                    "counts": counts,
+                }
+            )
+        return rows
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "population": self.population,
+            "seeds": self.seeds,
+            "base_seed": self.base_seed,
+            "alpha": ALPHA,
+            "presets": {
+                preset: {
+                    "source": PAPER_RESULTS[preset].source,
+                    "conditions": self.conditions(preset),
+                    "tests": [t.summary() for t in self.tests(preset)],
+                }
+                for preset in self.studies
+            },
+        }
+
+
+def replicate(
+    population: Population,
+    seeds: int,
+    presets: Sequence[str] = tuple(PAPER_RESULTS),
+    workers: int | None = None,
+    base_seed: int = 0,
+    progress: bool = True,
+) -> Replication:
+    plan: list[tuple[str, int, int, int]] = []  # preset, seed, first job, end
+    jobs: list[SessionJob] = []
+    for preset in presets:
+        for seed in range(seeds):
+            made = study_jobs(preset, population, seed, base_seed)
+            plan.append((preset, seed, len(jobs), len(jobs) + len(made)))
+            jobs += made
+    outcomes = run_jobs(jobs, workers, desc="replicating" if progress else None)
+    studies: dict[str, list[StudyResult]] = {p: [] for p in presets}
+    for preset, seed, begin, end in plan:
+        studies[preset].append(analyse_study(preset, seed, outcomes[begin:end]))
+    return Replication(population.name, seeds, base_seed, studies)
+
+
+def fmt_share(value: float | None) -> str:
+    return "—" if value is None else f"{100 * value:.0f} %"
+
+
+def fmt_p(value: float | None) -> str:
+    return "—" if value is None else f"{value:.4f}"
+
+
+def replication_markdown(replication: Replication, figures: dict[str, str]) -> str:
+    data = replication.to_dict()
+    lines = [
+        f"# Replication of the papers' experiments: population `{replication.population}`",
+        "",
+        f"{replication.seeds} simulated replications of each experiment at the papers' sample",
+        "sizes (subjects after filtering), analysed as a real experiment is. A seed",
+        f"**reproduces** a test at α = {ALPHA}: where the paper's test was significant, the",
+        "seed's is significant in the same direction; where it was not, the seed's is not.",
+        "",
+    ]
+    for preset, section in data["presets"].items():
+        lines += [
+            f"## `{preset}` ({section['source']})",
+            "",
+            "| condition | paper: full successes / analysed | simulated: mean ± sd (min–max) |",
+            "|---|---|---|",
+        ]
+        for c in section["conditions"]:
+            paper = (
+                f"{c['paper_successes']} / {c['paper_analysed']}"
+                if c["paper_successes"] is not None
+                else f"— / {c['paper_analysed']} ({c['paper_source']})"
+            )
+            short = f"; {c['short_seeds']} seeds short of trainers" if c["short_seeds"] else ""
+            lines.append(
+                f"| {c['condition']} | {paper} | {c['simulated_mean']:.1f} ± "
+                f"{c['simulated_sd']:.1f} ({c['simulated_min']}–{c['simulated_max']}){short} |"
+            )
+        lines += [
+            "",
+            "| test | groups | paper | simulated median p | significant | same direction "
+            "| reproduces |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for t in section["tests"]:
+            direction = f", {t['paper_direction']}" if t["paper_direction"] else ""
+            groups = " vs ".join(t["groups"]) if len(t["groups"]) <= 2 else "all γ"
+            lines.append(
+                f"| {t['test']} | {groups} | {t['paper']}{direction} | {fmt_p(t['median_p'])} | "
+                f"{fmt_share(t['share_significant'])} | {fmt_share(t['share_same_direction'])} | "
+                f"**{fmt_share(t['share_reproduced'])}** |"
+            )
+        if preset in figures:
+            lines += ["", f"![{preset}]({figures[preset]})"]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def success_figure(replication: Replication, preset: str, folder: Path) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = replication.conditions(preset)
+    figure, ax = plt.subplots(figsize=(1.4 * len(rows) + 2, 3.6))
+    label = "paper"
+    for i, row in enumerate(rows):
+        rates = np.array(row["counts"]) / row["paper_analysed"]
+        ax.boxplot([rates], positions=[i], widths=0.5, showfliers=False)
+        jitter = np.random.default_rng(i).uniform(-0.12, 0.12, len(rates))
+        ax.scatter(i + jitter, rates, s=10, color="#2b6cb0", alpha=0.6, zorder=3)
+        if row["paper_successes"] is not None:
+            paper_rate = row["paper_successes"] / row["paper_analysed"]
+            ax.scatter([i], [paper_rate], marker="D", s=60, color="#c53030", zorder=4, label=label)
+            label = "_"
+    if label != "paper":
+        ax.legend(loc="upper right")
+    ax.set_xticks(range(len(rows)), [r["condition"] for r in rows])
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_ylabel("full success rate")
+    ax.set_title(f"{preset}: simulated seeds (blue) and the paper (red)")
+    folder.mkdir(parents=True, exist_ok=True)
+    name = f"replication-{preset}.png"
+    figure.savefig(folder / name, dpi=120, bbox_inches="tight")
+    plt.close(figure)
+    return name
+
+
+def write_replication(replication: Replication, out: Path) -> list[Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    figures = {preset: success_figure(replication, preset, out) for preset in replication.studies}
+    (out / "replication.json").write_text(json.dumps(replication.to_dict(), indent=2))
+    (out / "replication.md").write_text(replication_markdown(replication, figures))
+    return [out / "replication.md", out / "replication.json", *(out / f for f in figures.values())]
