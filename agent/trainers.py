@@ -190,18 +190,21 @@ class CrowdPopulation:
     name: str = "crowd"
     description: str = (
         "Calibrated on how the papers' trainers behaved (docs/calibration.md): reaction "
-        "delays of 002, positive bias and adaptation fitted to 001's reward ratios and "
-        "positive circuits, a few barely compliant."
+        "delays of 002; positive bias, adaptation and a share who only punish fitted to "
+        "001's reward ratios and positive circuits; a few barely compliant."
     )
-    bias_mean: float = 0.5
+    bias_mean: float = 0.3
     """Mean of the Beta distribution of ``positive_bias`` over trainers (fitted)."""
-    bias_concentration: float = 2.0
+    bias_concentration: float = 10.0
     """Its concentration α + β (fitted): low means trainers differ a lot."""
     reward_mean: float = 1.0
     """Mean of the Beta distribution (same concentration) of ``reward_optimal`` over
     trainers, the chance of rewarding a shortest-path move when responding (fitted)."""
-    adaptation: float = 0.9
+    adaptation: float = 0.5
     """Every trainer's ``adaptation`` (fitted)."""
+    punisher_share: float = 0.1
+    """Trainers who only punish: never reward, never celebrate (fitted; 000 names "giving
+    only negative reward" as a strategy that works in the episodic task)."""
     noncompliant_share: float = 3 / 45
     """001, fn. 11: 3 of 45 subjects removed for insufficient feedback."""
     noncompliant_rate: float = 0.01
@@ -220,13 +223,16 @@ class CrowdPopulation:
         bias = beta(rng, self.bias_mean, self.bias_concentration)
         reward = beta(rng, self.reward_mean, self.bias_concentration)
         noncompliant = rng.random() < self.noncompliant_share
+        punisher = not noncompliant and rng.random() < self.punisher_share
         react = self.noncompliant_rate if noncompliant else float(rng.uniform(*self.react_range))
         scale = DELAY_SCALE * (1 + rng.uniform(-self.delay_scale_spread, self.delay_scale_spread))
         celebration = 1 + int(rng.poisson(max(0.0, self.celebration_mean - 1.0)))
         if noncompliant:
             celebration = 0  # they barely press at all (001, fn. 11)
+        if punisher:
+            bias, reward, celebration = 0.0, 0.0, 0
         return TrainerProfile(
-            "noncompliant" if noncompliant else "crowd",
+            "noncompliant" if noncompliant else "punisher" if punisher else "crowd",
             react_probability=react,
             delay_scale=float(scale),
             positive_bias=bias,

@@ -99,6 +99,7 @@ def simulate(args: argparse.Namespace) -> int:
             args.seed,
             args.slug,
             not args.quiet,
+            args.workers,
         )
     except (SimulationError, KeyError) as error:
         print(f"kermitbot simulate: {error}")
@@ -277,6 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--db", help="SQLAlchemy database URL (default: the server's)")
     p.add_argument("--slug", help="experiment slug (default sim-PRESET-POPULATION-sSEED)")
+    p.add_argument("--workers", type=int, help="processes (default: every core)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=simulate)
     p = commands.add_parser("bots", help=bots.__doc__)

@@ -136,6 +136,22 @@ def parallel_map(
         return list(progress(results, len(items)) if progress else results)
 
 
+def parallel_imap(
+    work: Callable[[T], R], items: Sequence[T], workers: int | None = None
+) -> Iterator[R]:
+    """``work(i)`` for each item on ``workers`` processes, yielded in order as they come."""
+    workers = default_workers() if workers is None else workers
+    if workers <= 1 or len(items) <= 1:
+        yield from map(work, items)
+        return
+    chunk = max(1, min(4, math.ceil(len(items) / (workers * 8))))
+    pool = ProcessPoolExecutor(workers, mp_context=get_context("fork"))
+    try:
+        yield from pool.map(work, items, chunksize=chunk)
+    finally:  # a consumer that stops early does not wait for the rest
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
 def run_jobs(
     jobs: Sequence[SessionJob], workers: int | None = None, desc: str | None = None
 ) -> list[SessionOutcome]:

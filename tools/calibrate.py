@@ -36,7 +36,7 @@ from tools.batch import SessionJob, SessionOutcome, run_jobs
 CALIBRATION_PRESET = "episodic-discount"
 COMPLIANT_PRESSES_PER_STEP = 0.02
 """The papers' exclusion: fewer than 2 presses per 100 steps is non-compliance."""
-FIT_PER_CONDITION = 40
+FIT_PER_CONDITION = 30
 FIT_SEED = 1
 """The search that chose the built-in values: trainers per γ and seed (``--search``)."""
 
@@ -100,11 +100,13 @@ CHECKED = (
 """Behaviour the fit does not use, reported beside the paper's value."""
 
 GRID: dict[str, tuple[float, ...]] = {
-    "bias_mean": (0.05, 0.15, 0.3, 0.5),
+    "bias_mean": (0.15, 0.3, 0.5, 0.7),
     "bias_concentration": (0.5, 2.0, 10.0),
-    "reward_mean": (0.4, 0.6, 0.8, 1.0),
+    "reward_mean": (0.7, 1.0),
     "adaptation": (0.0, 0.5, 0.9),
+    "punisher_share": (0.0, 0.1, 0.2, 0.3),
 }
+"""An earlier search over reward_mean 0.4–1.0 without punishers preferred 1.0 throughout."""
 
 
 def ratio(outcome: SessionOutcome) -> float:
@@ -223,6 +225,12 @@ def parameter_rows(population: CrowdPopulation) -> list[tuple[str, object, str, 
             population.reward_mean,
             "fitted; 000: trainers reward when the agent acts as they would have",
             "mean chance of rewarding a shortest-path move when responding (Beta)",
+        ),
+        (
+            "`punisher_share`",
+            population.punisher_share,
+            "fitted; 000: 'giving only negative reward' as a strategy",
+            "trainers who only punish (no reward, no celebration)",
         ),
         (
             "`adaptation`",

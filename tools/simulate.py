@@ -48,6 +48,7 @@ from app.db.session import Database
 from app.experiments import create_from_preset
 from app.flow import balanced_choice
 from app.runs import credit_rows, feedback_row, step_row
+from tools.batch import parallel_imap
 from tools.populations import population_named
 
 SIMULATION_EPOCH = datetime(2026, 1, 1, tzinfo=UTC)
@@ -87,6 +88,7 @@ def simulate_experiment(
     seed: int,
     slug: str | None = None,
     progress: bool = True,
+    workers: int | None = None,
 ) -> tuple[str, list[ConditionSummary]]:
     get_preset(preset)
     try:
@@ -123,32 +125,32 @@ def simulate_experiment(
         conditions = list(experiment.conditions)
         experiment_id = experiment.id
     counts = {c.name: 0 for c in conditions}
-    indexes: Iterable[int] = range(len(children) - 1)
+    # Assignment is sequential (each depends on the counts so far) and cheap; the sessions
+    # are simulated on every core, each continuing its participant's own generator, and
+    # written in order, so the rows are the same on any number of processes.
+    plan: list[tuple[Condition, dict[str, Any]]] = []
+    jobs: list[ParticipantJob] = []
+    for i in range(len(children) - 1):
+        rng = np.random.default_rng(children[i + 1])
+        condition, candidates = balanced_choice(conditions, counts, partial(draw_index, rng))
+        plan.append(
+            (condition, {"counts": dict(counts), "candidates": [c.name for c in candidates]})
+        )
+        counts[condition.name] += 1
+        start = SIMULATION_EPOCH.timestamp() + 3600.0 * i
+        jobs.append(ParticipantJob(condition.run_spec, population, rng.bit_generator.state, start))
+    results: Iterable[tuple[SimulatedSession, dict[str, Any]]] = parallel_imap(
+        simulate_participant, jobs, workers
+    )
     if progress:
         from tqdm import tqdm
 
-        indexes = tqdm(indexes, desc=f"simulating {slug}", unit="session")
+        results = tqdm(results, total=len(jobs), desc=f"simulating {slug}", unit="session")
     goals: dict[str, list[int]] = {c.name: [] for c in conditions}
     successes = dict.fromkeys(counts, 0)
     window = get_preset(preset).analysis
-    for i in indexes:
-        rng = np.random.default_rng(children[i + 1])
-        condition, candidates = balanced_choice(conditions, counts, partial(draw_index, rng))
-        decision = {"counts": dict(counts), "candidates": [c.name for c in candidates]}
-        counts[condition.name] += 1
-        profile = population.draw(rng)
-        engine_seed = int(rng.integers(2**31))
-        start = SIMULATION_EPOCH.timestamp() + 3600.0 * i
-        step_s, pause_s = timing_of(condition.run_spec)
-        result = simulate_session(
-            RunSpec.from_dict(condition.run_spec),
-            engine_seed,
-            profile,
-            rng,
-            step_s=step_s,
-            pause_s=pause_s,
-            start_time=start,
-        )
+    for i, ((condition, decision), (result, state)) in enumerate(zip(plan, results, strict=True)):
+        rng = generator_at(state)
         with db.transaction() as session:
             write_session(
                 session, experiment_id, condition, i, result, population, seed, decision, rng
@@ -161,6 +163,41 @@ def simulate_experiment(
         for c in conditions
     ]
     return slug, summaries
+
+
+@dataclass(frozen=True)
+class ParticipantJob:
+    """One simulated participant's session, from the point their generator has reached
+    after assignment."""
+
+    run_spec: dict[str, Any]
+    population: Population
+    rng_state: dict[str, Any]
+    start: float
+
+
+def generator_at(state: dict[str, Any]) -> np.random.Generator:
+    rng = np.random.Generator(np.random.PCG64(0))
+    rng.bit_generator.state = state
+    return rng
+
+
+def simulate_participant(job: ParticipantJob) -> tuple[SimulatedSession, dict[str, Any]]:
+    """The session, and the participant's generator state after it (for writing its rows)."""
+    rng = generator_at(job.rng_state)
+    profile = job.population.draw(rng)
+    engine_seed = int(rng.integers(2**31))
+    step_s, pause_s = timing_of(job.run_spec)
+    result = simulate_session(
+        RunSpec.from_dict(job.run_spec),
+        engine_seed,
+        profile,
+        rng,
+        step_s=step_s,
+        pause_s=pause_s,
+        start_time=job.start,
+    )
+    return result, rng.bit_generator.state
 
 
 def simulated_worker_hash(worker_id: str) -> str:

@@ -131,7 +131,9 @@ def test_populations_by_name_and_reproducible_draws() -> None:
 
 
 def test_the_crowd_draws_its_parameters_from_their_distributions() -> None:
-    crowd = CrowdPopulation(bias_mean=0.3, bias_concentration=4.0, adaptation=0.5)
+    crowd = CrowdPopulation(
+        bias_mean=0.3, bias_concentration=4.0, adaptation=0.5, punisher_share=0.1
+    )
     rng = np.random.default_rng(13)
     profiles = [crowd.draw(rng) for _ in range(6000)]
     noncompliant = [p for p in profiles if p.name == "noncompliant"]
@@ -141,7 +143,12 @@ def test_the_crowd_draws_its_parameters_from_their_distributions() -> None:
     react = np.array([p.react_probability for p in compliant])
     assert react.min() >= 0.15 and react.max() <= 0.9
     assert react.mean() == pytest.approx(0.525, abs=0.01)
-    bias = np.array([p.positive_bias for p in profiles])
+    punishers = [p for p in profiles if p.name == "punisher"]
+    assert len(punishers) / len(profiles) == pytest.approx(0.1 * (1 - 3 / 45), abs=0.01)
+    assert {(p.positive_bias, p.reward_optimal, p.celebration_presses) for p in punishers} == {
+        (0.0, 0.0, 0)
+    }
+    bias = np.array([p.positive_bias for p in compliant])
     assert bias.mean() == pytest.approx(0.3, abs=0.01)  # Beta(1.2, 2.8): mean 0.3
     assert bias.var() == pytest.approx(0.3 * 0.7 / 5.0, rel=0.08)  # μ(1 − μ)/(κ + 1)
     assert {p.adaptation for p in profiles} == {0.5}

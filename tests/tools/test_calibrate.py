@@ -8,10 +8,10 @@ from pathlib import Path
 import pytest
 from scipy import stats
 
-from agent.trainers import TrainerProfile
+from agent.trainers import CROWD, TrainerProfile
 from app.cli import main
 from tools.batch import SessionOutcome
-from tools.calibrate import FITTED, Target, behaviour
+from tools.calibrate import FITTED, Target, behaviour, measured_behaviour
 
 
 def outcome(gamma: float, plus: int, minus: int, circuit: bool, steps: int = 100) -> SessionOutcome:
@@ -71,3 +71,13 @@ def test_calibrate_command_writes_the_table(tmp_path: Path) -> None:
     for target in FITTED:
         assert target.source in text
     assert "Gamma(2.0, 0.28)" in text
+
+
+def test_the_built_in_crowd_behaves_as_001_measured_within_its_sampling_error() -> None:
+    """On seeds the fit never saw: the two shares within 2.5 sampling errors of 001's, the
+    γ–ratio correlation negative as 001's (docs/calibration.md: weaker than 001's)."""
+    measured = measured_behaviour(CROWD, per_condition=40, seed=11)
+    for target in FITTED[:2]:
+        assert abs(measured[target.key] - target.paper) < 2.5 * target.standard_error, target
+    assert measured["spearman_gamma_ratio"] < 0
+    assert measured["removed_for_feedback"] == pytest.approx(3 / 45, abs=0.05)

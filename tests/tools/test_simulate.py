@@ -83,26 +83,11 @@ def test_simulate_command_runs_each_preset(
     db.dispose()
 
 
-def test_same_arguments_write_identical_rows(tmp_path: Any) -> None:
+def test_same_arguments_write_identical_rows_on_one_process_or_two(tmp_path: Any) -> None:
     urls = [f"sqlite:///{tmp_path / name}" for name in ("a.db", "b.db")]
-    for url in urls:
-        assert (
-            main(
-                [
-                    "simulate",
-                    "--preset",
-                    "local-bias",
-                    "--per-condition",
-                    "2",
-                    "--seed",
-                    "7",
-                    "--db",
-                    url,
-                    "--quiet",
-                ]
-            )
-            == 0
-        )
+    for url, workers in zip(urls, ("1", "2"), strict=True):
+        args = ["simulate", "--preset", "local-bias", "--per-condition", "2", "--seed", "7"]
+        assert main([*args, "--db", url, "--quiet", "--workers", workers]) == 0
     first, second = (dump(u) for u in urls)
     assert first == second
     assert len(first["steps"]) > 1000 and len(first["feedback"]) > 50
