@@ -138,7 +138,9 @@ def simulate_experiment(
         )
         counts[condition.name] += 1
         start = SIMULATION_EPOCH.timestamp() + 3600.0 * i
-        jobs.append(ParticipantJob(condition.run_spec, population, rng.bit_generator.state, start))
+        jobs.append(
+            ParticipantJob(condition.run_spec, population, dict(rng.bit_generator.state), start)
+        )
     results: Iterable[tuple[SimulatedSession, dict[str, Any]]] = parallel_imap(
         simulate_participant, jobs, workers
     )
@@ -197,7 +199,7 @@ def simulate_participant(job: ParticipantJob) -> tuple[SimulatedSession, dict[st
         pause_s=pause_s,
         start_time=job.start,
     )
-    return result, rng.bit_generator.state
+    return result, dict(rng.bit_generator.state)
 
 
 def simulated_worker_hash(worker_id: str) -> str:
