@@ -266,15 +266,21 @@ def sign_evidence(c: Candidates, weights: np.ndarray) -> SignEvidence:
 
 
 def pooled_adaptation(evidence: Sequence[SignEvidence]) -> float:
-    """The pilot's adaptation: 1 − (meant rewards of detours while impatient) / (while
-    patient), each a share of the answered detours, summed over trainers."""
-    early_n = sum(e.detours[0] for e in evidence)
-    late_n = sum(e.detours[2] for e in evidence)
-    if early_n < MIN_EVIDENCE or late_n < MIN_EVIDENCE:
+    """The pilot's adaptation: 1 − the ratio of the rate of (meant) rewards on detours while
+    impatient to the rate while patient, estimated within each trainer and pooled by the
+    Mantel–Haenszel rate ratio (so that trainers whose agents stall more often, and who
+    differ in bias, do not confound the comparison)."""
+    numerator = denominator = 0.0
+    for e in evidence:
+        early_n, early_plus, late_n, late_plus = e.detours
+        total = early_n + late_n
+        if early_n <= 0 or late_n <= 0:
+            continue
+        numerator += max(0.0, e.unmistaken(late_n, late_plus)) * early_n / total
+        denominator += max(0.0, e.unmistaken(early_n, early_plus)) * late_n / total
+    if denominator <= 0:
         return 0.0
-    early = sum(e.unmistaken(e.detours[0], e.detours[1]) for e in evidence) / early_n
-    late = sum(e.unmistaken(e.detours[2], e.detours[3]) for e in evidence) / late_n
-    return float(np.clip(1 - late / early, 0.0, 1.0)) if early > 0 else 0.0
+    return float(np.clip(1 - numerator / denominator, 0.0, 1.0))
 
 
 def profile_of(

@@ -164,4 +164,16 @@ def run_jobs(
             bar: Iterable[SessionOutcome] = tqdm(items, total=total, desc=desc, unit="session")
             return bar
 
-    return parallel_map(run_job, jobs, workers, progress)
+    # The longest jobs first, so that no core is left with a long one at the end.
+    order = sorted(range(len(jobs)), key=lambda i: -expected_cost(jobs[i]))
+    done = parallel_map(run_job, [jobs[i] for i in order], workers, progress)
+    outcomes: list[SessionOutcome | None] = [None] * len(jobs)
+    for i, outcome in zip(order, done, strict=True):
+        outcomes[i] = outcome
+    return [o for o in outcomes if o is not None]
+
+
+def expected_cost(job: SessionJob) -> float:
+    """Relative cost: steps at most, aVI-TAMER's planning about ten times VI-TAMER's."""
+    spec = RunSpec.from_dict(job.run_spec)
+    return spec.stop.max_steps * (10.0 if spec.learner.algorithm == "avi" else 1.0)

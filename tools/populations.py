@@ -77,12 +77,14 @@ def fitted_population_summary(logs: Sequence[TrainerLog], slug: str) -> str:
         "",
         population.description + ".",
         "",
-        "| participant | responds | positive bias | mistakes | adaptation | bursts | celebration |",
-        "|---|---|---|---|---|---|---|",
+        "| participant | responds | rewards path moves | positive bias | mistakes | adaptation "
+        "| bursts | celebration |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for log, p in zip(logs, population.profiles, strict=True):
         lines.append(
-            f"| {log.participant} | {p.react_probability:.2f} | {p.positive_bias:.2f} | "
+            f"| {log.participant} | {p.react_probability:.2f} | {p.reward_optimal:.2f} | "
+            f"{p.positive_bias:.2f} | "
             f"{p.mistake_rate:.3f} | {p.adaptation:.2f} | {p.burst_probability:.2f} | "
             f"{p.celebration_presses} |"
         )

@@ -17,7 +17,6 @@ not, is given beside it.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.presets import PRESETS, get_preset
+from agent.presets import PRESETS, ConditionSpec, get_preset
 from agent.trainers import Population
 from analysis.analyze import named_tests
 from analysis.metrics import ParticipantMetrics
@@ -34,9 +33,8 @@ from analysis.stats import TestResult
 from tools.batch import SessionJob, SessionOutcome, run_jobs
 
 ALPHA = 0.05
-ENROL_MARGIN = 1.25
-"""Trainers enrolled per analysed one: enough that exclusions almost never leave a
-condition short (a short condition is reported)."""
+MAX_ROUNDS = 20
+"""Rounds of enrolment to replace excluded trainers before a condition is reported short."""
 
 
 @dataclass
@@ -107,51 +105,59 @@ def condition_rows(preset: str) -> list[dict[str, Any]]:
     ]
 
 
-def study_jobs(preset: str, population: Population, seed: int, base_seed: int) -> list[SessionJob]:
-    paper = PAPER_RESULTS[preset]
-    jobs = []
-    for k, condition in enumerate(get_preset(preset).conditions):
-        enrol = math.ceil(paper.condition(condition.name).analysed * ENROL_MARGIN) + 2
-        key = [base_seed, sorted(PRESETS).index(preset), seed, k]
-        for sequence in np.random.SeedSequence(key).spawn(enrol):
-            jobs.append(
-                SessionJob(
-                    condition.name,
-                    condition.run.to_dict(),
-                    population,
-                    sequence,
-                    gamma=condition.run.learner.gamma,
-                )
-            )
-    return jobs
+@dataclass
+class Enrolment:
+    """One condition of one simulated study: trainers enrolled in seed order until as many
+    as the paper analysed are retained by the papers' exclusions."""
+
+    preset: str
+    seed: int
+    condition: ConditionSpec
+    position: int
+    """The condition's place in its preset (part of its seeds)."""
+    needed: int
+    outcomes: list[SessionOutcome] = field(default_factory=list)
+    metrics: list[ParticipantMetrics] = field(default_factory=list)
+
+    @property
+    def retained(self) -> list[ParticipantMetrics]:
+        return [m for m in self.metrics if m.excluded is None]
+
+    @property
+    def shortfall(self) -> int:
+        return max(0, self.needed - len(self.retained))
+
+    def next_jobs(self, population: Population, base_seed: int) -> list[SessionJob]:
+        """The next trainers in this condition's own seed sequence, one per missing one."""
+        key = [base_seed, sorted(PRESETS).index(self.preset), self.seed, self.position]
+        done = len(self.outcomes)
+        sequences = np.random.SeedSequence(key).spawn(done + self.shortfall)[done:]
+        run = self.condition.run
+        return [
+            SessionJob(self.condition.name, run.to_dict(), population, s, run.learner.gamma)
+            for s in sequences
+        ]
+
+    def add(self, outcomes: Sequence[SessionOutcome]) -> None:
+        window = get_preset(self.preset).analysis
+        for outcome in outcomes:
+            self.metrics.append(outcome.metrics(window, len(self.outcomes)))
+            self.outcomes.append(outcome)
 
 
-def analyse_study(preset: str, seed: int, outcomes: Sequence[SessionOutcome]) -> StudyResult:
+def analyse_study(preset: str, seed: int, enrolments: Sequence[Enrolment]) -> StudyResult:
     """The first trainers retained in each condition, up to the paper's count, analysed."""
-    paper = PAPER_RESULTS[preset]
     window = get_preset(preset).analysis
     kept: list[ParticipantMetrics] = []
-    for condition in paper.conditions:
-        retained = [
-            m
-            for m in (
-                o.metrics(window, i)
-                for i, o in enumerate(outcomes)
-                if o.condition == condition.name
-            )
-            if m.excluded is None
-        ]
-        kept += retained[: condition.analysed]
-    tests = named_tests(condition_rows(preset), kept, window)
+    for enrolment in enrolments:
+        kept += enrolment.retained[: enrolment.needed]
+    names = [e.condition.name for e in enrolments]
     return StudyResult(
         preset,
         seed,
-        {c.name: sum(m.condition == c.name for m in kept) for c in paper.conditions},
-        {
-            c.name: sum(m.condition == c.name and m.success == "full" for m in kept)
-            for c in paper.conditions
-        },
-        tests,
+        {n: sum(m.condition == n for m in kept) for n in names},
+        {n: sum(m.condition == n and m.success == "full" for m in kept) for n in names},
+        named_tests(condition_rows(preset), kept, window),
     )
 
 
@@ -226,17 +232,29 @@ def replicate(
     base_seed: int = 0,
     progress: bool = True,
 ) -> Replication:
-    plan: list[tuple[str, int, int, int]] = []  # preset, seed, first job, end
-    jobs: list[SessionJob] = []
+    enrolments = [
+        Enrolment(
+            preset, seed, condition, k, PAPER_RESULTS[preset].condition(condition.name).analysed
+        )
+        for preset in presets
+        for seed in range(seeds)
+        for k, condition in enumerate(get_preset(preset).conditions)
+    ]
+    for round_number in range(1, MAX_ROUNDS + 1):
+        short = [e for e in enrolments if e.shortfall]
+        if not short:
+            break
+        batches = [e.next_jobs(population, base_seed) for e in short]
+        desc = None if not progress else "replicating" if round_number == 1 else "topping up"
+        outcomes = run_jobs([j for b in batches for j in b], workers, desc=desc)
+        for enrolment, batch in zip(short, batches, strict=True):
+            enrolment.add(outcomes[: len(batch)])
+            outcomes = outcomes[len(batch) :]
+    studies: dict[str, list[StudyResult]] = {p: [] for p in presets}
     for preset in presets:
         for seed in range(seeds):
-            made = study_jobs(preset, population, seed, base_seed)
-            plan.append((preset, seed, len(jobs), len(jobs) + len(made)))
-            jobs += made
-    outcomes = run_jobs(jobs, workers, desc="replicating" if progress else None)
-    studies: dict[str, list[StudyResult]] = {p: [] for p in presets}
-    for preset, seed, begin, end in plan:
-        studies[preset].append(analyse_study(preset, seed, outcomes[begin:end]))
+            mine = [e for e in enrolments if e.preset == preset and e.seed == seed]
+            studies[preset].append(analyse_study(preset, seed, mine))
     return Replication(population.name, seeds, base_seed, studies)
 
 
