@@ -195,10 +195,7 @@ def power_curve(
     ]
     for n in progress(ns):
         power = rejection_rate(test, a, b, n, studies, alpha, rng)
-        spread = [
-            rejection_rate(test, ra, rb, n, max(50, studies // 4), alpha, rng)
-            for ra, rb in replicates
-        ]
+        spread = [rejection_rate(test, ra, rb, n, studies, alpha, rng) for ra, rb in replicates]
         low, high = np.percentile(spread, [10, 90]) if spread else (power, power)
         exact = fisher_power(*success, n, n, alpha) if test_key == "fisher-success" else None
         curve.points.append(
