@@ -16,6 +16,8 @@ also fits the free ones. The habits:
 * **Adaptation.** Trainers adjust to an unresponsive agent (001: "Only [the punishment] key
   stroke worked"): after ``patience`` steps without reaching the water, a trainer's
   positive bias shrinks and punishment grows by ``adaptation``.
+* **Pure punishers.** Some trainers only punish (000 names "giving only negative reward" as
+  a strategy that teaches the episodic task): no reward, no celebration.
 * **Goal celebration.** "Rewarding highly when the agent reaches the goal" (000): a burst.
 * **Rate conveys intensity.** Presses sometimes come in bursts (002).
 * **Mistakes.** A press of the wrong key with probability ``mistake_rate``.
