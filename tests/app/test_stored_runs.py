@@ -3,8 +3,8 @@
 ``tests/fixtures/avi_runs_schema_0003.sql.gz`` is a SQLite dump made by the code of schema
 revision 0003 (simulated ``local-bias`` sessions: two aVI-TAMER runs whose budget was
 ``avi_updates_per_step``, and one VI-TAMER run). Its stored steps and final snapshots are what
-that code did live; replaying them with today's code must give the same actions, TD-update
-counts and final models.
+that code did live; replaying them with today's code must give the same actions and TD-update
+counts, and the same final models to rounding.
 """
 
 from __future__ import annotations
@@ -12,7 +12,9 @@ from __future__ import annotations
 import gzip
 import sqlite3
 from pathlib import Path
+from typing import Any
 
+import pytest
 from sqlalchemy import select
 
 from agent.engine import StepTaken
@@ -32,6 +34,15 @@ def restore_dump(path: Path) -> str:
     return f"sqlite:///{path}"
 
 
+def numbers(value: Any) -> list[Any]:
+    """A snapshot's numbers in a fixed order (keys sorted), its strings kept as they are."""
+    if isinstance(value, dict):
+        return [item for key in sorted(value) for item in [key, *numbers(value[key])]]
+    if isinstance(value, list | tuple):
+        return [item for v in value for item in numbers(v)]
+    return [value]
+
+
 def test_runs_stored_with_an_update_budget_replay_as_they_ran(tmp_path: Path) -> None:
     url = restore_dump(tmp_path / "stored.db")
     upgrade_schema(url)
@@ -49,7 +60,14 @@ def test_runs_stored_with_an_update_budget_replay_as_they_ran(tmp_path: Path) ->
             assert [s.td_updates for s in replayed] == [s.td_updates for s in steps]
             assert run.final_snapshot is not None
             snapshot = engine.learner.snapshot()
-            assert snapshot["weights"] == run.final_snapshot["weights"]
-            assert snapshot["planner"] == run.final_snapshot["planner"]
+            # The fixture was made on another machine: BLAS and SIMD kernels differ between
+            # CPUs in the last bits of a sum, so the models agree to rounding (the actions
+            # above, which the models decide, are identical).
+            assert numbers(snapshot["weights"]) == pytest.approx(
+                numbers(run.final_snapshot["weights"]), rel=0, abs=1e-12
+            )
+            assert numbers(snapshot["planner"]) == pytest.approx(
+                numbers(run.final_snapshot["planner"]), rel=0, abs=1e-12
+            )
     db.dispose()
     assert algorithms.count("avi") == 2
