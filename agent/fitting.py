@@ -14,11 +14,15 @@ press, or a burst of same-sign presses less than ``BURST_GAP_MAX`` apart, counte
   approximation of the shape) on the whole pilot, and each trainer's P(reward | kind) with a
   uniform prior.
 
-The delay distribution is fitted for the population (individual delays are not identifiable
-from a few hundred presses at 0.8 s steps); everything else per trainer: the chance of
-responding to a move, the sign of feedback given the kind of move (as ``positive_bias`` and
-``mistake_rate`` of ``agent.trainers``), bursts, celebration at the water, and adaptation
-(the positive bias after ``patience`` steps without the water against before).
+The delay distribution and the adaptation (the positive bias after ``patience`` steps
+without the water against before) are fitted for the pilot: a few hundred presses at 0.8 s
+steps do not identify one person's delay, and a trainer has few impatient stretches.
+Everything else is fitted per trainer: the chance of responding to a move and of rewarding
+a shortest-path move, the sign of feedback given the kind of move (as ``positive_bias`` and
+``mistake_rate`` of ``agent.trainers``), bursts and celebration at the water. Measured on
+simulated pilots (``tests/agent/test_fitting.py``), the positive bias comes out a few
+hundredths low and mistakes a little high: an answer attributed to the wrong move counts as
+one given to it.
 """
 
 from __future__ import annotations
@@ -43,8 +47,6 @@ LOOKBACK_S = 3.0
 """A response may answer any move shown in the 3 s before it."""
 KINDS = ("shortest", "detour", "bump", "pit", "goal")
 EM_ROUNDS = 40
-MIN_EVIDENCE = 5.0
-"""Responses (summed responsibilities) needed to estimate a habit from one stretch."""
 PATIENCE = TrainerProfile("default").patience
 
 
