@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 from agent.config import LearnerConfig
 from agent.engine import RunSpec, StopRule
@@ -37,6 +38,9 @@ class AnalysisWindow:
     """The window ends before this step (``None``: the whole run)."""
     max_episodes: int | None = None
     """The window ends with this episode's goal."""
+    ratio_trainers: Literal["successful", "goal-reaching"] = "successful"
+    """Whose ratios the Spearman test against γ reads besides all trainers': fully
+    successful ones (000) or those whose agent reached the goal at least once (001)."""
 
     def describe(self) -> str:
         if self.max_steps is None:
@@ -98,7 +102,7 @@ PRESETS: dict[str, Preset] = {
             "Discounting in the episodic task",
             "001 §V-B",
             tuple(_condition(gamma_label(g), "vi", g, True, FIVE_GOALS_300) for g in GAMMAS),
-            AnalysisWindow(threshold=5),
+            AnalysisWindow(threshold=5, ratio_trainers="goal-reaching"),
         ),
         Preset(
             "continuing-task",

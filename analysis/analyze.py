@@ -54,6 +54,19 @@ class Analysis:
         ]
 
 
+def time_to_goal_summary(analysed: list[ParticipantMetrics]) -> dict[str, Any]:
+    """Steps to the first goal among the agents that reached it (000 reports these: e.g. VI-cont
+    mean 93.45, median 70), and how many runs never did (censored at the window's end; the
+    Mann–Whitney test ranks them last)."""
+    reached = [float(m.time_to_first_goal or 0) for m in analysed if m.reached_goal]
+    return {
+        "reached": len(reached),
+        "censored": len(analysed) - len(reached),
+        "mean": float(np.mean(reached)) if reached else None,
+        "median": float(np.median(reached)) if reached else None,
+    }
+
+
 def summarise(
     conditions: list[dict[str, Any]], metrics: list[ParticipantMetrics]
 ) -> dict[str, dict[str, Any]]:
@@ -73,6 +86,7 @@ def summarise(
             "success": {
                 level: sum(m.success == level for m in analysed) for level in SUCCESS_LEVELS
             },
+            "time_to_first_goal": time_to_goal_summary(analysed),
         }
     unassigned = [m for m in metrics if m.condition is None]
     if unassigned:
@@ -125,9 +139,10 @@ def pairwise_tests(
 
 
 def gamma_tests(
-    conditions: list[dict[str, Any]], analysed: list[ParticipantMetrics]
+    conditions: list[dict[str, Any]], analysed: list[ParticipantMetrics], window: AnalysisWindow
 ) -> list[TestResult]:
-    """Spearman between γ and the feedback ratio, when conditions differ only in γ."""
+    """Spearman between γ and the feedback ratio, when conditions differ only in γ: all
+    trainers, and the preset's subset (``AnalysisWindow.ratio_trainers``)."""
     if (
         len({(c["algorithm"], c["episodic"], c["pit"]) for c in conditions}) != 1
         or len({c["gamma"] for c in conditions}) < 3
@@ -136,7 +151,18 @@ def gamma_tests(
     tests = []
     for label, subset in (
         ("all trainers", analysed),
-        ("successful trainers", [m for m in analysed if m.success == "full"]),
+        (
+            f"{window.ratio_trainers} trainers",
+            [
+                m
+                for m in analysed
+                if (
+                    m.reached_goal
+                    if window.ratio_trainers == "goal-reaching"
+                    else m.success == "full"
+                )
+            ],
+        ),
     ):
         for with_one in (True, False):
             chosen = [m for m in subset if with_one or m.gamma != 1.0]
@@ -169,7 +195,7 @@ def named_tests(
                 [float(m.success_rank) for m in groups[n]],
             )
         )
-    return tests + gamma_tests(conditions, analysed)
+    return tests + gamma_tests(conditions, analysed, window)
 
 
 def post_training(

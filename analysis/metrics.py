@@ -16,8 +16,14 @@ Conventions (also in the report):
 * **Ratio** of cumulative positive to cumulative negative feedback (counts of '/' and 'z'
   presses, auto-repeats excluded): ``inf`` when there was no negative feedback (it ranks
   above every finite ratio), undefined (NaN) when there was no feedback at all.
-* **Relapse**: after an episode completed in the minimal number of steps (19 on Loop-Maze),
-  a later episode that is not (longer, ending in the pit, or unfinished and already longer).
+* **Relapse** (000): an agent that finished an episode in the minimal number of steps (19
+  on Loop-Maze) *during its first five episodes* relapses if a later episode is not minimal
+  (longer, ending in the pit, or unfinished and already longer). Agents without such an
+  episode are not counted in the relapse test.
+* **Better**, in each test's result: for Fisher's test the condition with the higher share
+  (the lower, for relapse); for Mann–Whitney the condition with the better *mean rank*
+  (higher for episodes finished, lower for time to goal), as 000's Figure 13 defines it,
+  whatever the medians say; for Spearman the sign of ρ.
 * **Exclusions**, in this order: simulated (unless included), a worker's second or later
   participation, incomplete (no training run, or it did not end by its stop rule),
   non-compliant (fewer than 2 presses per 100 steps over the training run).
@@ -69,6 +75,7 @@ class ParticipantMetrics:
     ratio: float = math.nan
     feedback_per_100_steps: float = 0.0
     had_optimal_episode: bool = False
+    """A minimal-time episode among the first five: the relapse test's population (000)."""
     relapses: int = 0
     pits: int = 0
     td_updates_per_step: float = 0.0
@@ -108,8 +115,20 @@ def episode_lengths(steps: list[Row], window_end: int) -> list[tuple[int, str]]:
     return episodes
 
 
+RELAPSE_EPISODES = 5
+"""000: the minimal episode that a relapse follows must be one of the first five."""
+
+
 def count_relapses(episodes: list[tuple[int, str]], minimal: int) -> tuple[bool, int]:
-    first = next((i for i, (n, end) in enumerate(episodes) if end == "goal" and n == minimal), None)
+    """(had a minimal episode among the first five, how many later episodes were not)."""
+    first = next(
+        (
+            i
+            for i, (n, end) in enumerate(episodes[:RELAPSE_EPISODES])
+            if end == "goal" and n == minimal
+        ),
+        None,
+    )
     if first is None:
         return False, 0
     later = episodes[first + 1 :]

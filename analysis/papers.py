@@ -104,6 +104,14 @@ PAPER_RESULTS: dict[str, PaperResults] = {
                     rho_sign=-1,
                     p_bound="≤",
                 ),
+                PaperTest(
+                    _spearman_gamma("goal-reaching trainers", True),
+                    GAMMA_NAMES,
+                    0.0005,
+                    "001 §V-B: ρ = −0.7594",
+                    rho_sign=-1,
+                    p_bound="≤",
+                ),
             ),
         ),
         PaperResults(

@@ -113,6 +113,23 @@ def markdown(
         )
     lines += [
         "",
+        "## Time to first goal",
+        "",
+        "Steps up to the first goal among agents that reached it; the others are censored at "
+        "the window's end (and ranked last by MWU Time To Goal).",
+        "",
+        "| condition | reached | censored | mean | median |",
+        "|---|---|---|---|---|",
+    ]
+    for name, s in data["conditions"].items():
+        t = s.get("time_to_first_goal")
+        if t:
+            lines.append(
+                f"| {name} | {t['reached']} | {t['censored']} | {fmt(t['mean'])} | "
+                f"{fmt(t['median'])} |"
+            )
+    lines += [
+        "",
         "## Tests",
         "",
         "| test | groups | n | statistic | p | better | method |",

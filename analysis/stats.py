@@ -91,16 +91,17 @@ def mann_whitney(
     )
     means = (float(np.mean(x)), float(np.mean(y)))
     medians = (float(np.median(x)), float(np.median(y)))
-    if medians[0] != medians[1]:
-        first_higher = medians[0] > medians[1]
-    elif means[0] != means[1]:
-        first_higher = means[0] > means[1]
-    else:
-        first_higher = None
+    ranks = stats.rankdata(values)
+    mean_ranks = (float(np.mean(ranks[: n[0]])), float(np.mean(ranks[n[0] :])))
+    # 000 (Figure 13): the better condition has the better mean rank, the test's own scale
+    first_higher = None if mean_ranks[0] == mean_ranks[1] else mean_ranks[0] > mean_ranks[1]
     better = None if first_higher is None else groups[0 if first_higher == higher_is_better else 1]
     return TestResult(
         name, list(groups), n, float(result.statistic), float(result.pvalue), method, better,
-        details={"means": list(means), "medians": list(medians), "U_of": groups[0]},
+        details={
+            "means": list(means), "medians": list(medians), "mean_ranks": list(mean_ranks),
+            "U_of": groups[0],
+        },
     )  # fmt: skip
 
 

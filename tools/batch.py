@@ -125,15 +125,8 @@ def parallel_map(
     progress: Callable[[Iterable[R], int], Iterable[R]] | None = None,
 ) -> list[R]:
     """``[work(i) for i in items]`` on ``workers`` processes, in order."""
-    workers = default_workers() if workers is None else workers
-    results: Iterator[R]
-    if workers <= 1 or len(items) <= 1:
-        results = map(work, items)
-        return list(progress(results, len(items)) if progress else results)
-    chunk = max(1, min(16, math.ceil(len(items) / (workers * 8))))
-    with ProcessPoolExecutor(workers, mp_context=get_context("fork")) as pool:
-        results = pool.map(work, items, chunksize=chunk)
-        return list(progress(results, len(items)) if progress else results)
+    results = parallel_imap(work, items, workers)
+    return list(progress(results, len(items)) if progress else results)
 
 
 def parallel_imap(
@@ -144,7 +137,7 @@ def parallel_imap(
     if workers <= 1 or len(items) <= 1:
         yield from map(work, items)
         return
-    chunk = max(1, min(4, math.ceil(len(items) / (workers * 8))))
+    chunk = max(1, min(8, math.ceil(len(items) / (workers * 8))))
     pool = ProcessPoolExecutor(workers, mp_context=get_context("fork"))
     try:
         yield from pool.map(work, items, chunksize=chunk)

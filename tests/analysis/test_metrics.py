@@ -147,6 +147,20 @@ def test_relapse_after_a_minimal_episode() -> None:
     assert (never_optimal.had_optimal_episode, never_optimal.relapsed) == (False, False)
 
 
+def test_only_a_minimal_episode_among_the_first_five_counts_for_relapse() -> None:
+    """000: "of the 11 agents that finish an episode in minimal time during the first five
+    episodes …": a first minimal episode as the sixth puts the agent outside the test."""
+    late = [(30, "goal")] * 5 + [(19, "goal"), (40, "goal")]
+    fifth = [(30, "goal")] * 4 + [(19, "goal"), (40, "goal")]
+    data = tables(
+        ({}, late, presses(1, [1] * 9, 10), "steps"),
+        ({}, fifth, presses(2, [1] * 9, 10), "steps"),
+    )
+    outside, inside = participant_metrics(data, WHOLE_RUN, False)
+    assert (outside.had_optimal_episode, outside.relapses) == (False, 0)
+    assert (inside.had_optimal_episode, inside.relapses) == (True, 1)
+
+
 def test_exclusion_reasons() -> None:
     fine = ([(100, "open")], presses(0, [1, -1, 1], 30), "steps")
     data = tables(

@@ -73,6 +73,17 @@ def test_exact_mann_whitney_matches_enumeration_on_small_samples() -> None:
     assert result.better == "x"
 
 
+def test_the_better_condition_has_the_better_mean_rank_not_the_better_median() -> None:
+    # x's median (10) is above y's (5), but y's mean rank (5.6) is above x's (5.4): by hand,
+    # the pooled order is x x y y y y x x x y
+    x, y = [1.0, 2.0, 10.0, 11.0, 12.0], [3.0, 4.0, 5.0, 6.0, 13.0]
+    higher = mann_whitney("MWU Episodes Finished", ("x", "y"), x, y, higher_is_better=True)
+    assert higher.details["mean_ranks"] == [5.4, 5.6]
+    assert higher.better == "y"
+    lower = mann_whitney("MWU Time To Goal", ("x", "y"), x, y, higher_is_better=False)
+    assert lower.better == "x"
+
+
 def test_mann_whitney_with_ties_uses_the_corrected_normal_approximation() -> None:
     x, y = [1.0, 2.0, 2.0, 3.0, 5.0, 5.0], [0.0, 0.0, 1.0, 1.0, 2.0]
     result = mann_whitney("MWU Time To Goal", ("x", "y"), x, y, higher_is_better=False)
