@@ -271,6 +271,9 @@ def replication_markdown(replication: Replication, figures: dict[str, str]) -> s
     lines = [
         f"# Replication of the papers' experiments: population `{replication.population}`",
         "",
+        f"Written by `kermitbot replicate --seeds {replication.seeds} --population "
+        f"{replication.population} --seed {replication.base_seed}`; do not edit by hand.",
+        "",
         f"{replication.seeds} simulated replications of each experiment at the papers' sample",
         "sizes (subjects after filtering), analysed as a real experiment is. A seed",
         f"**reproduces** a test at α = {ALPHA}: where the paper's test was significant, the",
