@@ -161,6 +161,15 @@ def analyse_study(preset: str, seed: int, enrolments: Sequence[Enrolment]) -> St
     )
 
 
+def same_test(result: TestResult, paper: PaperTest) -> bool:
+    """The simulated result of the paper's test: the same name and, for a test of one or two
+    conditions, the same conditions. A test across all γ is the same test whichever γ had
+    trainers in its subset (no successful trainer at γ = 1 leaves γ = 1 out of its groups)."""
+    if result.name != paper.name:
+        return False
+    return len(paper.groups) > 2 or set(result.groups) == set(paper.groups)
+
+
 @dataclass
 class Replication:
     population: str
@@ -173,14 +182,7 @@ class Replication:
         for paper_test in PAPER_RESULTS[preset].tests:
             replication = ReplicatedTest(paper_test)
             for study in self.studies[preset]:
-                match = next(
-                    (
-                        t
-                        for t in study.tests
-                        if t.name == paper_test.name and set(t.groups) == set(paper_test.groups)
-                    ),
-                    None,
-                )
+                match = next((t for t in study.tests if same_test(t, paper_test)), None)
                 replication.p_values.append(match.p_value if match else None)
                 replication.directions.append(match.better if match else None)
             found.append(replication)

@@ -9,7 +9,8 @@ import pytest
 
 from agent.trainers import get_population
 from analysis.papers import PAPER_RESULTS, PaperTest
-from tools.replicate import ReplicatedTest, replicate, write_replication
+from analysis.stats import TestResult as Result
+from tools.replicate import ReplicatedTest, replicate, same_test, write_replication
 
 
 def test_a_significant_paper_result_is_reproduced_only_if_significant_the_same_way() -> None:
@@ -26,6 +27,17 @@ def test_a_null_paper_result_is_reproduced_by_a_null_result_in_either_direction(
     paper = PaperTest("MWU Time To Goal", ("A", "B"), 0.52, "x", better="B")
     seeds = ReplicatedTest(paper, [0.3, 0.01, 0.9], ["A", "B", "B"])
     assert seeds.reproduced() == [True, False, True]
+
+
+def test_a_test_across_all_gammas_is_matched_whichever_gammas_had_trainers() -> None:
+    name = "Spearman discount factor vs ratio (successful trainers, with γ = 1)"
+    paper = PaperTest(name, ("g0", "g1", "g2"), 0.005, "x", rho_sign=-1)
+    without_g2 = Result(name, ["g0", "g1"], [9], -0.5, 0.01, "Spearman", "negative")
+    assert same_test(without_g2, paper)
+    pair = PaperTest("Fisher Success (5)", ("g0", "g1"), 0.01, "x", better="g0")
+    other_pair = Result("Fisher Success (5)", ["g0", "g2"], [5, 5], 1.0, 0.5, "Fisher")
+    assert not same_test(other_pair, pair)
+    assert not same_test(without_g2, pair)
 
 
 def test_spearman_direction_is_the_sign_of_rho() -> None:
