@@ -6,6 +6,7 @@ variant its trainers read. All conditions use the baseline agent unless stated.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -41,11 +42,26 @@ class AnalysisWindow:
     ratio_trainers: Literal["successful", "goal-reaching"] = "successful"
     """Whose ratios the Spearman test against γ reads besides all trainers': fully
     successful ones (000) or those whose agent reached the goal at least once (001)."""
+    also: tuple[AnalysisWindow, ...] = ()
+    """Further windows with a Fisher Success test of their own (000 Figure 9 shows the
+    local-bias experiment at 5 goals in 300 steps beside its own 10 in 450)."""
 
     def describe(self) -> str:
         if self.max_steps is None:
             return "the whole training run"
         return f"the first {self.max_episodes} episodes before step {self.max_steps + 1}"
+
+    def success_test(self) -> str:
+        """The name of this window's Fisher Success test."""
+        if self.max_steps is None:
+            return f"Fisher Success ({self.threshold})"
+        return f"Fisher Success ({self.threshold} in the first {self.max_steps} steps)"
+
+    def goals_within(self, goal_steps: Sequence[int]) -> int:
+        """Episodes finished in the window, from the indices of a run's goal steps."""
+        limit = math.inf if self.max_steps is None else self.max_steps
+        finished = sum(1 for g in goal_steps if g < limit)
+        return finished if self.max_episodes is None else min(finished, self.max_episodes)
 
     def end(self, goals: Sequence[bool]) -> int:
         """How many of a run's steps (``goals``: whether each reached the water) are in it."""
@@ -94,6 +110,9 @@ FIVE_GOALS_300 = StopRule(max_steps=300, max_goals=5)
 TEN_GOALS_450 = StopRule(max_steps=450, max_goals=10)
 ALWAYS_450 = StopRule(max_steps=450, max_goals=None)
 
+FIRST_FIVE_IN_300 = AnalysisWindow(threshold=5, max_steps=300, max_episodes=5)
+"""000's stopping points for comparison with 001's episodic runs: 5 goals or 300 steps."""
+
 PRESETS: dict[str, Preset] = {
     p.name: p
     for p in (
@@ -110,7 +129,7 @@ PRESETS: dict[str, Preset] = {
             "000 experiment 1",
             tuple(_condition(gamma_label(g), "vi", g, False, TEN_GOALS_450) for g in GAMMAS),
             # as 000 did, to compare with 001's episodic runs of 5 goals in 300 steps
-            AnalysisWindow(threshold=5, max_steps=300, max_episodes=5),
+            FIRST_FIVE_IN_300,
         ),
         Preset(
             "local-bias",
@@ -121,7 +140,7 @@ PRESETS: dict[str, Preset] = {
                 _condition("aVI-cont", "avi", 0.99, False, TEN_GOALS_450),
                 _condition("aVI-epis", "avi", 0.99, True, TEN_GOALS_450),
             ),
-            AnalysisWindow(threshold=10),
+            AnalysisWindow(threshold=10, also=(FIRST_FIVE_IN_300,)),
         ),
         Preset(
             "failure-state",

@@ -14,6 +14,7 @@ import numpy as np
 from agent.gridworld import TaskSpec, make_task
 from agent.posttraining import TrainedAgent, blocked_path_test, has_positive_circuit, off_path_test
 from agent.presets import AnalysisWindow
+from analysis.curves import GoalsCurve, goals_curve
 from analysis.data import Tables
 from analysis.heatmaps import HeatMap, heat_map
 from analysis.metrics import (
@@ -23,9 +24,16 @@ from analysis.metrics import (
     participant_metrics,
     window_for,
 )
-from analysis.stats import TestResult, fisher_exact, mann_whitney, spearman
+from analysis.stats import TestResult, fisher_exact, holm, mann_whitney, spearman
+from analysis.survival import SurvivalCurve, kaplan_meier, logrank
 
 T = TypeVar("T")
+FAMILIES = (
+    "A family is one named test over all the experiment's pairs of conditions (e.g. every "
+    "Fisher Success (10) comparison), the Spearman Success tests of all conditions, or the "
+    "four Spearman tests of discount factor against ratio; Holm's step-down adjustment is "
+    "applied within each family, over the tests that could be computed."
+)
 Progress = Callable[[Iterable[T], str], Iterable[T]]
 HEAT_MAPS = 4
 
@@ -45,6 +53,12 @@ class Analysis:
     tests: list[TestResult]
     post_training: dict[str, dict[str, Any]]
     heat_maps: list[HeatMap] = field(default_factory=list)
+    heat_map_note: str | None = None
+    """Why fewer than ``HEAT_MAPS`` heat maps were drawn."""
+    additional_tests: list[TestResult] = field(default_factory=list)
+    """Tests beside the papers' (the log-rank test of time to first goal)."""
+    survival: list[SurvivalCurve] = field(default_factory=list)
+    learning_curves: list[GoalsCurve] = field(default_factory=list)
 
     def analysed(self, condition: str | None = None) -> list[ParticipantMetrics]:
         return [
@@ -99,13 +113,23 @@ def summarise(
 
 
 def pairwise_tests(
-    names: list[str], groups: dict[str, list[ParticipantMetrics]], threshold: int
+    names: list[str], groups: dict[str, list[ParticipantMetrics]], window: AnalysisWindow
 ) -> list[TestResult]:
     tests: list[TestResult] = []
     for a, b in itertools.combinations(names, 2):
         x, y = groups[a], groups[b]
         full = (sum(m.success == "full" for m in x), sum(m.success == "full" for m in y))
-        tests.append(fisher_exact(f"Fisher Success ({threshold})", (a, b), full, (len(x), len(y))))
+        tests.append(
+            fisher_exact(f"Fisher Success ({window.threshold})", (a, b), full, (len(x), len(y)))
+        )
+        for other in window.also:
+            hits = tuple(
+                sum(other.goals_within(m.goal_steps) >= other.threshold for m in group)
+                for group in (x, y)
+            )
+            tests.append(
+                fisher_exact(other.success_test(), (a, b), (hits[0], hits[1]), (len(x), len(y)))
+            )
         tests.append(
             mann_whitney(
                 "MWU Episodes Finished",
@@ -173,6 +197,7 @@ def gamma_tests(
                     sorted({str(m.condition) for m in chosen}),
                     [float(m.gamma or 0.0) for m in chosen],
                     [m.ratio for m in chosen],
+                    family="Spearman discount factor vs ratio",
                 )
             )
     return tests
@@ -181,11 +206,12 @@ def gamma_tests(
 def named_tests(
     conditions: list[dict[str, Any]], metrics: list[ParticipantMetrics], window: AnalysisWindow
 ) -> list[TestResult]:
-    """Every named test of the papers on the analysed (not excluded) participants."""
+    """Every named test of the papers on the analysed (not excluded) participants, with
+    Holm-adjusted p-values per family (``FAMILIES``)."""
     names = [c["name"] for c in conditions]
     analysed = [m for m in metrics if m.excluded is None]
     groups = {n: [m for m in analysed if m.condition == n] for n in names}
-    tests = pairwise_tests(names, groups, window.threshold)
+    tests = pairwise_tests(names, groups, window)
     for n in names:
         tests.append(
             spearman(
@@ -193,14 +219,61 @@ def named_tests(
                 [n],
                 [m.ratio for m in groups[n]],
                 [float(m.success_rank) for m in groups[n]],
+                family="Spearman Success",
             )
         )
-    return tests + gamma_tests(conditions, analysed, window)
+    tests += gamma_tests(conditions, analysed, window)
+    holm(tests)
+    return tests
+
+
+def additional_tests(
+    conditions: list[dict[str, Any]], metrics: list[ParticipantMetrics]
+) -> list[TestResult]:
+    names = [c["name"] for c in conditions]
+    groups = _by_condition([m for m in metrics if m.excluded is None])
+    tests = [
+        logrank((a, b), groups.get(a, []), groups.get(b, []))
+        for a, b in itertools.combinations(names, 2)
+    ]
+    holm(tests)
+    return tests
+
+
+def curves(
+    conditions: list[dict[str, Any]], metrics: list[ParticipantMetrics]
+) -> tuple[list[SurvivalCurve], list[GoalsCurve]]:
+    groups = _by_condition([m for m in metrics if m.excluded is None])
+    length = max((m.steps for m in metrics if m.excluded is None), default=0)
+    survival, learning = [], []
+    for c in conditions:
+        group = groups.get(c["name"], [])
+        curve = kaplan_meier(c["name"], group)
+        if curve is not None:
+            survival.append(curve)
+        if group:
+            learning.append(goals_curve(c["name"], group, length))
+    return survival, learning
+
+
+def post_training_note(snapshots: int, full: int, qualified: int) -> str | None:
+    """Why a condition's post-training figures are missing, if they are."""
+    if snapshots == 0:
+        return "no run stored its final Ĥ (runs.final_snapshot), so nothing could be tested"
+    if full == 0:
+        return "no agent succeeded fully (000 runs the off-path and blocked-path tests on those)"
+    if qualified == 0:
+        return "the off-path and blocked-path tests are defined on Loop-Maze only"
+    return None
 
 
 def post_training(
-    tables: Tables, metrics: list[ParticipantMetrics], progress: Progress[Any]
+    tables: Tables,
+    conditions: list[dict[str, Any]],
+    metrics: list[ParticipantMetrics],
+    progress: Progress[Any],
 ) -> dict[str, dict[str, Any]]:
+    """000's post-training tests per condition, in the experiment's condition order."""
     runs = {r["id"]: r for r in tables["runs"]}
     results: dict[str, dict[str, Any]] = {}
     analysed = [m for m in metrics if m.excluded is None and m.run_id is not None]
@@ -218,7 +291,11 @@ def post_training(
             m.extra["off_path"] = {f"{x},{y}": steps for (x, y), steps in off.items()}
             m.extra["off_path_successes"] = sum(v is not None for v in off.values())
             m.extra["blocked_path"] = blocked_path_test(agent)
-    for name, group in _by_condition(analysed).items():
+    groups = _by_condition(analysed)
+    for name in (c["name"] for c in conditions):
+        group = groups.get(name, [])
+        if not group:
+            continue
         qualified = [m for m in group if "off_path" in m.extra]
         circuits = [m.extra["positive_circuit"] for m in group if "positive_circuit" in m.extra]
         fractions = [m.extra["off_path_successes"] / len(m.extra["off_path"]) for m in qualified]
@@ -232,6 +309,12 @@ def post_training(
             "blocked_path_successes": sum(blocked),
             "positive_circuit_fraction": float(np.mean(circuits)) if circuits else None,
             "positive_circuits": sum(circuits),
+            "snapshots": len(circuits),
+            "note": post_training_note(
+                len(circuits),
+                sum(m.success == "full" and "positive_circuit" in m.extra for m in group),
+                len(qualified),
+            ),
         }
     return results
 
@@ -274,8 +357,9 @@ def analyze(
     window = window_for(experiment.get("preset"), conditions)
     metrics = participant_metrics(tables, window, include_simulated)
     tests = named_tests(conditions, metrics, window)
-    post = post_training(tables, metrics, progress)
+    post = post_training(tables, conditions, metrics, progress)
     maps: list[HeatMap] = []
+    note = None
     if heat_maps:
         steps = group_by(tables["steps"], "run_id")
         presses = group_by(tables["feedback"], "run_id")
@@ -289,6 +373,8 @@ def analyze(
             )
             if made is not None:
                 maps.append(made)
+        note = heat_map_shortfall(conditions, metrics, len(maps))
+    survival, learning = curves(conditions, metrics)
     return Analysis(
         experiment,
         window,
@@ -299,4 +385,27 @@ def analyze(
         tests,
         post,
         maps,
+        note,
+        additional_tests(conditions, metrics),
+        survival,
+        learning,
+    )
+
+
+def heat_map_shortfall(
+    conditions: list[dict[str, Any]], metrics: list[ParticipantMetrics], drawn: int
+) -> str | None:
+    if drawn >= HEAT_MAPS:
+        return None
+    if not any(c["algorithm"] == "vi" and not c["episodic"] for c in conditions):
+        return "no heat maps: they replay VI-TAMER continuing runs, and this experiment has none"
+    candidates = len(choose_heat_map_runs(conditions, metrics))
+    if drawn == candidates:
+        return (
+            f"{drawn} of {HEAT_MAPS} heat maps: they replay analysed VI-TAMER continuing runs "
+            f"(of the condition with γ nearest 0.99) that reached the water, and {candidates} did"
+        )
+    return (
+        f"{drawn} of {HEAT_MAPS} heat maps: {candidates - drawn} of the {candidates} qualifying "
+        "runs never reached a step at which Ĥ's greedy path was optimal (where a map stops)"
     )

@@ -47,8 +47,45 @@ def report(args: argparse.Namespace) -> int:
 
 def export(args: argparse.Namespace) -> int:
     tables = load_from_db(args.db, args.experiment)
-    for path in write_export(tables, Path(args.out)):
+    if args.format == "parquet":
+        from analysis.tidy import write_parquet
+
+        written = write_parquet(tables, Path(args.out))
+    else:
+        written = write_export(tables, Path(args.out))
+    for path in written:
         print(path)
+    return 0
+
+
+def compare(args: argparse.Namespace) -> int:
+    """000's tests between conditions of two experiments (e.g. continuing-task's γ = 0.99
+    against local-bias's VI-cont)."""
+    import json
+
+    from analysis.compare import compare as compare_experiments
+    from analysis.compare import markdown
+    from analysis.tidy import write_tests_csv
+
+    if args.export:
+        first, second = (load_from_export(Path(folder)) for folder in args.export)
+    elif not args.experiments:
+        raise DataError("--experiments SLUG SLUG is required with --db")
+    else:
+        first, second = (load_from_db(args.db, slug) for slug in args.experiments)
+    comparisons = compare_experiments(first, second, args.include_simulated)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    slugs = (first.experiment["slug"], second.experiment["slug"])
+    text = markdown(comparisons, slugs)
+    (out / "compare.md").write_text(text, encoding="utf-8")
+    (out / "compare.json").write_text(
+        json.dumps([c.to_dict() for c in comparisons], indent=2, default=str), encoding="utf-8"
+    )
+    write_tests_csv([c.result for c in comparisons], out / "tests.csv")
+    print(text)
+    for name in ("compare.md", "compare.json", "tests.csv"):
+        print(out / name)
     return 0
 
 
@@ -110,11 +147,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-heat-maps", action="store_true", help="skip the Figure 11 replays")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(run=report)
-    p = commands.add_parser("export", help="the experiment's raw tables as documented CSV")
+    p = commands.add_parser(
+        "export", help="the experiment's raw tables, as documented CSV or as Parquet"
+    )
     p.add_argument("--db", required=True)
     p.add_argument("--experiment", required=True)
     p.add_argument("--out", required=True)
+    p.add_argument("--format", choices=("csv", "parquet"), default="csv")
     p.set_defaults(run=export)
+    p = commands.add_parser("compare", help=compare.__doc__)
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--db", help="SQLAlchemy database URL holding both experiments")
+    source.add_argument("--export", nargs=2, metavar=("FOLDER", "FOLDER"), help="two exports")
+    p.add_argument("--experiments", nargs=2, metavar=("SLUG", "SLUG"), help="with --db")
+    p.add_argument("--out", default="compare", help="output folder (default ./compare)")
+    p.add_argument(
+        "--include-simulated", action="store_true", help="analyse simulated participants too"
+    )
+    p.set_defaults(run=compare)
     p = commands.add_parser("power", help=power.__doc__)
     p.add_argument("--preset", required=True)
     p.add_argument("--population", default="crowd", help="built-in, or fitted:SLUG (with --db)")

@@ -10,11 +10,14 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from agent.planners.registry import algorithm_title
 from analysis.analyze import Analysis
+from analysis.effects import binomial_interval
+from analysis.heatmaps import HeatMap
 from analysis.metrics import SUCCESS_LEVELS
 
 COLOURS = {"none": "#d9d9d9", "partial": "#8fbbe0", "full": "#2b6cb0"}
@@ -34,26 +37,48 @@ def condition_names(analysis: Analysis) -> list[str]:
 
 
 def success_by_condition(analysis: Analysis, folder: Path) -> list[Path]:
+    """Rates of full success and of reaching the water at least once, with exact
+    (Clopper–Pearson) 95 % intervals and the counts above each bar."""
     names = condition_names(analysis)
-    figure, ax = plt.subplots(figsize=(1.3 * len(names) + 2, 3.8))
-    bottom = np.zeros(len(names))
-    for level in SUCCESS_LEVELS:
-        counts = np.array([analysis.summary[n]["success"][level] for n in names], dtype=float)
-        ax.bar(names, counts, bottom=bottom, color=COLOURS[level], edgecolor="#555", label=level)
-        bottom += counts
-    ax.set_ylabel("trainers (after exclusions)")
-    ax.set_title(
-        f"Success by condition (full: ≥ {analysis.window.threshold} goals "
-        f"in {analysis.window.describe()})"
-    )
-    ax.legend(title="success", frameon=False)
+    figure, ax = plt.subplots(figsize=(1.4 * len(names) + 3.5, 4.0))
+    x = np.arange(len(names))
+    for offset, (label, levels, colour) in zip(
+        (-0.2, 0.2),
+        (
+            (f"full success (≥ {analysis.window.threshold} goals)", ("full",), COLOURS["full"]),
+            ("reached the water at least once", ("partial", "full"), COLOURS["partial"]),
+        ),
+        strict=True,
+    ):
+        rates, low, high, texts = [], [], [], []
+        for n in names:
+            total = analysis.summary[n]["analysed"]
+            hits = sum(analysis.summary[n]["success"][level] for level in levels)
+            rate = hits / total if total else 0.0
+            lo, hi = binomial_interval(hits, total) if total else (0.0, 0.0)
+            rates.append(rate)
+            low.append(rate - lo)
+            high.append(hi - rate)
+            texts.append(f"{hits}/{total}")
+        ax.bar(
+            x + offset, rates, 0.4, yerr=[low, high], capsize=3, color=colour, edgecolor="#444",
+            label=label, error_kw={"ecolor": "#333", "lw": 1},
+        )  # fmt: skip
+        for xi, rate, up, text in zip(x + offset, rates, high, texts, strict=True):
+            ax.text(xi, rate + up + 0.02, text, ha="center", va="bottom", fontsize=7)
+    ax.set_xticks(x, names)
+    ax.set_ylim(0, 1.18)
+    ax.set_yticks(np.linspace(0, 1, 6))
+    ax.set_ylabel("share of analysed trainers")
+    ax.set_title(f"Success by condition, in {analysis.window.describe()} (95 % exact intervals)")
+    ax.legend(frameon=False, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return save(figure, folder, "success_by_condition")
 
 
 def ratio_by_condition(analysis: Analysis, folder: Path) -> list[Path]:
     names = condition_names(analysis)
     rng = np.random.default_rng(0)  # jitter only; fixed so reports are reproducible
-    figure, ax = plt.subplots(figsize=(1.3 * len(names) + 2, 4.2))
+    figure, ax = plt.subplots(figsize=(1.3 * len(names) + 4, 4.2))
     finite = [m.ratio for m in analysis.analysed() if math.isfinite(m.ratio)]
     top = max([*finite, 2.0]) * 1.3
     for i, name in enumerate(names):
@@ -87,7 +112,7 @@ def ratio_by_condition(analysis: Analysis, folder: Path) -> list[Path]:
     ax.set_xticks(range(len(names)), names)
     ax.set_ylabel("cumulative positive / negative feedback")
     ax.set_title("Ratio of positive to negative feedback, by condition and success")
-    ax.legend(frameon=False, fontsize=8, loc="lower right")
+    ax.legend(frameon=False, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return save(figure, folder, "ratio_by_condition")
 
 
@@ -116,66 +141,158 @@ def off_path_success(analysis: Analysis, folder: Path) -> list[Path] | None:
     )
     ax.bar(x + 0.2, blocked, 0.4, color="#e69f00", label="blocked path")
     ax.set_xticks(x, [f"{n}\n(n = {analysis.post_training[n]['qualified']})" for n in names])
-    ax.set_ylim(0, 1.05)
+    ax.set_ylim(0, 1.15)
     ax.set_ylabel("fraction reaching the water in < 100 steps")
     ax.set_title("Post-training tests (agents with full success)")
-    ax.legend(frameon=False, fontsize=8)
+    ax.legend(frameon=False, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return save(figure, folder, "off_path_success")
 
 
+P_COLOURS = ((0.01, "#8fd18a"), (0.05, "#c7e9b4"), (0.10, "#fff2ae"), (1.01, "#f4f4f4"))
+"""Cell colours of the pairwise table by p (dark text stays readable on each)."""
+
+
 def pvalue_table(analysis: Analysis, folder: Path) -> list[Path] | None:
-    names = condition_names(analysis)
-    if len(names) < 2:
+    """000's Figure 13: every pair against every pairwise test, p and the better condition."""
+    pairwise = [t for t in analysis.tests if len(t.groups) == 2]
+    names = list(dict.fromkeys(t.name for t in pairwise))
+    pairs = list(dict.fromkeys(tuple(t.groups) for t in pairwise))
+    if not names:
         return None
-    tests = [t for t in analysis.tests if t.name.startswith("Fisher Success")]
-    grid = np.full((len(names), len(names)), np.nan)
-    for t in tests:
-        if t.p_value is not None:
-            i, j = names.index(t.groups[0]), names.index(t.groups[1])
-            grid[i, j] = grid[j, i] = t.p_value
-    figure, ax = plt.subplots(figsize=(1.1 * len(names) + 2, 1.0 * len(names) + 1))
-    ax.imshow(np.where(np.isnan(grid), 1.0, grid), cmap="Blues_r", vmin=0, vmax=0.2)
-    for i in range(len(names)):
-        for j in range(len(names)):
-            text = "—" if i == j else ("n/a" if np.isnan(grid[i, j]) else f"{grid[i, j]:.4f}")
-            ax.text(j, i, text, ha="center", va="center", fontsize=9, color="#000")
-    ax.set_xticks(range(len(names)), names, rotation=30, ha="right")
-    ax.set_yticks(range(len(names)), names)
-    ax.set_title(tests[0].name + " p-values" if tests else "p-values")
+    cells = {(tuple(t.groups), t.name): t for t in pairwise}
+    figure, ax = plt.subplots(figsize=(1.9 * len(names) + 2.2, 0.62 * len(pairs) + 1.6))
+    for i, pair in enumerate(pairs):
+        for j, name in enumerate(names):
+            t = cells.get((pair, name))
+            if t is None or t.p_value is None:
+                colour, text = "#ffffff", "not computed"
+            else:
+                colour = next(c for bound, c in P_COLOURS if t.p_value < bound)
+                p = "p < 0.0001" if t.p_value < 0.0001 else f"p = {t.p_value:.4f}"
+                text = f"{p}\n{t.better or 'neither'}"
+            ax.add_patch(Rectangle((j, i), 1, 1, facecolor=colour, edgecolor="#999"))
+            ax.text(j + 0.5, i + 0.5, text, ha="center", va="center", fontsize=8, color="#111")
+    ax.set_xlim(0, len(names))
+    ax.set_ylim(len(pairs), 0)
+    ax.set_xticks(np.arange(len(names)) + 0.5, names, rotation=20, ha="right", fontsize=8)
+    ax.set_yticks(np.arange(len(pairs)) + 0.5, [" vs ".join(p) for p in pairs], fontsize=8)
+    ax.tick_params(length=0)
+    ax.set_title("Every pair, every test (as 000 Figure 13): p and the better condition")
+    handles = [Rectangle((0, 0), 1, 1, facecolor=c, edgecolor="#999") for _, c in P_COLOURS]
+    ax.legend(
+        handles, ["p < 0.01", "p < 0.05", "p < 0.10", "p ≥ 0.10"], frameon=False, fontsize=8,
+        loc="upper left", bbox_to_anchor=(1.01, 1.0),
+    )  # fmt: skip
     return save(figure, folder, "pvalues")
+
+
+def learning_curves(analysis: Analysis, folder: Path) -> list[Path] | None:
+    curves = [c for c in analysis.learning_curves if c.mean]
+    if not curves:
+        return None
+    figure, ax = plt.subplots(figsize=(8.5, 4.2))
+    for curve in curves:
+        steps = np.arange(1, len(curve.mean) + 1)
+        (line,) = ax.plot(steps, curve.mean, lw=1.6, label=f"{curve.condition} (n = {curve.n})")
+        ax.fill_between(steps, curve.low, curve.high, color=line.get_color(), alpha=0.18, lw=0)
+    ax.axhline(analysis.window.threshold, color="#888", ls=":", lw=1)
+    ax.set_xlabel("step")
+    ax.set_ylabel("goals reached (mean, 95 % CI)")
+    ax.set_ylim(0, None)
+    ax.set_title("Learning curves: goals reached by each step")
+    ax.legend(frameon=False, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return save(figure, folder, "learning_curves")
+
+
+def survival_curves(analysis: Analysis, folder: Path) -> list[Path] | None:
+    curves = analysis.survival
+    if not curves:
+        return None
+    figure, ax = plt.subplots(figsize=(8.5, 4.2))
+    for curve in curves:
+        (line,) = ax.step(
+            curve.times, curve.survival, where="post", lw=1.6,
+            label=f"{curve.condition} (n = {curve.n}, censored {len(curve.censored_at)})",
+        )  # fmt: skip
+        ax.fill_between(
+            curve.times, curve.low, curve.high, step="post", color=line.get_color(), alpha=0.15,
+            lw=0,
+        )  # fmt: skip
+        if curve.censored_at:
+            at = np.array(curve.censored_at)
+            level = [curve.survival[int(np.searchsorted(curve.times, t, "right")) - 1] for t in at]
+            ax.plot(at, level, "|", color=line.get_color(), ms=9, mew=1.5)
+    ax.set_ylim(0, 1.05)
+    ax.set_xlabel("step")
+    ax.set_ylabel("share not yet at the water")
+    ax.set_title("Time to first goal (Kaplan–Meier, 95 % CI; | censored)")
+    ax.legend(frameon=False, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return save(figure, folder, "time_to_first_goal")
+
+
+def draw_walls(ax: Axes, heat: HeatMap) -> None:
+    grid = heat.grid
+    for wall in grid.walls:
+        a, b = sorted(wall)
+        if a[1] == b[1]:  # side by side: a vertical wall between them
+            ax.plot([b[0] - 0.5, b[0] - 0.5], [a[1] - 0.5, a[1] + 0.5], color="#111", lw=2.2)
+        else:
+            ax.plot([a[0] - 0.5, a[0] + 0.5], [b[1] - 0.5, b[1] - 0.5], color="#111", lw=2.2)
+    ax.add_patch(
+        Rectangle((-0.5, -0.5), grid.width, grid.height, fill=False, edgecolor="#111", lw=2.2)
+    )
+    for cell, mark in ((grid.start, "S"), (grid.goal, "G"), (heat.pit, "F")):
+        if cell is not None:
+            ax.text(
+                cell[0], cell[1], mark, ha="center", va="center", fontsize=7, color="#111",
+                bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "none"},
+            )  # fmt: skip
 
 
 def heat_maps(analysis: Analysis, folder: Path) -> list[Path] | None:
     maps = analysis.heat_maps
     if not maps:
         return None
-    figure, axes = plt.subplots(2, len(maps), figsize=(2.6 * len(maps), 5.4), squeeze=False)
+    figure, axes = plt.subplots(
+        2, len(maps), figsize=(2.9 * len(maps) + 1.2, 6.4), squeeze=False, layout="constrained"
+    )
+    top = max(max(max(h.vi.values()), max(h.avi.values())) for h in maps)
+    top = max(top, 1e-9)
+    cmap = matplotlib.colormaps["Reds"].with_extremes(bad="#5a5a5a")
+    image = None
     for col, heat in enumerate(maps):
-        top = max(max(heat.vi.values()), max(heat.avi.values()), 1e-9)
         for row, (label, values) in enumerate(
             ((algorithm_title("vi"), heat.vi), (algorithm_title("avi"), heat.avi))
         ):
-            grid = np.full((6, 6), np.nan)
+            grid = np.full((heat.grid.height, heat.grid.width), np.nan)
             for (x, y), v in values.items():
                 grid[y, x] = max(v, 0.0)
             ax = axes[row][col]
-            ax.imshow(grid, cmap="Reds", vmin=0, vmax=top)
+            image = ax.imshow(grid, cmap=cmap, vmin=0, vmax=top)
+            draw_walls(ax, heat)
             ax.add_patch(
                 Rectangle(
-                    (heat.agent_cell[0] - 0.3, heat.agent_cell[1] - 0.3), 0.6, 0.6, fill=False, lw=2
+                    (heat.agent_cell[0] - 0.3, heat.agent_cell[1] - 0.3), 0.6, 0.6,
+                    fill=False, lw=2, edgecolor="#1f6feb",
                 )
-            )
+            )  # fmt: skip
             ax.set_xticks([])
             ax.set_yticks([])
             if row == 0:
                 ax.set_title(
-                    f"run {heat.run_id}\nfirst goal at step {heat.time_to_first_goal}"
-                    f"\nstopped at step {heat.stop_step}",
+                    f"run {heat.run_id}: first goal at step {heat.time_to_first_goal},\n"
+                    f"stopped at step {heat.stop_step}",
                     fontsize=8,
                 )
             if col == 0:
                 ax.set_ylabel(label)
-    figure.suptitle("Value functions from the same experience (cf. main paper, Figure 11)")
+    if image is not None:
+        figure.colorbar(image, ax=axes, shrink=0.8, label="state value V(s) (negative shown as 0)")
+    figure.suptitle(
+        "Value functions from the same experience (cf. main paper, Figure 11); "
+        "blue square: the agent; grey: blocked cells",
+        fontsize=10,
+    )
     return save(figure, folder, "heat_maps")
 
 
@@ -186,6 +303,8 @@ def all_figures(analysis: Analysis, folder: Path) -> dict[str, list[Path]]:
         ("ratio_by_condition", ratio_by_condition),
         ("off_path_success", off_path_success),
         ("pvalues", pvalue_table),
+        ("learning_curves", learning_curves),
+        ("time_to_first_goal", survival_curves),
         ("heat_maps", heat_maps),
     ):
         paths = draw(analysis, folder)

@@ -10,7 +10,7 @@ from typing import Any
 from agent.config import LearnerConfig
 from agent.engine import RunSpec
 from agent.events import KeyPress, Shown, StepDue
-from agent.gridworld import Cell, make_task, shortest_path_lengths
+from agent.gridworld import Cell, GridMap, make_task, shortest_path_lengths
 from agent.learner import Learner
 from agent.posttraining import greedy_reward_path_is_optimal
 from agent.replay import events_from_log
@@ -28,6 +28,10 @@ class HeatMap:
     time_to_first_goal: int | None
     vi: dict[Cell, float]
     avi: dict[Cell, float]
+    grid: GridMap
+    """The map the values are drawn on (its walls and blocked cells)."""
+    pit: Cell | None
+    """The failure cell, when the run's task had one."""
 
 
 def heat_map(
@@ -69,6 +73,8 @@ def heat_map(
                     time_to_goal,
                     dict(zip(task.cells, learners[0].state_values().tolist(), strict=True)),
                     dict(zip(task.cells, learners[1].state_values().tolist(), strict=True)),
+                    task.grid,
+                    None if task.pit is None else task.cells[task.pit],
                 )
         elif isinstance(event, Shown):
             for learner in learners:

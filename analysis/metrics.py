@@ -83,6 +83,9 @@ class ParticipantMetrics:
     """aVI-TAMER: the run's planning budget, trajectories per step (the unit of the study's
     medians, 589 aVI-cont and 1,004 aVI-epis); ``None`` for other planners, and for runs
     stored with a budget in TD updates (``td_updates_per_step`` is their measure)."""
+    goal_steps: list[int] = field(default_factory=list)
+    """Indices of the steps that reached the water, over the whole run (the learning curves
+    and the further windows read it)."""
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -189,7 +192,8 @@ def measure(
         task = make_task(spec.task)
         minimal_cache[key] = int(shortest_path_lengths(task, task.goal)[task.start])
     end = window_end(steps, window)
-    goals_at = [i for i, s in enumerate(steps[:end]) if s["goal"]]
+    m.goal_steps = [i for i, s in enumerate(steps) if s["goal"]]
+    goals_at = [i for i in m.goal_steps if i < end]
     m.steps = len(steps)
     m.window_steps = end
     m.episodes_finished = len(goals_at)

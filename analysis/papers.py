@@ -234,3 +234,51 @@ PAPER_RESULTS: dict[str, PaperResults] = {
         ),
     )
 }
+
+
+@dataclass(frozen=True)
+class CrossExperimentTest:
+    """A test 000 ran between conditions of two experiments."""
+
+    name: str
+    first: tuple[str, str]
+    """(preset, condition)."""
+    second: tuple[str, str]
+    threshold: int
+    own_windows: bool
+    """Each experiment's own analysis window (True) or both whole training runs."""
+    p: float
+    better: str
+    """"first" or "second"."""
+    source: str
+    reconstruction: str
+    """Which success counts give the printed p at the papers' sample sizes."""
+
+
+CROSS_EXPERIMENT_TESTS: tuple[CrossExperimentTest, ...] = (
+    CrossExperimentTest(
+        "Fisher Success (5)",
+        ("episodic-discount", "gamma-0"),
+        ("continuing-task", "gamma-0"),
+        5,
+        True,
+        0.2890,
+        "first",
+        "000 footnote 3: γ = 0 of the episodic (001) and continuing-task experiments",
+        "no count out of the continuing γ = 0 condition's 20 gives p = .2890 against 001's "
+        "10 of 10; 10 of 10 against 19 of 23 (the continuing γ = 0.99 condition's count) does",
+    ),
+    CrossExperimentTest(
+        "Fisher Success (10)",
+        ("local-bias", "VI-cont"),
+        ("continuing-task", "gamma-0.99"),
+        10,
+        False,
+        0.1085,
+        "first",
+        "000 experiment 2: VI-cont against the continuing-task experiment's γ = 0.99",
+        "22 of 22 against 19 of 23 gives p = .1085 (so does 3 of 22 against 0 of 23, "
+        'which the text\'s "similar" results rule out)',
+    ),
+)
+"""000's comparisons across experiments (``analysis compare``)."""

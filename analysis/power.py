@@ -43,7 +43,7 @@ class PowerTest:
 def fisher_p(a: int, c: int, n1: int, n2: int) -> float | None:
     """The analysis's Fisher p-value of a table; a study's depends on nothing else, so
     thousands of simulated studies need only the distinct tables."""
-    return fisher_exact("Fisher Success", ("a", "b"), (a, c), (n1, n2)).p_value
+    return fisher_exact("Fisher Success", ("a", "b"), (a, c), (n1, n2), effects=False).p_value
 
 
 def _fisher(
@@ -57,7 +57,7 @@ def _mwu(field_name: str, higher: bool) -> Callable[..., float | None]:
     def p(a: Sequence[ParticipantMetrics], b: Sequence[ParticipantMetrics], _: int) -> float | None:
         x = [float(getattr(m, field_name) or 0) for m in a]
         y = [float(getattr(m, field_name) or 0) for m in b]
-        return mann_whitney("MWU", ("a", "b"), x, y, higher).p_value
+        return mann_whitney("MWU", ("a", "b"), x, y, higher, effects=False).p_value
 
     return p
 

@@ -7,13 +7,15 @@ import csv
 import html
 import json
 import math
+import re
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 from analysis import metrics
-from analysis.analyze import Analysis
+from analysis.analyze import FAMILIES, Analysis
 from analysis.figures import all_figures
+from analysis.tidy import write_tests_csv
 
 CONVENTIONS = metrics.__doc__ or ""
 PARTICIPANT_COLUMNS = (
@@ -47,7 +49,12 @@ def results(analysis: Analysis) -> dict[str, Any]:
             "include_simulated": analysis.include_simulated,
             "conditions": analysis.summary,
             "tests": [t.to_dict() for t in analysis.tests],
+            "families": FAMILIES,
+            "additional_tests": [t.to_dict() for t in analysis.additional_tests],
             "post_training": analysis.post_training,
+            "survival": [asdict(c) for c in analysis.survival],
+            "learning_curves": [asdict(c) for c in analysis.learning_curves],
+            "heat_map_note": analysis.heat_map_note,
             "heat_maps": [
                 {
                     "run_id": h.run_id,
@@ -85,8 +92,125 @@ def fmt(value: Any, digits: int = 4) -> str:
     if value is None:
         return "—"
     if isinstance(value, float):
-        return f"{value:.{digits}g}" if math.isfinite(value) else str(value)
+        return f"{value:.{digits}g}" if math.isfinite(value) else ("∞" if value > 0 else "−∞")
     return str(value)
+
+
+def p_text(value: float | None) -> str:
+    if value is None:
+        return "—"
+    return "< 0.0001" if value < 0.0001 else f"{value:.4f}"
+
+
+def estimate_text(e: dict[str, Any] | None) -> str:
+    """An effect (as ``results.json`` holds it) as "value [low, high]"."""
+    if not e:
+        return "—"
+    return f"{fmt(e['value'], 3)} [{fmt(e['low'], 3)}, {fmt(e['high'], 3)}]"
+
+
+def p_cells(t: dict[str, Any]) -> str:
+    if t["note"]:
+        return f"{t['note']} | —"
+    return f"{p_text(t['p_value'])} | {p_text(t['p_holm'])}"
+
+
+def methods_line(tests: list[dict[str, Any]]) -> list[str]:
+    methods = list(dict.fromkeys(t["method"] for t in tests))
+    effects = list(
+        dict.fromkeys(
+            f"{k.replace('_', ' ')}: {e['method']}" for t in tests for k, e in t["effects"].items()
+        )
+    )
+    return ["", "Methods: " + "; ".join(methods + effects) + ".", ""]
+
+
+def test_tables(tests: list[dict[str, Any]]) -> list[str]:
+    """The tests by kind, each statistic in a column of its own."""
+    fisher = [t for t in tests if t["name"].startswith("Fisher")]
+    mwu = [t for t in tests if t["name"].startswith("MWU")]
+    rho = [t for t in tests if t["name"].startswith("Spearman")]
+    lines: list[str] = []
+    if fisher:
+        lines += [
+            "### Fisher's exact tests",
+            "",
+            "| test | A vs B | successes A, B | rate difference A − B [95 % CI] | odds ratio [95 % CI] | p | p (Holm) | better |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for t in fisher:
+            hits = t["details"].get("hits", ["—", "—"])
+            lines.append(
+                f"| {t['name']} | {' vs '.join(t['groups'])} | {hits[0]}/{t['n'][0]}, {hits[1]}/{t['n'][1]} | "
+                f"{estimate_text(t['effects'].get('rate_difference'))} | {estimate_text(t['effects'].get('odds_ratio'))} | "
+                f"{p_cells(t)} | {t['better'] or '—'} |"
+            )
+        lines += methods_line(fisher)
+    if mwu:
+        lines += [
+            "### Mann–Whitney U tests",
+            "",
+            "| test | A vs B | n A, B | U of A | mean ranks A, B | P(A > B) + ½P(A = B) [95 % CI] | rank-biserial r [95 % CI] | p | p (Holm) | better |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for t in mwu:
+            ranks = t["details"].get("mean_ranks")
+            lines.append(
+                f"| {t['name']} | {' vs '.join(t['groups'])} | {t['n'][0]}, {t['n'][1]} | {fmt(t['statistic'])} | "
+                f"{', '.join(fmt(r, 4) for r in ranks) if ranks else '—'} | "
+                f"{estimate_text(t['effects'].get('probability_of_superiority'))} | "
+                f"{estimate_text(t['effects'].get('rank_biserial'))} | {p_cells(t)} | {t['better'] or '—'} |"
+            )
+        lines += methods_line(mwu)
+    if rho:
+        lines += [
+            "### Spearman rank correlations",
+            "",
+            "| test | conditions | n | ρ [95 % CI] | p | p (Holm) | sign |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for t in rho:
+            lines.append(
+                f"| {t['name']} | {', '.join(t['groups'])} | {t['n'][0]} | {estimate_text(t['effects'].get('rho'))} | "
+                f"{p_cells(t)} | {t['better'] or '—'} |"
+            )
+        lines += methods_line(rho)
+    return lines
+
+
+def pairwise_names(tests: list[dict[str, Any]]) -> list[str]:
+    return list(dict.fromkeys(t["name"] for t in tests if len(t["groups"]) == 2))
+
+
+def figure_13_table(data: dict[str, Any]) -> list[str]:
+    """Every pair of conditions against every pairwise test, as 000's Figure 13: p, Holm's
+    p and the better condition in each cell."""
+    tests = [t for t in data["tests"] if len(t["groups"]) == 2]
+    names = pairwise_names(tests)
+    if not names:
+        return []
+    pairs = list(dict.fromkeys(tuple(t["groups"]) for t in tests))
+    cell = {(tuple(t["groups"]), t["name"]): t for t in tests}
+    lines = [
+        "## Every pair, every test (as 000 Figure 13)",
+        "",
+        "Each cell: p (Holm-adjusted p), then the better condition; *n/c*: not computed.",
+        "",
+        "| pair | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(names),
+    ]
+    for pair in pairs:
+        row = []
+        for name in names:
+            t = cell.get((pair, name))
+            if t is None or t["p_value"] is None:
+                row.append("*n/c*")
+            else:
+                row.append(
+                    f"{p_text(t['p_value'])} ({p_text(t['p_holm'])}), {t['better'] or 'neither'}"
+                )
+        lines.append(f"| {' vs '.join(pair)} | " + " | ".join(row) + " |")
+    return [*lines, ""]
 
 
 def markdown(
@@ -132,82 +256,142 @@ def markdown(
         "",
         "## Tests",
         "",
-        "| test | groups | n | statistic | p | better | method |",
-        "|---|---|---|---|---|---|---|",
+        f"Multiple comparisons: {FAMILIES} Both p-values are shown; the papers reported raw ones.",
+        "",
     ]
-    for t in data["tests"]:
-        p = t["note"] if t["note"] else fmt(t["p_value"])
+    lines += test_tables(data["tests"])
+    lines += figure_13_table(data)
+    lines += [
+        "## Additional analysis: survival of time to first goal",
+        "",
+        "Not one of the papers' tests. Time to first goal as survival data, runs that never "
+        "reached the water censored at their window's end: Kaplan–Meier curves (figure "
+        "below) and the log-rank test between each pair; z > 0 means the first group reached "
+        "the water sooner. Holm's adjustment over these pairs.",
+        "",
+        "| A vs B | reached A, B | z | p | p (Holm) | sooner |",
+        "|---|---|---|---|---|---|",
+    ]
+    for t in data["additional_tests"]:
+        reached = t["details"].get("reached")
         lines.append(
-            f"| {t['name']} | {' vs '.join(t['groups'])} | {', '.join(map(str, t['n']))} | {fmt(t['statistic'])} | "
-            f"{p} | {t['better'] or '—'} | {t['method']} |"
+            f"| {' vs '.join(t['groups'])} | {', '.join(map(str, reached)) if reached else '—'} of "
+            f"{', '.join(map(str, t['n']))} | {fmt(t['statistic'])} | {p_cells(t)} | {t['better'] or '—'} |"
         )
     lines += [
         "",
         "## Post-training tests",
         "",
-        "| condition | qualified | off-path success (mean ± s.e.) | blocked path | positive circuits |",
-        "|---|---|---|---|---|",
+        "| condition | final Ĥ stored | qualified | off-path success (mean ± s.e.) | blocked path | positive circuits | note |",
+        "|---|---|---|---|---|---|---|",
     ]
     for name, p in data["post_training"].items():
+        blocked = f"{p['blocked_path_successes']} of {p['qualified']}" if p["qualified"] else "—"
+        circuits = f"{p['positive_circuits']} of {p['snapshots']}" if p["snapshots"] else "—"
+        off = (
+            f"{fmt(p['off_path_success_mean'], 3)} ± {fmt(p['off_path_success_se'], 2)}"
+            if p["qualified"]
+            else "—"
+        )
         lines.append(
-            f"| {name} | {p['qualified']} | {fmt(p['off_path_success_mean'], 3)} ± {fmt(p['off_path_success_se'], 2)} | "
-            f"{p['blocked_path_successes']} of {p['qualified']} | {p['positive_circuits']} ({fmt(p['positive_circuit_fraction'], 3)}) |"
+            f"| {name} | {p['snapshots']} | {p['qualified']} | {off} | {blocked} | {circuits} | {p['note'] or ''} |"
         )
     lines += ["", "## Figures", ""]
+    if analysis.heat_map_note:
+        lines += [f"{analysis.heat_map_note[0].upper()}{analysis.heat_map_note[1:]}.", ""]
     for name, paths in figures.items():
         lines.append(f"![{name}]({paths[0].relative_to(folder)})")
         lines.append("")
-    lines += ["## Conventions", "", "```", (CONVENTIONS or "").strip(), "```", ""]
+    lines += ["## Conventions", "", (CONVENTIONS or "").strip(), ""]
     return "\n".join(lines)
 
 
+INLINE = (
+    (re.compile(r"`([^`]+)`"), r"<code>\1</code>"),
+    (re.compile(r"\*\*([^*]+)\*\*"), r"<strong>\1</strong>"),
+    (re.compile(r"(?<![\w*])\*([^*\s][^*]*)\*(?![\w*])"), r"<em>\1</em>"),
+)
+
+
+def inline(text: str) -> str:
+    """Escaped text with Markdown's code spans, bold and italics rendered (``` ``x`` ``` too)."""
+    out = html.escape(text, quote=False).replace("``", "`")
+    for pattern, replacement in INLINE:
+        out = pattern.sub(replacement, out)
+    return out
+
+
 def html_page(text: str, figures: dict[str, list[Path]], folder: Path) -> str:
-    """Self-contained HTML: the Markdown's tables rendered, figures embedded as data URIs."""
+    """Self-contained HTML: the Markdown's headings, paragraphs, lists, tables and inline
+    marks rendered, figures embedded as data URIs."""
     body: list[str] = []
     in_table = False
-    in_code = False
+    block: list[str] = []
+    block_kind = ""
+
+    def flush() -> None:
+        nonlocal block, block_kind
+        if block:
+            joined = inline(" ".join(block))
+            body.append(f"<li>{joined}</li>" if block_kind == "li" else f"<p>{joined}</p>")
+        block, block_kind = [], ""
+
+    in_list = False
     for line in text.splitlines():
-        if line.startswith("```"):
-            body.append("</pre>" if in_code else "<pre>")
-            in_code = not in_code
+        stripped = line.strip()
+        is_item = stripped.startswith("* ") or stripped.startswith("- ")
+        continues = bool(stripped) and line.startswith("  ") and block_kind == "li"
+        if continues:
+            block.append(stripped)
             continue
-        if in_code:
-            body.append(html.escape(line))
-            continue
+        flush()
+        if in_list and not is_item:
+            body.append("</ul>")
+            in_list = False
         if line.startswith("|"):
             cells = [c.strip() for c in line.strip("|").split("|")]
             if set("".join(cells)) <= {"-"}:
                 continue
             if not in_table:
                 body.append(
-                    "<table><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in cells) + "</tr>"
+                    "<table><tr>" + "".join(f"<th>{inline(c)}</th>" for c in cells) + "</tr>"
                 )
                 in_table = True
             else:
-                body.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
+                body.append("<tr>" + "".join(f"<td>{inline(c)}</td>" for c in cells) + "</tr>")
             continue
         if in_table:
             body.append("</table>")
             in_table = False
-        if line.startswith("!["):
+        if is_item:
+            if not in_list:
+                body.append("<ul>")
+                in_list = True
+            block, block_kind = [stripped[2:]], "li"
+        elif line.startswith("!["):
             name = line[2 : line.index("]")]
             png = figures[name][0]
             data = base64.b64encode(png.read_bytes()).decode()
             body.append(
                 f'<figure><img alt="{html.escape(name)}" src="data:image/png;base64,{data}"></figure>'
             )
-        elif line.startswith("# "):
-            body.append(f"<h1>{html.escape(line[2:])}</h1>")
+        elif line.startswith("### "):
+            body.append(f"<h3>{inline(line[4:])}</h3>")
         elif line.startswith("## "):
-            body.append(f"<h2>{html.escape(line[3:])}</h2>")
-        elif line:
-            body.append(f"<p>{html.escape(line)}</p>")
+            body.append(f"<h2>{inline(line[3:])}</h2>")
+        elif line.startswith("# "):
+            body.append(f"<h1>{inline(line[2:])}</h1>")
+        elif stripped:
+            block, block_kind = [stripped], "p"
+    flush()
+    if in_list:
+        body.append("</ul>")
     if in_table:
         body.append("</table>")
     style = (
-        "body{font:15px/1.45 system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
-        "table{border-collapse:collapse;margin:1em 0;font-size:13px}td,th{border:1px solid #ccc;padding:3px 6px}"
-        "th{background:#f2f2f2}img{max-width:100%}pre{background:#f7f7f7;padding:1em;white-space:pre-wrap}"
+        "body{font:15px/1.45 system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#1a1a1a}"
+        "table{border-collapse:collapse;margin:1em 0;font-size:13px}td,th{border:1px solid #ccc;padding:3px 6px;vertical-align:top}"
+        "th{background:#f2f2f2}img{max-width:100%}code{background:#f3f3f3;padding:0 3px;border-radius:3px}"
     )
     return f'<!doctype html><html><head><meta charset="utf-8"><title>Kermitbot analysis</title><style>{style}</style></head><body>{"".join(body)}</body></html>'
 
@@ -218,10 +402,11 @@ def write_report(analysis: Analysis, folder: Path) -> dict[str, Path]:
     figures = all_figures(analysis, folder / "figures")
     (folder / "results.json").write_text(json.dumps(data, indent=2, default=str), encoding="utf-8")
     write_participants(analysis, folder / "participants.csv")
+    write_tests_csv([*analysis.tests, *analysis.additional_tests], folder / "tests.csv")
     text = markdown(analysis, data, figures, folder)
     (folder / "report.md").write_text(text, encoding="utf-8")
     (folder / "report.html").write_text(html_page(text, figures, folder), encoding="utf-8")
     return {
         name: folder / name
-        for name in ("report.html", "report.md", "results.json", "participants.csv")
+        for name in ("report.html", "report.md", "results.json", "participants.csv", "tests.csv")
     }

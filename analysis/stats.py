@@ -10,6 +10,15 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from analysis.effects import (
+    Estimate,
+    conditional_odds_ratio,
+    probability_of_superiority,
+    rank_biserial,
+    rate_difference,
+    spearman_interval,
+)
+
 MIN_SPEARMAN_N = 4
 MWU_EXACT_MAX_N = 20
 
@@ -25,6 +34,17 @@ class TestResult:
     better: str | None = None
     note: str | None = None
     details: dict[str, Any] = field(default_factory=dict)
+    statistic_name: str = ""
+    """What ``statistic`` is: "odds ratio" (the sample's), "U" (of the first group) or "ρ"."""
+    effects: dict[str, Estimate] = field(default_factory=dict)
+    """Effect sizes with 95 % intervals (``analysis.effects``), by name."""
+    family: str = ""
+    """The tests corrected together for multiple comparisons (``holm``); defaults to the
+    name: one named test over every pair of conditions."""
+    p_holm: float | None = None
+
+    def __post_init__(self) -> None:
+        self.family = self.family or self.name
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
@@ -35,8 +55,27 @@ class TestResult:
         return data
 
 
-def not_computed(name: str, groups: list[str], n: list[int], method: str, why: str) -> TestResult:
-    return TestResult(name, groups, n, None, None, method, note=f"not computed: {why}")
+def holm(tests: list[TestResult]) -> None:
+    """Holm's step-down adjustment within each family, in place; tests without a p-value
+    neither count towards a family's size nor get an adjusted value."""
+    families: dict[str, list[TestResult]] = {}
+    for t in tests:
+        if t.p_value is not None:
+            families.setdefault(t.family, []).append(t)
+    for members in families.values():
+        ordered = sorted(members, key=lambda t: t.p_value or 0.0)
+        running = 0.0
+        for i, t in enumerate(ordered):
+            running = max(running, min(1.0, (len(ordered) - i) * (t.p_value or 0.0)))
+            t.p_holm = running
+
+
+def not_computed(
+    name: str, groups: list[str], n: list[int], method: str, why: str, family: str = ""
+) -> TestResult:
+    return TestResult(
+        name, groups, n, None, None, method, note=f"not computed: {why}", family=family
+    )
 
 
 def fisher_exact(
@@ -45,8 +84,11 @@ def fisher_exact(
     hits: tuple[int, int],
     n: tuple[int, int],
     higher_is_better: bool = True,
+    effects: bool = True,
 ) -> TestResult:
-    """Two-sided Fisher's exact test on a 2×2 table (hits vs misses by group)."""
+    """Two-sided Fisher's exact test on a 2×2 table (hits vs misses by group), with the
+    difference in rates and the odds ratio (``effects``: skipped by the power analysis,
+    which needs only p)."""
     method = "Fisher's exact test, two-sided (sum of tables as or less probable)"
     if min(n) == 0:
         return not_computed(name, list(groups), list(n), method, "a group is empty")
@@ -58,12 +100,21 @@ def fisher_exact(
     )
     return TestResult(
         name, list(groups), list(n), float(odds), float(p), method, better,
-        details={"hits": list(hits), "rates": list(rates)},
+        details={"hits": list(hits), "rates": list(rates)}, statistic_name="odds ratio",
+        effects={
+            "rate_difference": rate_difference(hits, n),
+            "odds_ratio": conditional_odds_ratio(hits, n),
+        } if effects else {},
     )  # fmt: skip
 
 
 def mann_whitney(
-    name: str, groups: tuple[str, str], x: list[float], y: list[float], higher_is_better: bool
+    name: str,
+    groups: tuple[str, str],
+    x: list[float],
+    y: list[float],
+    higher_is_better: bool,
+    effects: bool = True,
 ) -> TestResult:
     """Two-sided Mann–Whitney U; exact distribution when there are no ties and both samples
     have at most 20 values, else the normal approximation with tie and continuity corrections."""
@@ -96,27 +147,35 @@ def mann_whitney(
     # 000 (Figure 13): the better condition has the better mean rank, the test's own scale
     first_higher = None if mean_ranks[0] == mean_ranks[1] else mean_ranks[0] > mean_ranks[1]
     better = None if first_higher is None else groups[0 if first_higher == higher_is_better else 1]
+    superiority = (
+        probability_of_superiority(float(result.statistic), (n[0], n[1])) if effects else None
+    )
     return TestResult(
         name, list(groups), n, float(result.statistic), float(result.pvalue), method, better,
         details={
             "means": list(means), "medians": list(medians), "mean_ranks": list(mean_ranks),
             "U_of": groups[0],
         },
+        statistic_name="U", effects={
+            "probability_of_superiority": superiority, "rank_biserial": rank_biserial(superiority)
+        } if superiority else {},
     )  # fmt: skip
 
 
-def spearman(name: str, groups: list[str], x: list[float], y: list[float]) -> TestResult:
+def spearman(
+    name: str, groups: list[str], x: list[float], y: list[float], family: str = ""
+) -> TestResult:
     """Spearman's ρ with average ranks for ties (infinite values rank highest); p-value from
     the t distribution with n − 2 degrees of freedom, two-sided."""
     method = "Spearman rank correlation, average ranks for ties, two-sided t-approximation"
     pairs = [(a, b) for a, b in zip(x, y, strict=True) if not (math.isnan(a) or math.isnan(b))]
     n = len(pairs)
     if n < MIN_SPEARMAN_N:
-        return not_computed(name, groups, [n], method, f"fewer than {MIN_SPEARMAN_N} pairs")
+        return not_computed(name, groups, [n], method, f"fewer than {MIN_SPEARMAN_N} pairs", family)
     a = np.array([p[0] for p in pairs])
     b = np.array([p[1] for p in pairs])
     if np.all(a == a[0]) or np.all(b == b[0]):
-        return not_computed(name, groups, [n], method, "one variable is constant")
+        return not_computed(name, groups, [n], method, "one variable is constant", family)
     ra, rb = stats.rankdata(a), stats.rankdata(b)
     rho = float(np.corrcoef(ra, rb)[0, 1])
     if abs(rho) >= 1.0:
@@ -125,4 +184,7 @@ def spearman(name: str, groups: list[str], x: list[float], y: list[float]) -> Te
         t = rho * math.sqrt((n - 2) / (1 - rho**2))
         p = float(2 * stats.t.sf(abs(t), n - 2))
     direction = "positive" if rho > 0 else "negative" if rho < 0 else None
-    return TestResult(name, groups, [n], rho, p, method, direction)
+    return TestResult(
+        name, groups, [n], rho, p, method, direction, statistic_name="ρ",
+        effects={"rho": spearman_interval(rho, n)}, family=family,
+    )  # fmt: skip
