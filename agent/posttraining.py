@@ -7,6 +7,7 @@ action so a test has one answer.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -14,7 +15,7 @@ import numpy as np
 
 from agent.config import LearnerConfig
 from agent.features import FloatArray, state_features
-from agent.gridworld import DOWN, UP, Cell, Task, TaskSpec, make_task
+from agent.gridworld import DOWN, UP, Cell, IntArray, Task, TaskSpec, make_task
 from agent.planners import (
     Planner,
     RelativeValueIteration,
@@ -33,6 +34,20 @@ STEP_LIMIT = 100
 than 100 time steps"): on step 99 it passes, on step 100 it fails."""
 
 
+@functools.lru_cache(maxsize=32)
+def task_of(spec: TaskSpec) -> Task:
+    """The task of a spec, built once (thousands of agents of one experiment share it;
+    tests only read it)."""
+    return make_task(spec)
+
+
+@functools.lru_cache(maxsize=32)
+def features_of(spec: TaskSpec, width: Any, bias: float) -> FloatArray:
+    features = state_features(task_of(spec), width, bias)
+    features.setflags(write=False)
+    return features
+
+
 @dataclass(frozen=True)
 class TrainedAgent:
     """What a final snapshot says about an agent, independent of state numbering."""
@@ -45,7 +60,7 @@ class TrainedAgent:
     @classmethod
     def from_snapshot(cls, snapshot: dict[str, Any]) -> TrainedAgent:
         spec = TaskSpec.from_dict(snapshot["task"])
-        task = make_task(spec)
+        task = task_of(spec)
         planner = snapshot["planner"]
         table = planner["Q"] if planner["kind"] == "avi" else planner["V"]
         return cls(
@@ -56,7 +71,7 @@ class TrainedAgent:
         )
 
     def reward_table(self, task: Task) -> FloatArray:
-        features = state_features(task, self.config.rbf_width, self.config.bias_feature)
+        features = features_of(task.spec, self.config.rbf_width, self.config.bias_feature)
         return np.ascontiguousarray(features @ self.weights.T)
 
     def planner_for(self, task: Task) -> Planner:
@@ -72,8 +87,72 @@ class TrainedAgent:
         return planner
 
 
+class SweepSchedule:
+    """V after each step of a walk, for value iteration: its sweeps cover every state
+    whatever the agent's position, so V after k steps is the same in every walk from the
+    same final snapshot, and the walks of one test can share it (computed once, lazily),
+    and with it the greedy action of every state."""
+
+    def __init__(self, planner: ValueIteration, H: FloatArray) -> None:
+        self.planner = planner
+        self.H = H
+        self.values = [planner.V.copy()]
+        self.greedy: list[IntArray] = []
+        self.settled = False
+
+    def after(self, steps: int) -> FloatArray:
+        while len(self.values) <= steps and not self.settled:
+            self.planner.V = self.values[-1].copy()
+            self.planner.plan(self.H, 0, np.zeros(self.H.shape))
+            # a step that leaves V unchanged leaves it so for ever (same H, same V)
+            self.settled = bool(np.array_equal(self.planner.V, self.values[-1]))
+            if not self.settled:
+                self.values.append(self.planner.V)
+        return self.values[min(steps, len(self.values) - 1)]
+
+    def actions_after(self, steps: int) -> IntArray:
+        """The greedy action of every state after ``steps`` steps (the first of equal
+        values, as ``walk_to_goal``'s argmax)."""
+        self.after(steps)
+        k = min(steps, len(self.values) - 1)
+        while len(self.greedy) <= k:
+            i = len(self.greedy)
+            values = self.H + self.planner.gamma * self.values[i][self.planner.task.model_next]
+            self.greedy.append(np.argmax(values, axis=1))
+        return self.greedy[k]
+
+
+def walks_to_goal(
+    task: Task,
+    schedule: SweepSchedule,
+    starts: list[int],
+    limit: int = STEP_LIMIT,
+) -> list[int | None]:
+    """``walk_to_goal`` of a value-iteration agent from several starts at once: every walk
+    acts on V after the same number of steps, so all take one table's greedy actions."""
+    state = np.array(starts, dtype=np.int64)
+    result: list[int | None] = [None] * len(starts)
+    walking = np.ones(len(starts), dtype=bool)
+    for step in range(1, limit):
+        action = schedule.actions_after(step - 1)[state]
+        landed = task.env_next[state, action]
+        arrived = walking & (landed == task.goal)
+        if arrived.any():
+            for i in np.flatnonzero(arrived).tolist():
+                result[i] = step
+            walking &= ~arrived
+            if not walking.any():
+                break
+        state = np.where(task.terminal[landed], task.start, landed)
+    return result
+
+
 def walk_to_goal(
-    task: Task, H: FloatArray, planner: Planner, start: int, limit: int = STEP_LIMIT
+    task: Task,
+    H: FloatArray,
+    planner: Planner,
+    start: int,
+    limit: int = STEP_LIMIT,
 ) -> int | None:
     """Steps the agent needs from ``start`` to the water (None: not in fewer than ``limit``)."""
     state = start
@@ -91,22 +170,29 @@ def walk_to_goal(
 
 def off_path_test(agent: TrainedAgent) -> dict[Cell, int | None]:
     """From each of the 10 states off the optimal path: steps to the water, or None."""
-    task = make_task(agent.task_spec)
+    task = task_of(agent.task_spec)
     H = agent.reward_table(task)
+    planner = agent.planner_for(task)
+    cells = [cell for cell in OFF_PATH_STATES if cell in task.index]
+    if isinstance(planner, ValueIteration):
+        starts = [task.state_of(c) for c in cells]
+        steps = walks_to_goal(task, SweepSchedule(planner, H), starts)
+        return dict(zip(cells, steps, strict=True))
     return {
-        cell: walk_to_goal(task, H, agent.planner_for(task), task.state_of(cell))
-        for cell in OFF_PATH_STATES
-        if cell in task.index
+        cell: walk_to_goal(task, H, agent.planner_for(task), task.state_of(cell)) for cell in cells
     }
 
 
 def blocked_path_test(agent: TrainedAgent) -> int | None:
     """(5, 2) blocked and Ĥ of the two transitions that led into it set to 0: steps from S."""
-    task = make_task(replace(agent.task_spec, blocked=(BLOCKED_CELL,)))
+    task = task_of(replace(agent.task_spec, blocked=(BLOCKED_CELL,)))
     H = agent.reward_table(task)
     for cell, action in INTO_BLOCKED:
         H[task.state_of(cell), action] = 0.0
-    return walk_to_goal(task, H, agent.planner_for(task), task.start)
+    planner = agent.planner_for(task)
+    if isinstance(planner, ValueIteration):
+        return walks_to_goal(task, SweepSchedule(planner, H), [task.start])[0]
+    return walk_to_goal(task, H, planner, task.start)
 
 
 def has_positive_circuit(task: Task, H: FloatArray) -> bool:

@@ -65,13 +65,13 @@ class AnalysisWindow:
 
     def end(self, goals: Sequence[bool]) -> int:
         """How many of a run's steps (``goals``: whether each reached the water) are in it."""
-        end = len(goals) if self.max_steps is None else min(len(goals), self.max_steps)
-        if self.max_episodes is not None:
-            finished = 0
-            for i, goal in enumerate(goals[:end]):
-                finished += bool(goal)
-                if finished >= self.max_episodes:
-                    return i + 1
+        return self.end_at([i for i, goal in enumerate(goals) if goal], len(goals))
+
+    def end_at(self, goal_steps: Sequence[int], steps: int) -> int:
+        """The same from the indices of the goal steps (ascending) and the run's length."""
+        end = steps if self.max_steps is None else min(steps, self.max_steps)
+        if self.max_episodes is not None and len(goal_steps) >= self.max_episodes:
+            return min(end, int(goal_steps[self.max_episodes - 1]) + 1)
         return end
 
     def episodes_finished(self, goals: Sequence[bool]) -> int:

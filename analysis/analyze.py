@@ -5,14 +5,20 @@ from __future__ import annotations
 import itertools
 import math
 from collections import Counter
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 
-from agent.gridworld import TaskSpec, make_task
-from agent.posttraining import TrainedAgent, blocked_path_test, has_positive_circuit, off_path_test
+from agent.gridworld import TaskSpec
+from agent.posttraining import (
+    TrainedAgent,
+    blocked_path_test,
+    has_positive_circuit,
+    off_path_test,
+    task_of,
+)
 from agent.presets import AnalysisWindow
 from analysis.curves import GoalsCurve, goals_curve
 from analysis.data import Tables
@@ -20,12 +26,12 @@ from analysis.heatmaps import HeatMap, heat_map
 from analysis.metrics import (
     SUCCESS_LEVELS,
     ParticipantMetrics,
-    group_by,
     participant_metrics,
     window_for,
 )
 from analysis.stats import TestResult, fisher_exact, holm, mann_whitney, spearman
 from analysis.survival import SurvivalCurve, kaplan_meier, logrank
+from tools.batch import parallel_imap
 
 T = TypeVar("T")
 FAMILIES = (
@@ -40,6 +46,20 @@ HEAT_MAPS = 4
 
 def no_progress(items: Iterable[T], _: str) -> Iterable[T]:
     return items
+
+
+class Counted(Generic[T]):
+    """An iterator that knows its length in advance (for a progress bar's total)."""
+
+    def __init__(self, items: Iterator[T], length: int) -> None:
+        self.items = items
+        self.length = length
+
+    def __iter__(self) -> Iterator[T]:
+        return self.items
+
+    def __len__(self) -> int:
+        return self.length
 
 
 @dataclass
@@ -267,30 +287,40 @@ def post_training_note(snapshots: int, full: int, qualified: int) -> str | None:
     return None
 
 
+def post_train(job: tuple[dict[str, Any], bool]) -> dict[str, Any]:
+    """One final snapshot's post-training results: its positive circuit, and for a fully
+    successful agent on Loop-Maze the off-path and blocked-path tests."""
+    snapshot, full = job
+    agent = TrainedAgent.from_snapshot(snapshot)
+    task = task_of(TaskSpec.from_dict(snapshot["task"]))
+    extra: dict[str, Any] = {
+        "positive_circuit": has_positive_circuit(task, agent.reward_table(task))
+    }
+    if full and task.grid.name == "loop_maze":
+        off = off_path_test(agent)
+        extra["off_path"] = {f"{x},{y}": steps for (x, y), steps in off.items()}
+        extra["off_path_successes"] = sum(v is not None for v in off.values())
+        extra["blocked_path"] = blocked_path_test(agent)
+    return extra
+
+
 def post_training(
     tables: Tables,
     conditions: list[dict[str, Any]],
     metrics: list[ParticipantMetrics],
     progress: Progress[Any],
+    workers: int | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """000's post-training tests per condition, in the experiment's condition order."""
+    """000's post-training tests per condition, in the experiment's condition order, the
+    agents tested on ``workers`` processes (default: every core)."""
     runs = {r["id"]: r for r in tables["runs"]}
     results: dict[str, dict[str, Any]] = {}
     analysed = [m for m in metrics if m.excluded is None and m.run_id is not None]
-    for m in progress(analysed, "post-training tests"):
-        assert m.run_id is not None
-        run = runs[m.run_id]
-        snapshot = run["final_snapshot"]
-        if not snapshot:
-            continue
-        agent = TrainedAgent.from_snapshot(snapshot)
-        task = make_task(TaskSpec.from_dict(snapshot["task"]))
-        m.extra["positive_circuit"] = has_positive_circuit(task, agent.reward_table(task))
-        if m.success == "full" and task.grid.name == "loop_maze":
-            off = off_path_test(agent)
-            m.extra["off_path"] = {f"{x},{y}": steps for (x, y), steps in off.items()}
-            m.extra["off_path_successes"] = sum(v is not None for v in off.values())
-            m.extra["blocked_path"] = blocked_path_test(agent)
+    tested = [m for m in analysed if runs[m.run_id]["final_snapshot"]]
+    jobs = [(runs[m.run_id]["final_snapshot"], m.success == "full") for m in tested]
+    outcomes = Counted(parallel_imap(post_train, jobs, workers), len(jobs))
+    for m, extra in zip(tested, progress(outcomes, "post-training tests"), strict=True):
+        m.extra.update(extra)
     groups = _by_condition(analysed)
     for name in (c["name"] for c in conditions):
         group = groups.get(name, [])
@@ -351,26 +381,22 @@ def analyze(
     include_simulated: bool = False,
     progress: Progress[Any] = no_progress,
     heat_maps: bool = True,
+    workers: int | None = None,
 ) -> Analysis:
     experiment = tables.experiment
     conditions = tables["conditions"]
     window = window_for(experiment.get("preset"), conditions)
     metrics = participant_metrics(tables, window, include_simulated)
     tests = named_tests(conditions, metrics, window)
-    post = post_training(tables, conditions, metrics, progress)
+    post = post_training(tables, conditions, metrics, progress, workers)
     maps: list[HeatMap] = []
     note = None
     if heat_maps:
-        steps = group_by(tables["steps"], "run_id")
-        presses = group_by(tables["feedback"], "run_id")
         runs = {r["id"]: r for r in tables["runs"]}
         for m in progress(choose_heat_map_runs(conditions, metrics), "heat maps"):
-            made = heat_map(
-                runs[m.run_id],
-                steps.get(m.run_id, []),
-                presses.get(m.run_id, []),
-                m.time_to_first_goal,
-            )
+            assert m.run_id is not None
+            steps, presses = tables.run_rows(m.run_id)
+            made = heat_map(runs[m.run_id], steps, presses, m.time_to_first_goal)
             if made is not None:
                 maps.append(made)
         note = heat_map_shortfall(conditions, metrics, len(maps))

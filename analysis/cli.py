@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Sequence, Sized
 from pathlib import Path
 from typing import TypeVar
 
@@ -19,7 +19,7 @@ def load(args: argparse.Namespace) -> Tables:
         return load_from_export(Path(args.export))
     if not args.experiment:
         raise DataError("--experiment is required with --db")
-    return load_from_db(args.db, args.experiment)
+    return load_from_db(args.db, args.experiment, for_analysis=True)
 
 
 def progress_bar(quiet: bool):  # type: ignore[no-untyped-def]
@@ -28,7 +28,8 @@ def progress_bar(quiet: bool):  # type: ignore[no-untyped-def]
             return items
         from tqdm import tqdm
 
-        bar: Iterable[T] = tqdm(list(items), desc=label, unit="agent")
+        total = len(items) if isinstance(items, Sized) else None
+        bar: Iterable[T] = tqdm(items, desc=label, unit="agent", total=total)
         return bar
 
     return wrap
@@ -72,7 +73,9 @@ def compare(args: argparse.Namespace) -> int:
     elif not args.experiments:
         raise DataError("--experiments SLUG SLUG is required with --db")
     else:
-        first, second = (load_from_db(args.db, slug) for slug in args.experiments)
+        first, second = (
+            load_from_db(args.db, slug, for_analysis=True) for slug in args.experiments
+        )
     comparisons = compare_experiments(first, second, args.include_simulated)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

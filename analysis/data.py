@@ -10,14 +10,17 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from sqlalchemy import (
     JSON,
     Boolean,
+    Connection,
     DateTime,
     Double,
     Engine,
@@ -25,9 +28,11 @@ from sqlalchemy import (
     Table,
     create_engine,
     func,
+    or_,
     select,
 )
 
+from analysis.logs import RunLogs
 from app.db.models import (
     Assignment,
     Base,
@@ -67,14 +72,36 @@ class DataError(ValueError):
 
 @dataclass
 class Tables:
+    """An experiment's rows by table. Loaded for analysis (``load_from_db(...,
+    for_analysis=True)``), the step and press logs are columns only (``logs``) and a run's
+    whole rows are fetched when asked for (``run_rows``)."""
+
     rows: dict[str, list[Row]]
+    logs: RunLogs | None = None
+    fetch_run_rows: Callable[[int], tuple[list[Row], list[Row]]] | None = None
 
     def __getitem__(self, name: str) -> list[Row]:
+        if name not in self.rows:
+            raise DataError(f"the {name} rows were not loaded (loaded for analysis only)")
         return self.rows[name]
 
     @property
     def experiment(self) -> Row:
         return self.rows["experiments"][0]
+
+    def run_logs(self) -> RunLogs:
+        if self.logs is None:
+            self.logs = RunLogs.from_rows(self.rows["steps"], self.rows["feedback"])
+        return self.logs
+
+    def run_rows(self, run_id: int) -> tuple[list[Row], list[Row]]:
+        """A run's whole step rows and press rows (auto-repeats included), in order."""
+        if self.fetch_run_rows is not None:
+            return self.fetch_run_rows(run_id)
+        return (
+            [s for s in self.rows["steps"] if s["run_id"] == run_id],
+            [f for f in self.rows["feedback"] if f["run_id"] == run_id],
+        )
 
 
 def table(name: str) -> Table:
@@ -82,9 +109,55 @@ def table(name: str) -> Table:
     return found
 
 
-def load_from_db(source: str | Engine, slug: str) -> Tables:
+ANALYSIS_SKIPS = ("steps", "feedback", "credits")
+"""Tables an analysis load leaves out as rows: steps and presses come as columns
+(``analysis.logs``); credits are not analysed."""
+CHUNK = 50_000
+
+
+def log_columns(db: Connection, statement: Any, names: tuple[str, ...]) -> dict[str, Any]:
+    """A query's numeric columns as arrays. Through the driver's own cursor, in chunks:
+    millions of log rows never exist as row objects at once."""
+    sql = str(statement.compile(dialect=db.dialect, compile_kwargs={"literal_binds": True}))
+    cursor = db.connection.dbapi_connection.cursor()  # type: ignore[union-attr]
+    chunks = []
+    try:
+        cursor.execute(sql)
+        while chunk := cursor.fetchmany(CHUNK):
+            chunks.append(np.array(chunk, dtype=np.float64).reshape(-1, len(names)))
+    finally:
+        cursor.close()
+    matrix = np.concatenate(chunks) if chunks else np.zeros((0, len(names)))
+    return {name: matrix[:, i] for i, name in enumerate(names)}
+
+
+def run_rows_from(source: str | Engine) -> Callable[[int], tuple[list[Row], list[Row]]]:
+    def fetch(run_id: int) -> tuple[list[Row], list[Row]]:
+        engine = create_engine(source) if isinstance(source, str) else source
+        try:
+            with engine.connect() as db:
+                steps = db.execute(
+                    select(Step.__table__).where(Step.run_id == run_id).order_by(Step.index)
+                ).mappings()
+                step_rows = [dict(r) for r in steps]
+                presses = db.execute(
+                    select(Feedback.__table__)
+                    .where(Feedback.run_id == run_id)
+                    .order_by(Feedback.seq)
+                ).mappings()
+                return step_rows, [dict(r) for r in presses]
+        finally:
+            if isinstance(source, str):
+                engine.dispose()
+
+    return fetch
+
+
+def load_from_db(source: str | Engine, slug: str, for_analysis: bool = False) -> Tables:
     """One experiment's rows, from a database URL (connected for this load) or an engine of
-    the caller's (the server's own)."""
+    the caller's (the server's own). ``for_analysis``: the step and press logs as the
+    columns the metrics read, credits left out (what ``analysis report`` needs, in a small
+    fraction of the memory)."""
     engine = create_engine(source) if isinstance(source, str) else source
     try:
         with engine.connect() as db:
@@ -114,57 +187,86 @@ def load_from_db(source: str | Engine, slug: str) -> Tables:
                 )
                 .scalar_subquery()
             )
-            result = {
-                "experiments": [dict(experiment)],
-                "conditions": rows(
+            statements = {
+                "experiments": None,
+                "conditions": (
                     select(Condition.__table__)
                     .where(Condition.experiment_id == eid)
                     .order_by(Condition.id)
                 ),
-                "participants": rows(
+                "participants": (
                     select(Participant.__table__, earlier.label("earlier_participations"))
                     .where(Participant.experiment_id == eid)
                     .order_by(Participant.id)
                 ),
-                "assignments": rows(
+                "assignments": (
                     select(Assignment.__table__)
                     .where(Assignment.experiment_id == eid)
                     .order_by(Assignment.id)
                 ),
-                "runs": rows(select(Run.__table__).where(Run.id.in_(runs)).order_by(Run.id)),
-                "steps": rows(
+                "runs": (select(Run.__table__).where(Run.id.in_(runs)).order_by(Run.id)),
+                "steps": (
                     select(Step.__table__)
                     .where(Step.run_id.in_(runs))
                     .order_by(Step.run_id, Step.index)
                 ),
-                "feedback": rows(
+                "feedback": (
                     select(Feedback.__table__)
                     .where(Feedback.run_id.in_(runs))
                     .order_by(Feedback.run_id, Feedback.seq)
                 ),
-                "credits": rows(
+                "credits": (
                     select(Credit.__table__).where(Credit.run_id.in_(runs)).order_by(Credit.id)
                 ),
-                "session_events": rows(
+                "session_events": (
                     select(SessionEvent.__table__)
                     .where(SessionEvent.participant_id.in_(participants))
                     .order_by(SessionEvent.id)
                 ),
-                "survey_answers": rows(
+                "survey_answers": (
                     select(SurveyAnswer.__table__)
                     .where(SurveyAnswer.participant_id.in_(participants))
                     .order_by(SurveyAnswer.id)
                 ),
-                "refusals": rows(
+                "refusals": (
                     select(Refusal.__table__)
                     .where(Refusal.experiment_id == eid)
                     .order_by(Refusal.id)
                 ),
             }
+            result = {"experiments": [dict(experiment)]}
+            for name, statement in statements.items():
+                if statement is not None and not (for_analysis and name in ANALYSIS_SKIPS):
+                    result[name] = rows(statement)
+            if not for_analysis:
+                return Tables(result)
+            logs = RunLogs.from_parts(
+                log_columns(
+                    db,
+                    select(Step.run_id, Step.td_updates, func.count())
+                    .where(Step.run_id.in_(runs))
+                    .group_by(Step.run_id, Step.td_updates),
+                    ("run_id", "td_updates", "count"),
+                ),
+                log_columns(
+                    db,
+                    select(Step.run_id, Step.index, Step.goal).where(
+                        Step.run_id.in_(runs), or_(Step.goal, Step.pit)
+                    ),
+                    ("run_id", "index", "goal"),
+                ),
+                log_columns(
+                    db,
+                    select(
+                        Feedback.run_id, Feedback.seq, Feedback.value, Feedback.step_on_screen
+                    ).where(Feedback.run_id.in_(runs), Feedback.auto_repeat.is_(False)),
+                    ("run_id", "seq", "value", "step_on_screen"),
+                ),
+            )
     finally:
         if isinstance(source, str):
             engine.dispose()
-    return Tables(result)
+    return Tables(result, logs, run_rows_from(source))
 
 
 def columns_of(name: str) -> list[str]:

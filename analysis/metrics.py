@@ -31,6 +31,7 @@ Conventions (also in the report):
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -38,9 +39,10 @@ from typing import Any
 import numpy as np
 
 from agent.engine import RunSpec
-from agent.gridworld import make_task, shortest_path_lengths
+from agent.gridworld import TaskSpec, make_task, shortest_path_lengths
 from agent.presets import PRESETS, AnalysisWindow
 from analysis.data import Row, Tables
+from analysis.logs import RunLog
 
 SUCCESS_LEVELS = ("none", "partial", "full")
 
@@ -104,17 +106,20 @@ def group_by(rows: list[Row], key: str) -> dict[Any, list[Row]]:
     return groups
 
 
-def episode_lengths(steps: list[Row], window_end: int) -> list[tuple[int, str]]:
+def episode_lengths(log: RunLog, window_end: int) -> list[tuple[int, str]]:
     """(length, how it ended: goal, pit or open) for each episode within the window."""
+    ends = sorted(
+        [(int(i), "goal") for i in log.goal_steps if i < window_end]
+        + [(int(i), "pit") for i in log.pit_steps if i < window_end]
+    )
     episodes: list[tuple[int, str]] = []
-    length = 0
-    for step in steps[:window_end]:
-        length += 1
-        if step["goal"] or step["pit"]:
-            episodes.append((length, "goal" if step["goal"] else "pit"))
-            length = 0
-    if length:
-        episodes.append((length, "open"))
+    previous = -1
+    for end, how in ends:
+        episodes.append((end - previous, how))
+        previous = end
+    last = min(window_end, log.steps)
+    if previous + 1 < last:
+        episodes.append((last - previous - 1, "open"))
     return episodes
 
 
@@ -139,8 +144,11 @@ def count_relapses(episodes: list[tuple[int, str]], minimal: int) -> tuple[bool,
     return True, relapses
 
 
-def window_end(steps: list[Row], window: AnalysisWindow) -> int:
-    return window.end([bool(s["goal"]) for s in steps])
+@functools.lru_cache(maxsize=64)
+def minimal_episode(task: TaskSpec) -> int:
+    """Moves from the start to the water on the shortest path."""
+    made = make_task(task)
+    return int(shortest_path_lengths(made, made.goal)[made.start])
 
 
 def participant_metrics(
@@ -148,9 +156,7 @@ def participant_metrics(
 ) -> list[ParticipantMetrics]:
     conditions = {c["id"]: c for c in tables["conditions"]}
     training = {r["participant_id"]: r for r in tables["runs"] if r["phase"] == "training"}
-    steps_by_run = group_by(tables["steps"], "run_id")
-    presses_by_run = group_by([f for f in tables["feedback"] if not f["auto_repeat"]], "run_id")
-    minimal_cache: dict[str, int] = {}
+    logs = tables.run_logs()
     results = []
     for p in tables["participants"]:
         condition = conditions.get(p["condition_id"])
@@ -166,35 +172,17 @@ def participant_metrics(
         run = training.get(p["id"])
         if run is not None:
             m.run_id = run["id"]
-            measure(
-                m,
-                run,
-                steps_by_run.get(run["id"], []),
-                presses_by_run.get(run["id"], []),
-                window,
-                minimal_cache,
-            )
+            measure(m, run, logs.run(run["id"]), window)
         m.excluded = exclusion(p, run, m, include_simulated)
     return results
 
 
-def measure(
-    m: ParticipantMetrics,
-    run: Row,
-    steps: list[Row],
-    presses: list[Row],
-    window: AnalysisWindow,
-    minimal_cache: dict[str, int],
-) -> None:
+def measure(m: ParticipantMetrics, run: Row, log: RunLog, window: AnalysisWindow) -> None:
     spec = RunSpec.from_dict(run["run_spec"])
-    key = repr(spec.task)
-    if key not in minimal_cache:
-        task = make_task(spec.task)
-        minimal_cache[key] = int(shortest_path_lengths(task, task.goal)[task.start])
-    end = window_end(steps, window)
-    m.goal_steps = [i for i, s in enumerate(steps) if s["goal"]]
+    m.goal_steps = log.goal_steps.tolist()
+    end = window.end_at(m.goal_steps, log.steps)
     goals_at = [i for i in m.goal_steps if i < end]
-    m.steps = len(steps)
+    m.steps = log.steps
     m.window_steps = end
     m.episodes_finished = len(goals_at)
     m.reached_goal = bool(goals_at)
@@ -203,19 +191,19 @@ def measure(
         m.success = "full"
     elif m.episodes_finished >= 1:
         m.success = "partial"
-    in_window = [f for f in presses if f["step_on_screen"] < end]
-    m.positive = sum(1 for f in in_window if f["value"] > 0)
-    m.negative = sum(1 for f in in_window if f["value"] < 0)
+    in_window = log.press_values[log.press_steps < end]
+    m.positive = int(np.count_nonzero(in_window > 0))
+    m.negative = int(np.count_nonzero(in_window < 0))
     if m.negative:
         m.ratio = m.positive / m.negative
     elif m.positive:
         m.ratio = math.inf
-    m.feedback_per_100_steps = 100.0 * len(presses) / len(steps) if steps else 0.0
+    m.feedback_per_100_steps = 100.0 * len(log.press_values) / log.steps if log.steps else 0.0
     m.had_optimal_episode, m.relapses = count_relapses(
-        episode_lengths(steps, end), minimal_cache[key]
+        episode_lengths(log, end), minimal_episode(spec.task)
     )
-    m.pits = sum(1 for s in steps[:end] if s["pit"])
-    m.td_updates_per_step = float(np.median([s["td_updates"] for s in steps])) if steps else 0.0
+    m.pits = int(np.count_nonzero(log.pit_steps < end))
+    m.td_updates_per_step = log.td_updates_median
     if spec.learner.algorithm == "avi":
         m.planning_trajectories_per_step = spec.learner.avi_trajectories_per_step
 

@@ -27,6 +27,7 @@ from agent.presets import AnalysisWindow
 from agent.simulation import simulate_session
 from agent.timing import timing_of
 from agent.trainers import Population, TrainerProfile
+from analysis.logs import RunLog
 from analysis.metrics import ParticipantMetrics, exclusion, measure
 
 T = TypeVar("T")
@@ -76,12 +77,8 @@ class SessionOutcome:
             run_id=index,
         )
         run = {"run_spec": self.run_spec, "end_reason": self.end_reason}
-        steps = [
-            {"goal": g, "pit": p, "td_updates": u}
-            for g, p, u in zip(self.goals, self.pits, self.td_updates, strict=True)
-        ]
-        presses = [{"value": v, "step_on_screen": s} for v, s in self.presses]
-        measure(m, run, steps, presses, window, {})
+        log = RunLog.of(self.goals, self.pits, self.td_updates, self.presses)
+        measure(m, run, log, window)
         m.excluded = exclusion({"simulated": True}, run, m, include_simulated=True)
         m.extra["positive_circuit"] = self.positive_circuit
         return m
