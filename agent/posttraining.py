@@ -15,7 +15,7 @@ import numpy as np
 
 from agent.config import LearnerConfig
 from agent.features import FloatArray, state_features
-from agent.gridworld import DOWN, UP, Cell, IntArray, Task, TaskSpec, make_task
+from agent.gridworld import DOWN, UP, Cell, Task, TaskSpec, make_task
 from agent.planners import (
     Planner,
     RelativeValueIteration,
@@ -23,6 +23,7 @@ from agent.planners import (
     ValueIteration,
     build_planner,
 )
+from agent.planners.kernels import max_plus_closure, value_iteration_walks
 
 OFF_PATH_STATES: tuple[Cell, ...] = (
     (2, 1), (3, 1), (4, 1), (2, 2), (2, 3), (3, 3), (4, 3), (2, 4), (3, 4), (4, 4),
@@ -87,64 +88,17 @@ class TrainedAgent:
         return planner
 
 
-class SweepSchedule:
-    """V after each step of a walk, for value iteration: its sweeps cover every state
-    whatever the agent's position, so V after k steps is the same in every walk from the
-    same final snapshot, and the walks of one test can share it (computed once, lazily),
-    and with it the greedy action of every state."""
-
-    def __init__(self, planner: ValueIteration, H: FloatArray) -> None:
-        self.planner = planner
-        self.H = H
-        self.values = [planner.V.copy()]
-        self.greedy: list[IntArray] = []
-        self.settled = False
-
-    def after(self, steps: int) -> FloatArray:
-        while len(self.values) <= steps and not self.settled:
-            self.planner.V = self.values[-1].copy()
-            self.planner.plan(self.H, 0, np.zeros(self.H.shape))
-            # a step that leaves V unchanged leaves it so for ever (same H, same V)
-            self.settled = bool(np.array_equal(self.planner.V, self.values[-1]))
-            if not self.settled:
-                self.values.append(self.planner.V)
-        return self.values[min(steps, len(self.values) - 1)]
-
-    def actions_after(self, steps: int) -> IntArray:
-        """The greedy action of every state after ``steps`` steps (the first of equal
-        values, as ``walk_to_goal``'s argmax)."""
-        self.after(steps)
-        k = min(steps, len(self.values) - 1)
-        while len(self.greedy) <= k:
-            i = len(self.greedy)
-            values = self.H + self.planner.gamma * self.values[i][self.planner.task.model_next]
-            self.greedy.append(np.argmax(values, axis=1))
-        return self.greedy[k]
-
-
-def walks_to_goal(
-    task: Task,
-    schedule: SweepSchedule,
-    starts: list[int],
-    limit: int = STEP_LIMIT,
+def value_iteration_walks_to_goal(
+    task: Task, H: FloatArray, planner: ValueIteration, starts: list[int], limit: int = STEP_LIMIT
 ) -> list[int | None]:
-    """``walk_to_goal`` of a value-iteration agent from several starts at once: every walk
-    acts on V after the same number of steps, so all take one table's greedy actions."""
-    state = np.array(starts, dtype=np.int64)
-    result: list[int | None] = [None] * len(starts)
-    walking = np.ones(len(starts), dtype=bool)
-    for step in range(1, limit):
-        action = schedule.actions_after(step - 1)[state]
-        landed = task.env_next[state, action]
-        arrived = walking & (landed == task.goal)
-        if arrived.any():
-            for i in np.flatnonzero(arrived).tolist():
-                result[i] = step
-            walking &= ~arrived
-            if not walking.any():
-                break
-        state = np.where(task.terminal[landed], task.start, landed)
-    return result
+    """``walk_to_goal`` of a value-iteration agent from several starts at once (compiled):
+    its sweeps cover every state whatever the agent's position, so the walks share V."""
+    steps = value_iteration_walks(
+        planner.V.copy(), H, task.model_next, task.absorbing, planner.gamma,
+        planner.sweeps_per_step, task.env_next, task.terminal, task.start, task.goal,
+        np.array(starts, dtype=np.int64), limit,
+    )  # fmt: skip
+    return [None if k < 0 else int(k) for k in steps]
 
 
 def walk_to_goal(
@@ -176,8 +130,9 @@ def off_path_test(agent: TrainedAgent) -> dict[Cell, int | None]:
     cells = [cell for cell in OFF_PATH_STATES if cell in task.index]
     if isinstance(planner, ValueIteration):
         starts = [task.state_of(c) for c in cells]
-        steps = walks_to_goal(task, SweepSchedule(planner, H), starts)
-        return dict(zip(cells, steps, strict=True))
+        return dict(
+            zip(cells, value_iteration_walks_to_goal(task, H, planner, starts), strict=True)
+        )
     return {
         cell: walk_to_goal(task, H, agent.planner_for(task), task.state_of(cell)) for cell in cells
     }
@@ -191,7 +146,7 @@ def blocked_path_test(agent: TrainedAgent) -> int | None:
         H[task.state_of(cell), action] = 0.0
     planner = agent.planner_for(task)
     if isinstance(planner, ValueIteration):
-        return walks_to_goal(task, SweepSchedule(planner, H), [task.start])[0]
+        return value_iteration_walks_to_goal(task, H, planner, [task.start])[0]
     return walk_to_goal(task, H, planner, task.start)
 
 
@@ -203,17 +158,12 @@ def has_positive_circuit(task: Task, H: FloatArray) -> bool:
     """
     n = task.n_states
     best = np.full((n, n), -np.inf)
-    for s in range(n):
-        if task.terminal[s]:
-            continue
-        for a in range(H.shape[1]):
-            s2 = int(task.env_next[s, a])
-            if not task.terminal[s2]:
-                best[s, s2] = max(best[s, s2], H[s, a])
+    sources = np.repeat(np.arange(n), H.shape[1])
+    targets = task.env_next.reshape(-1)
+    moves = ~task.terminal[sources] & ~task.terminal[targets]
+    np.maximum.at(best, (sources[moves], targets[moves]), H.reshape(-1)[moves])
     reach = np.isfinite(best) | np.eye(n, dtype=bool)
-    for k in range(n):
-        best = np.maximum(best, best[:, k : k + 1] + best[k : k + 1, :])
-        reach |= reach[:, k : k + 1] & reach[k : k + 1, :]
+    max_plus_closure(best, reach)
     circuits = np.diag(best) > 1e-12
     return bool((circuits & reach[task.start]).any())
 

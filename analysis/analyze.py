@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
 import numpy as np
+import orjson
 
 from agent.gridworld import TaskSpec
 from agent.posttraining import (
@@ -287,10 +288,20 @@ def post_training_note(snapshots: int, full: int, qualified: int) -> str | None:
     return None
 
 
-def post_train(job: tuple[dict[str, Any], bool]) -> dict[str, Any]:
+def snapshot_of(run: dict[str, Any]) -> dict[str, Any] | str | None:
+    """A run's final snapshot: parsed, or its JSON text (``Tables``), or None."""
+    if "final_snapshot" in run:
+        found: dict[str, Any] | None = run["final_snapshot"]
+        return found
+    text: str | None = run.get("final_snapshot_text")
+    return None if text in (None, "null") else text
+
+
+def post_train(job: tuple[dict[str, Any] | str | None, bool]) -> dict[str, Any]:
     """One final snapshot's post-training results: its positive circuit, and for a fully
     successful agent on Loop-Maze the off-path and blocked-path tests."""
-    snapshot, full = job
+    data, full = job
+    snapshot: dict[str, Any] = orjson.loads(data) if isinstance(data, str) else data or {}
     agent = TrainedAgent.from_snapshot(snapshot)
     task = task_of(TaskSpec.from_dict(snapshot["task"]))
     extra: dict[str, Any] = {
@@ -316,8 +327,9 @@ def post_training(
     runs = {r["id"]: r for r in tables["runs"]}
     results: dict[str, dict[str, Any]] = {}
     analysed = [m for m in metrics if m.excluded is None and m.run_id is not None]
-    tested = [m for m in analysed if runs[m.run_id]["final_snapshot"]]
-    jobs = [(runs[m.run_id]["final_snapshot"], m.success == "full") for m in tested]
+    snapshots = {m.run_id: snapshot_of(runs[m.run_id]) for m in analysed}
+    tested = [m for m in analysed if snapshots[m.run_id]]
+    jobs = [(snapshots[m.run_id], m.success == "full") for m in tested]
     outcomes = Counted(parallel_imap(post_train, jobs, workers), len(jobs))
     for m, extra in zip(tested, progress(outcomes, "post-training tests"), strict=True):
         m.extra.update(extra)

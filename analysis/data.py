@@ -26,13 +26,15 @@ from sqlalchemy import (
     Engine,
     Integer,
     Table,
+    Text,
+    case,
+    cast,
     create_engine,
     func,
-    or_,
     select,
 )
 
-from analysis.logs import RunLogs
+from analysis.logs import IntArray, RunLog, RunLogs, histogram_median, int_array
 from app.db.models import (
     Assignment,
     Base,
@@ -73,8 +75,9 @@ class DataError(ValueError):
 @dataclass
 class Tables:
     """An experiment's rows by table. Loaded for analysis (``load_from_db(...,
-    for_analysis=True)``), the step and press logs are columns only (``logs``) and a run's
-    whole rows are fetched when asked for (``run_rows``)."""
+    for_analysis=True)``), the step and press logs are per-run summaries only (``logs``), a
+    run's whole rows are fetched when asked for (``run_rows``), and a run's final snapshot
+    is its JSON text (``final_snapshot_text``), parsed only where an agent is tested."""
 
     rows: dict[str, list[Row]]
     logs: RunLogs | None = None
@@ -112,23 +115,81 @@ def table(name: str) -> Table:
 ANALYSIS_SKIPS = ("steps", "feedback", "credits")
 """Tables an analysis load leaves out as rows: steps and presses come as columns
 (``analysis.logs``); credits are not analysed."""
-CHUNK = 50_000
 
 
-def log_columns(db: Connection, statement: Any, names: tuple[str, ...]) -> dict[str, Any]:
-    """A query's numeric columns as arrays. Through the driver's own cursor, in chunks:
-    millions of log rows never exist as row objects at once."""
-    sql = str(statement.compile(dialect=db.dialect, compile_kwargs={"literal_binds": True}))
-    cursor = db.connection.dbapi_connection.cursor()  # type: ignore[union-attr]
-    chunks = []
-    try:
-        cursor.execute(sql)
-        while chunk := cursor.fetchmany(CHUNK):
-            chunks.append(np.array(chunk, dtype=np.float64).reshape(-1, len(names)))
-    finally:
-        cursor.close()
-    matrix = np.concatenate(chunks) if chunks else np.zeros((0, len(names)))
-    return {name: matrix[:, i] for i, name in enumerate(names)}
+def joined(engine: Engine, value: Any, when: Any) -> Any:
+    """The values (integers) of a group's rows where ``when`` holds, as one text of
+    comma-separated numbers (NULL if none), in the database's own aggregate."""
+    picked = case((when, value))
+    if engine.dialect.name == "postgresql":
+        return func.string_agg(cast(picked, Text), ",")
+    return func.group_concat(picked)
+
+
+def numbers(text: str | None) -> IntArray:
+    """The numbers of a ``joined`` text, ascending."""
+    return np.sort(np.array(text.split(","), dtype=np.int64)) if text else int_array(())
+
+
+def load_logs(db: Connection, runs: Any) -> RunLogs:
+    """Each run's ``RunLog``, aggregated by the database in two passes over the logs in
+    index order (one per table); a run whose steps did not all do the same number of TD
+    updates (aVI-TAMER) gets its median from a histogram read separately."""
+    engine = db.engine
+    steps = db.execute(
+        select(
+            Step.run_id,
+            func.count(),
+            func.min(Step.td_updates),
+            func.max(Step.td_updates),
+            joined(engine, Step.index, Step.goal),
+            joined(engine, Step.index, Step.pit),
+        )
+        .where(Step.run_id.in_(runs))
+        .group_by(Step.run_id)
+    ).all()
+    presses = {
+        row[0]: row[1:]
+        for row in db.execute(
+            select(
+                Feedback.run_id,
+                func.count(),
+                joined(engine, Feedback.step_on_screen, Feedback.value > 0),
+                joined(engine, Feedback.step_on_screen, Feedback.value < 0),
+            )
+            .where(Feedback.run_id.in_(runs), Feedback.auto_repeat.is_(False))
+            .group_by(Feedback.run_id)
+        )
+    }
+    varied = [row[0] for row in steps if row[2] != row[3]]
+    medians: dict[int, float] = {}
+    if varied:
+        histogram: dict[int, tuple[list[float], list[int]]] = {}
+        for run, updates, count in db.execute(
+            select(Step.run_id, Step.td_updates, func.count())
+            .where(Step.run_id.in_(varied))
+            .group_by(Step.run_id, Step.td_updates)
+        ):
+            values, counts = histogram.setdefault(run, ([], []))
+            values.append(float(updates))
+            counts.append(int(count))
+        medians = {
+            run: histogram_median(np.array(v), np.array(c, dtype=np.int64))
+            for run, (v, c) in histogram.items()
+        }
+    logs = {}
+    for run, count, low, _, goals, pits in steps:
+        n_presses, positive, negative = presses.get(run, (0, None, None))
+        logs[run] = RunLog(
+            int(count),
+            numbers(goals),
+            numbers(pits),
+            medians.get(run, float(low)),
+            int(n_presses),
+            numbers(positive),
+            numbers(negative),
+        )
+    return RunLogs(logs)
 
 
 def run_rows_from(source: str | Engine) -> Callable[[int], tuple[list[Row], list[Row]]]:
@@ -204,7 +265,16 @@ def load_from_db(source: str | Engine, slug: str, for_analysis: bool = False) ->
                     .where(Assignment.experiment_id == eid)
                     .order_by(Assignment.id)
                 ),
-                "runs": (select(Run.__table__).where(Run.id.in_(runs)).order_by(Run.id)),
+                "runs": (
+                    select(
+                        *(c for c in Run.__table__.c if c.name != "final_snapshot"),
+                        cast(Run.final_snapshot, Text).label("final_snapshot_text"),
+                    )
+                    if for_analysis
+                    else select(Run.__table__)
+                )
+                .where(Run.id.in_(runs))
+                .order_by(Run.id),
                 "steps": (
                     select(Step.__table__)
                     .where(Step.run_id.in_(runs))
@@ -240,29 +310,7 @@ def load_from_db(source: str | Engine, slug: str, for_analysis: bool = False) ->
                     result[name] = rows(statement)
             if not for_analysis:
                 return Tables(result)
-            logs = RunLogs.from_parts(
-                log_columns(
-                    db,
-                    select(Step.run_id, Step.td_updates, func.count())
-                    .where(Step.run_id.in_(runs))
-                    .group_by(Step.run_id, Step.td_updates),
-                    ("run_id", "td_updates", "count"),
-                ),
-                log_columns(
-                    db,
-                    select(Step.run_id, Step.index, Step.goal).where(
-                        Step.run_id.in_(runs), or_(Step.goal, Step.pit)
-                    ),
-                    ("run_id", "index", "goal"),
-                ),
-                log_columns(
-                    db,
-                    select(
-                        Feedback.run_id, Feedback.seq, Feedback.value, Feedback.step_on_screen
-                    ).where(Feedback.run_id.in_(runs), Feedback.auto_repeat.is_(False)),
-                    ("run_id", "seq", "value", "step_on_screen"),
-                ),
-            )
+            logs = load_logs(db, runs)
     finally:
         if isinstance(source, str):
             engine.dispose()

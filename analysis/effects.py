@@ -16,11 +16,13 @@ Methods (each named in the result it produces):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from scipy import optimize, stats
-from scipy.stats.contingency import odds_ratio
+import numpy as np
+from numpy.typing import NDArray
+from scipy import optimize, special, stats
 
 CONFIDENCE = 0.95
 Z = float(stats.norm.ppf(0.5 + CONFIDENCE / 2))
@@ -59,16 +61,68 @@ def rate_difference(hits: tuple[int, int], n: tuple[int, int]) -> Estimate:
     )
 
 
+@dataclass(frozen=True)
+class NoncentralHypergeometric:
+    """The conditional distribution of the first group's hits in a 2×2 table with fixed
+    margins (Fisher's), for odds ratio ψ: P(X = x) ∝ C(n₁, x) C(n₂, t − x) ψˣ."""
+
+    support: NDArray[np.float64]
+    log_weights: NDArray[np.float64]
+
+    @classmethod
+    def of(cls, hits: tuple[int, int], n: tuple[int, int]) -> NoncentralHypergeometric:
+        total = hits[0] + hits[1]
+        x = np.arange(max(0, total - n[1]), min(n[0], total) + 1, dtype=np.float64)
+        log_weights = (
+            special.gammaln(n[0] + 1) - special.gammaln(x + 1) - special.gammaln(n[0] - x + 1)
+            + special.gammaln(n[1] + 1) - special.gammaln(total - x + 1)
+            - special.gammaln(n[1] - total + x + 1)
+        )  # fmt: skip
+        return cls(x, log_weights)
+
+    def pmf(self, log_psi: float) -> NDArray[np.float64]:
+        logs = self.log_weights + self.support * log_psi
+        p: NDArray[np.float64] = np.exp(logs - special.logsumexp(logs))
+        return p
+
+    def mean(self, log_psi: float) -> float:
+        return float(self.pmf(log_psi) @ self.support)
+
+    def at_least(self, x: int, log_psi: float) -> float:
+        return float(self.pmf(log_psi)[self.support >= x].sum())
+
+    def at_most(self, x: int, log_psi: float) -> float:
+        return float(self.pmf(log_psi)[self.support <= x].sum())
+
+
+LOG_PSI_BOUND = 100.0
+"""Root searches for log ψ stay within ±100 (ψ between e⁻¹⁰⁰ and e¹⁰⁰)."""
+
+
 def conditional_odds_ratio(hits: tuple[int, int], n: tuple[int, int]) -> Estimate:
-    table = [[hits[0], n[0] - hits[0]], [hits[1], n[1] - hits[1]]]
-    result = odds_ratio(table, kind="conditional")
-    interval = result.confidence_interval(confidence_level=CONFIDENCE)
-    return Estimate(
-        float(result.statistic),
-        float(interval.low),
-        float(interval.high),
-        "conditional MLE, exact interval inverting Fisher's test",
-    )
+    """The conditional MLE (E[X; ψ] = x) and the exact interval: ψ_low with
+    P(X ≥ x; ψ_low) = α/2 and ψ_high with P(X ≤ x; ψ_high) = α/2 (0 and ∞ at the ends of
+    the support), as R's ``fisher.test`` and SciPy's ``odds_ratio(kind="conditional")``."""
+    method = "conditional MLE, exact interval inverting Fisher's test"
+    dist = NoncentralHypergeometric.of(hits, n)
+    x = hits[0]
+    low_end, high_end = int(dist.support[0]), int(dist.support[-1])
+    if low_end == high_end:
+        return Estimate(math.nan, 0.0, math.inf, method)
+    alpha = 1 - CONFIDENCE
+
+    def root(f: Callable[[float], float]) -> float:
+        return math.exp(optimize.brentq(f, -LOG_PSI_BOUND, LOG_PSI_BOUND, xtol=1e-12))
+
+    if x == low_end:
+        value = 0.0
+    elif x == high_end:
+        value = math.inf
+    else:
+        value = root(lambda t: dist.mean(t) - x)
+    low = 0.0 if x == low_end else root(lambda t: dist.at_least(x, t) - alpha / 2)
+    high = math.inf if x == high_end else root(lambda t: dist.at_most(x, t) - alpha / 2)
+    return Estimate(value, low, high, method)
 
 
 def superiority_variance(theta: float, n: tuple[int, int]) -> float:

@@ -96,6 +96,7 @@ def ratio_by_condition(analysis: Analysis, folder: Path) -> list[Path]:
                 s=28,
                 label=level if i == 0 else None,
                 zorder=3,
+                rasterized=len(ys) > 200,  # thousands of markers: an image inside the SVG
             )
     ax.axhline(1.0, color="#b33", linestyle="--", linewidth=1, label="as much positive as negative")
     ax.axhline(top, color="#999", linestyle=":", linewidth=1)
@@ -253,9 +254,8 @@ def heat_maps(analysis: Analysis, folder: Path) -> list[Path] | None:
     maps = analysis.heat_maps
     if not maps:
         return None
-    figure, axes = plt.subplots(
-        2, len(maps), figsize=(2.9 * len(maps) + 1.2, 6.4), squeeze=False, layout="constrained"
-    )
+    figure, axes = plt.subplots(2, len(maps), figsize=(2.9 * len(maps) + 1.2, 6.4), squeeze=False)
+    figure.subplots_adjust(left=0.08, right=0.86, top=0.86, bottom=0.03, wspace=0.08, hspace=0.12)
     top = max(max(max(h.vi.values()), max(h.avi.values())) for h in maps)
     top = max(top, 1e-9)
     cmap = matplotlib.colormaps["Reds"].with_extremes(bad="#5a5a5a")
@@ -287,7 +287,8 @@ def heat_maps(analysis: Analysis, folder: Path) -> list[Path] | None:
             if col == 0:
                 ax.set_ylabel(label)
     if image is not None:
-        figure.colorbar(image, ax=axes, shrink=0.8, label="state value V(s) (negative shown as 0)")
+        bar = figure.add_axes((0.89, 0.12, 0.025, 0.66))
+        figure.colorbar(image, cax=bar, label="state value V(s) (negative shown as 0)")
     figure.suptitle(
         "Value functions from the same experience (cf. main paper, Figure 11); "
         "blue square: the agent; grey: blocked cells",

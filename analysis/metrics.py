@@ -191,14 +191,13 @@ def measure(m: ParticipantMetrics, run: Row, log: RunLog, window: AnalysisWindow
         m.success = "full"
     elif m.episodes_finished >= 1:
         m.success = "partial"
-    in_window = log.press_values[log.press_steps < end]
-    m.positive = int(np.count_nonzero(in_window > 0))
-    m.negative = int(np.count_nonzero(in_window < 0))
+    m.positive = int(np.searchsorted(log.positive_steps, end))
+    m.negative = int(np.searchsorted(log.negative_steps, end))
     if m.negative:
         m.ratio = m.positive / m.negative
     elif m.positive:
         m.ratio = math.inf
-    m.feedback_per_100_steps = 100.0 * len(log.press_values) / log.steps if log.steps else 0.0
+    m.feedback_per_100_steps = 100.0 * log.presses / log.steps if log.steps else 0.0
     m.had_optimal_episode, m.relapses = count_relapses(
         episode_lengths(log, end), minimal_episode(spec.task)
     )

@@ -246,3 +246,73 @@ def warm_up() -> None:
     relative_value_iteration_sweeps(np.zeros(2), H, T, absorbing, 0, 0.5, 1)
     work = uct_workspace(5, 2, 4)
     uct_planning(np.zeros((2, 4)), H, T, absorbing, 0.9, 0, 2, 4, 2, 1.0, np.zeros((2, 4)), work)
+
+
+@njit(cache=True, nogil=True)
+def value_iteration_walks(  # type: ignore[no-untyped-def]
+    V, H, T, absorbing, gamma, n_sweeps, env_next, terminal, start, goal, starts, limit
+):
+    """Post-training walks of a value-iteration agent from several starts: at each step every
+    walker takes the greedy action on V (the first of equal values), then V gets one step's
+    sweeps, as ``agent.posttraining.walk_to_goal`` plans after each move. Value iteration's
+    sweeps cover every state whatever the agent's position, so the walkers share V. Returns,
+    per start, the step on which the water was reached, or −1 if not before ``limit``.
+    ``V`` is changed in place."""
+    n_actions = H.shape[1]
+    state = starts.copy()
+    result = np.full(len(starts), -1)
+    walking = len(starts)
+    before = np.empty_like(V)
+    settled = False
+    for step in range(1, limit):
+        for i in range(len(starts)):
+            if result[i] >= 0:
+                continue
+            s = state[i]
+            best = -np.inf
+            action = 0
+            for a in range(n_actions):
+                q = H[s, a] + gamma * V[T[s, a]]
+                if q > best:
+                    best = q
+                    action = a
+            landed = env_next[s, action]
+            if landed == goal:
+                result[i] = step
+                walking -= 1
+            elif terminal[landed]:
+                state[i] = start
+            else:
+                state[i] = landed
+        if walking == 0:
+            break
+        if not settled:
+            before[:] = V
+            value_iteration_sweeps(V, H, T, absorbing, gamma, n_sweeps)
+            # sweeps that changed nothing change nothing again: V is the same from here on
+            settled = np.array_equal(before, V)
+    return result
+
+
+@njit(cache=True, nogil=True)
+def max_plus_closure(best, reach):  # type: ignore[no-untyped-def]
+    """Floyd–Warshall in the (max, +) semiring and of reachability, in place: after step k,
+    ``best[i, j]`` = max(best[i, j], best[i, k] + best[k, j]) with row and column k taken
+    from before the step (exactly ``numpy.maximum`` of the whole matrix at once)."""
+    n = best.shape[0]
+    row = np.empty(n)
+    column = np.empty(n)
+    for k in range(n):
+        for i in range(n):
+            row[i] = best[k, i]
+            column[i] = best[i, k]
+        for i in range(n):
+            for j in range(n):
+                candidate = column[i] + row[j]
+                if candidate > best[i, j]:
+                    best[i, j] = candidate
+        for i in range(n):
+            if reach[i, k]:
+                for j in range(n):
+                    if reach[k, j]:
+                        reach[i, j] = True

@@ -5,6 +5,7 @@ import numpy as np
 from agent.config import LearnerConfig
 from agent.gridworld import LEFT, RIGHT, UP, Task, TaskSpec, make_task, optimal_actions
 from agent.learner import Learner
+from agent.planners import ValueIteration
 from agent.posttraining import (
     OFF_PATH_STATES,
     TrainedAgent,
@@ -12,6 +13,7 @@ from agent.posttraining import (
     greedy_reward_path_is_optimal,
     has_positive_circuit,
     off_path_test,
+    value_iteration_walks_to_goal,
     walk_to_goal,
 )
 
@@ -105,3 +107,54 @@ def test_reaching_the_water_on_step_99_passes_and_on_step_100_fails(loop_maze: T
     assert walk_to_goal(loop_maze, H, WaitThenGo(1), below_water) == 1  # type: ignore[arg-type]
     assert walk_to_goal(loop_maze, H, WaitThenGo(99), below_water) == 99  # type: ignore[arg-type]
     assert walk_to_goal(loop_maze, H, WaitThenGo(100), below_water) is None  # type: ignore[arg-type]
+
+
+def numpy_positive_circuit(task: Task, H: np.ndarray) -> bool:
+    """The whole-matrix (numpy) max-plus closure, as a reference for the compiled one."""
+    n = task.n_states
+    best = np.full((n, n), -np.inf)
+    for s in range(n):
+        for a in range(4):
+            s2 = int(task.env_next[s, a])
+            if not task.terminal[s] and not task.terminal[s2]:
+                best[s, s2] = max(best[s, s2], H[s, a])
+    reach = np.isfinite(best) | np.eye(n, dtype=bool)
+    for k in range(n):
+        best = np.maximum(best, best[:, k : k + 1] + best[k : k + 1, :])
+        reach |= reach[:, k : k + 1] & reach[k : k + 1, :]
+    return bool(((np.diag(best) > 1e-12) & reach[task.start]).any())
+
+
+def test_compiled_positive_circuit_equals_the_whole_matrix_closure() -> None:
+    rng = np.random.default_rng(3)
+    found = set()
+    for episodic in (False, True):
+        task = make_task(TaskSpec(episodic=episodic, pit=episodic))
+        for _ in range(200):
+            H = rng.normal(-0.6, 0.5, size=(task.n_states, 4))
+            expected = numpy_positive_circuit(task, H)
+            found.add(expected)
+            assert has_positive_circuit(task, H) == expected
+    assert found == {True, False}  # both answers were exercised
+
+
+def test_shared_value_iteration_walks_equal_one_walk_at_a_time() -> None:
+    """The compiled walks (all starts sharing V) take the very steps of ``walk_to_goal``
+    with a planner of its own per start."""
+    rng = np.random.default_rng(8)
+    outcomes = set()
+    for episodic in (False, True):
+        task = make_task(TaskSpec(episodic=episodic))
+        starts = [task.state_of(c) for c in OFF_PATH_STATES] + [task.start]
+        for trial in range(30):
+            H = rng.normal(0.0, 1.0, size=(task.n_states, 4)) + 0.8 * shaped_reward(task)
+            gamma = (0.0, 0.7, 0.9, 0.99)[trial % 4]
+            planner = ValueIteration(task, gamma)
+            planner.V = rng.normal(0.0, 3.0, size=task.n_states)
+            shared = value_iteration_walks_to_goal(task, H, planner, starts)
+            for start, steps in zip(starts, shared, strict=True):
+                alone = ValueIteration(task, gamma)
+                alone.V = planner.V.copy()
+                assert walk_to_goal(task, H, alone, start) == steps
+                outcomes.add(steps is None)
+    assert outcomes == {True, False}
