@@ -165,7 +165,7 @@ def experiment_page(
 def exclusion_counts(services: Services, slug: str) -> dict[str, dict[str, int]]:
     """Exclusions by reason and condition, exactly as the analysis makes them."""
 
-    tables = load_from_db(services.db.engine, slug)
+    tables = load_from_db(services.db.engine, slug, for_analysis=True)
     window = window_for(tables.experiment.get("preset"), tables["conditions"])
     counts: dict[str, dict[str, int]] = {}
     for m in participant_metrics(tables, window, include_simulated=False):

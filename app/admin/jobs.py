@@ -8,7 +8,7 @@ import shutil
 import tempfile
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sized
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
@@ -44,9 +44,9 @@ class ReportJob:
         }
 
     def progress(self, items: Iterable[T], label: str) -> Iterable[T]:
-        listed = list(items)
-        self.stage, self.done_items, self.total_items = label, 0, len(listed)
-        for item in listed:
+        sized = items if isinstance(items, Sized) else list(items)
+        self.stage, self.done_items, self.total_items = label, 0, len(sized)
+        for item in sized:
             yield item
             self.done_items += 1
 
@@ -83,8 +83,9 @@ class ReportJobs:
         job.state = "running"
         try:
             job.stage = "loading the data"
-            tables = load_from_db(database, job.slug)
-            analysis = analyze(tables, include_simulated, job.progress)
+            tables = load_from_db(database, job.slug, for_analysis=True)
+            # one process: forking a server that runs threads and an event loop is unsafe
+            analysis = analyze(tables, include_simulated, job.progress, workers=1)
             job.stage = "writing the report and figures"
             folder = Path(tempfile.mkdtemp(prefix=f"kermitbot-report-{job.slug}-"))
             write_report(analysis, folder)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -71,6 +72,54 @@ def test_report_of_each_preset(preset: str, sqlite_url: str, tmp_path: Path) -> 
     } <= figures
     html = (out / "report.html").read_text()
     assert "data:image/png;base64," in html and "<table>" in html and 'src="figures' not in html
+    check_analyst_outputs(out, results)
+
+
+EFFECTS_OF = {
+    "Fisher": {"rate_difference", "odds_ratio"},
+    "MWU": {"probability_of_superiority", "rank_biserial"},
+    "Spearman": {"rho"},
+}
+
+
+def check_analyst_outputs(out: Path, results: dict[str, Any]) -> None:
+    """Effects with intervals, Holm's p, the Figure 13 table, tidy tests, the curves, the
+    post-training order and the rendered conventions."""
+    for t in results["tests"]:
+        if t["p_value"] is None:
+            continue
+        kind = t["name"].split()[0]
+        assert set(t["effects"]) == EFFECTS_OF[kind], t["name"]
+        for e in t["effects"].values():
+            assert e["low"] is None or e["high"] is None or e["low"] <= e["high"]
+        assert t["p_holm"] is not None and t["p_holm"] >= t["p_value"] - 1e-15
+    with (out / "tests.csv").open() as handle:
+        tidy = list(csv.DictReader(handle))
+    assert len(tidy) == len(results["tests"]) + len(results["additional_tests"])
+    assert [r["name"] for r in tidy[: len(results["tests"])]] == [
+        t["name"] for t in results["tests"]
+    ]
+    markdown = (out / "report.md").read_text()
+    pairwise = [t for t in results["tests"] if len(t["groups"]) == 2]
+    for t in pairwise:  # every pair × every pairwise test has a cell
+        row = next(
+            line
+            for line in markdown.splitlines()
+            if line.startswith(f"| {' vs '.join(t['groups'])} |")
+        )
+        assert row.count("|") == len({p["name"] for p in pairwise}) + 2
+    assert [c["condition"] for c in results["survival"]] == [
+        c for c in results["conditions"] if results["conditions"][c]["analysed"]
+    ]
+    order = list(results["conditions"])
+    post = list(results["post_training"])
+    assert post == sorted(post, key=order.index)
+    figures = {p.name for p in (out / "figures").iterdir()}
+    assert {"learning_curves.png", "time_to_first_goal.png"} <= figures
+    html = (out / "report.html").read_text()
+    conventions = html[html.index("<h2>Conventions</h2>") :]
+    assert "<strong>Window</strong>" in conventions and "**" not in conventions
+    assert "<code>agent.presets</code>" in conventions and "``" not in conventions
 
 
 def test_simulated_participants_are_excluded_by_default(sqlite_url: str, tmp_path: Path) -> None:
@@ -155,3 +204,47 @@ def test_unknown_experiment_and_bad_export_are_clear_errors(
     assert "no experiment 'nope'" in capsys.readouterr().out
     assert analysis_main(["report", "--export", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
     assert "not an export folder" in capsys.readouterr().out
+
+
+def test_parquet_export_holds_the_same_rows_as_the_database(
+    sqlite_url: str, tmp_path: Path
+) -> None:
+    import pyarrow.parquet as pq
+
+    from analysis.data import TABLES, load_from_db
+
+    slug = simulated(sqlite_url, "episodic-discount", per_condition=1, seed=2)
+    out = tmp_path / "parquet"
+    args = ["export", "--db", sqlite_url, "--experiment", slug, "--out", str(out)]
+    assert analysis_main([*args, "--format", "parquet"]) == 0
+    tables = load_from_db(sqlite_url, slug)
+    for name in TABLES:
+        read = pq.read_table(out / f"{name}.parquet").to_pylist()
+        assert len(read) == len(tables[name]), name
+    steps = pq.read_table(out / "steps.parquet")
+    assert steps.schema.field("goal").type == "bool"
+    assert steps.column("index").to_pylist() == [s["index"] for s in tables["steps"]]
+    runs = pq.read_table(out / "runs.parquet").to_pylist()
+    assert [json.loads(r["run_spec"]) for r in runs] == [r["run_spec"] for r in tables["runs"]]
+    assert [r["started_at"].replace(tzinfo=None) for r in runs] == [
+        r["started_at"].replace(tzinfo=None) for r in tables["runs"]
+    ]
+
+
+def test_compare_command_writes_the_cross_experiment_tests(
+    sqlite_url: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    episodic = simulated(sqlite_url, "episodic-discount", per_condition=2, seed=4)
+    continuing = simulated(sqlite_url, "continuing-task", per_condition=2, seed=4)
+    out = tmp_path / "compare"
+    args = ["compare", "--db", sqlite_url, "--experiments", continuing, episodic]
+    assert analysis_main([*args, "--out", str(out), "--include-simulated"]) == 0
+    [found] = json.loads((out / "compare.json").read_text())
+    assert found["groups"] == [f"{episodic}:gamma-0", f"{continuing}:gamma-0"]
+    assert found["paper"]["p"] == 0.2890 and found["name"] == "Fisher Success (5)"
+    assert all(n <= 2 for n in found["n"])  # the γ = 0 trainers kept after exclusions
+    with (out / "tests.csv").open() as handle:
+        assert [r["name"] for r in csv.DictReader(handle)] == ["Fisher Success (5)"]
+    assert "0.2890" in (out / "compare.md").read_text()
+    assert analysis_main(["compare", "--db", sqlite_url, "--out", str(out)]) == 2
+    assert "--experiments" in capsys.readouterr().out

@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from analysis.stats import fisher_exact, mann_whitney, spearman
+from analysis.stats import TestResult as Result
+from analysis.stats import fisher_exact, holm, mann_whitney, spearman
 
 
 def fisher_by_hand(a: int, n1: int, c: int, n2: int) -> float:
@@ -123,3 +124,31 @@ def test_too_small_samples_say_so() -> None:
     assert constant.p_value is None and "constant" in (constant.note or "")
     nan_pairs = spearman("S", ["c"], [1.0, math.nan, 3.0, 4.0, 5.0], [1.0, 2.0, 3.0, 4.0, 5.0])
     assert nan_pairs.n == [4]
+
+
+def p_test(name: str, p: float | None, family: str = "") -> Result:
+    return Result(name, ["a", "b"], [5, 5], None, p, "m", family=family)
+
+
+def test_holm_adjusts_within_each_family_by_hand() -> None:
+    """p = 0.01, 0.04, 0.03, 0.005 in one family: sorted 0.005 × 4 = 0.02, 0.01 × 3 = 0.03,
+    0.03 × 2 = 0.06, 0.04 × 1 = 0.04 → kept monotone: 0.06."""
+    family = [p_test("F", p) for p in (0.01, 0.04, 0.03, 0.005)]
+    alone = p_test("G", 0.02)
+    missing = p_test("F", None)
+    holm([*family, alone, missing])
+    assert [t.p_holm for t in family] == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    assert alone.p_holm == pytest.approx(0.02)  # a family of one is not adjusted
+    assert missing.p_holm is None
+    big = [p_test("H", 0.6), p_test("H", 0.7)]
+    holm(big)  # 0.6 × 2 = 1.2 → 1; 0.7 × 1 = 0.7 → kept monotone: 1
+    assert [t.p_holm for t in big] == [1.0, 1.0]
+
+
+def test_families_group_a_named_test_over_its_pairs() -> None:
+    a, b = (
+        p_test("Spearman Success (x)", 0.01, "Spearman Success"),
+        p_test("Spearman Success (y)", 0.02, "Spearman Success"),
+    )
+    holm([a, b])
+    assert (a.p_holm, b.p_holm) == pytest.approx((0.02, 0.02))
