@@ -91,7 +91,8 @@ def check_analyst_outputs(out: Path, results: dict[str, Any]) -> None:
         kind = t["name"].split()[0]
         assert set(t["effects"]) == EFFECTS_OF[kind], t["name"]
         for e in t["effects"].values():
-            assert e["low"] is None or e["high"] is None or e["low"] <= e["high"]
+            if e["low"] is not None and e["high"] is not None:  # JSON writes ∞ as "inf"
+                assert float(e["low"]) <= float(e["high"])
         assert t["p_holm"] is not None and t["p_holm"] >= t["p_value"] - 1e-15
     with (out / "tests.csv").open() as handle:
         tidy = list(csv.DictReader(handle))
