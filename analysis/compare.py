@@ -11,6 +11,7 @@ from agent.presets import AnalysisWindow
 from analysis.data import Tables
 from analysis.metrics import ParticipantMetrics, participant_metrics, window_for
 from analysis.papers import CROSS_EXPERIMENT_TESTS, CrossExperimentTest
+from analysis.report import estimate_text, methods_line, p_text
 from analysis.stats import TestResult, fisher_exact, holm
 
 
@@ -102,20 +103,11 @@ def markdown(comparisons: list[Comparison], slugs: tuple[str, str]) -> str:
         lines.append(
             f"| {r.name} | {' vs '.join(r.groups)} | "
             f"{hits[0]}/{r.n[0]}, {hits[1]}/{r.n[1]} | "
-            f"{_interval(diff)} | {_interval(odds)} | "
-            f"{r.note or _p(r.p_value)} | {c.declared.p:.4f} | {r.better or '—'} | "
+            f"{estimate_text(diff.to_dict() if diff else None)} | "
+            f"{estimate_text(odds.to_dict() if odds else None)} | "
+            f"{r.note or p_text(r.p_value)} | {c.declared.p:.4f} | {r.better or '—'} | "
             f"{r.groups[0 if c.declared.better == 'first' else 1]} | "
             f"{c.declared.reconstruction} |"
         )
-    lines += ["", f"Method: {comparisons[0].result.method}.", ""]
+    lines += methods_line([c.result.to_dict() for c in comparisons])
     return "\n".join(lines)
-
-
-def _p(value: float | None) -> str:
-    return "—" if value is None else f"{value:.4f}"
-
-
-def _interval(estimate: Any) -> str:
-    if estimate is None:
-        return "—"
-    return f"{estimate.value:.3g} [{estimate.low:.3g}, {estimate.high:.3g}]"

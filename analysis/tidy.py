@@ -29,7 +29,8 @@ TEST_COLUMNS = (
 
 
 def _number(value: float | None) -> float | None:
-    return None if value is None or not math.isfinite(value) else value
+    """NaN as an empty cell; ±∞ stays (written "inf", which R and pandas read)."""
+    return None if value is None or math.isnan(value) else value
 
 
 def test_row(t: TestResult) -> dict[str, Any]:
