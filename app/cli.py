@@ -62,6 +62,8 @@ def serve(args: argparse.Namespace) -> int:
     db.dispose()
     print(f"Kermitbot study server on {settings.base_url}")
     print(f"Admin: {settings.base_url}/admin")
+    if settings.local_links_notice:
+        print(settings.local_links_notice)
     for notice in db.notices:
         print(notice)
     print(
@@ -345,7 +347,56 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, default=5, help="simulated trainers per held-out one")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=fit_trainers)
+    p = commands.add_parser("admin", help=admin.__doc__)
+    p.add_argument("action", choices=("create-user", "set-password"))
+    p.add_argument("username")
+    p.add_argument("--db", help="SQLAlchemy database URL (default: the server's)")
+    p.add_argument(
+        "--password-stdin", action="store_true", help="read the password from standard input"
+    )
+    p.set_defaults(run=admin)
     return parser
+
+
+def read_new_password(from_stdin: bool) -> str:
+    """From standard input (one line, for scripts) or typed twice without echo; never an
+    argument, which other users of the machine could read in the process list."""
+    import getpass
+    import sys
+
+    if from_stdin:
+        return sys.stdin.readline().rstrip("\r\n")
+    password = getpass.getpass("New password: ")
+    if getpass.getpass("Again: ") != password:
+        raise ValueError("the two passwords differ")
+    return password
+
+
+def admin(args: argparse.Namespace) -> int:
+    """Admin accounts: create one, or set the password of one (a lost password)."""
+    from app.admin.accounts import AccountError, create_user, set_password
+    from app.db.session import Database, upgrade_schema
+    from app.settings import Settings
+
+    url = args.db or Settings().database_url
+    try:
+        password = read_new_password(args.password_stdin)
+        upgrade_schema(url)
+        db = Database(url)
+        try:
+            with db.transaction() as session:
+                if args.action == "create-user":
+                    create_user(session, args.username, password)
+                    print(f"admin {args.username!r} created")
+                else:
+                    ended = set_password(session, args.username, password)
+                    print(f"password of {args.username!r} set; {ended} open session(s) ended")
+        finally:
+            db.dispose()
+    except (AccountError, ValueError) as error:
+        print(f"kermitbot admin: {error}")
+        return 2
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -97,6 +97,17 @@ class Settings(BaseSettings):
     def base_url(self) -> str:
         return self.public_url.rstrip("/") or f"http://{self.host}:{self.port}"
 
+    @property
+    def local_links_notice(self) -> str | None:
+        """What to tell the experimenter when recruitment links name this machine only."""
+        if self.public_url:
+            return None
+        return (
+            f"KERMITBOT_PUBLIC_URL is not set, so recruitment links start with {self.base_url}, "
+            "which only this machine can open. Set it to the address participants reach "
+            "(docs/deployment.md) before recruiting."
+        )
+
 
 @lru_cache
 def get_settings() -> Settings:

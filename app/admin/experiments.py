@@ -155,6 +155,7 @@ def experiment_page(
             "admin": admin,
             "experiment": experiment,
             "links": recruitment_links(services.settings.base_url, slug),
+            "local_links": services.settings.local_links_notice,
             "monitor": monitor(db, services.sessions, experiment),
             "statuses": STATUSES,
             "exclusions": exclusion_counts(services, slug),

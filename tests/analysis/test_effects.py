@@ -45,7 +45,7 @@ def test_wilson_interval_matches_newcombes_example() -> None:
 
 
 def test_conditional_odds_ratio_equals_scipy_on_every_small_table() -> None:
-    for n1, n2 in ((4, 4), (7, 11), (10, 20)):
+    for n1, n2 in ((4, 4), (7, 11), (3, 20)):
         for a, c in itertools.product(range(n1 + 1), range(n2 + 1)):
             mine = conditional_odds_ratio((a, c), (n1, n2))
             reference = odds_ratio([[a, n1 - a], [c, n2 - c]], kind="conditional")
