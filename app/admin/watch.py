@@ -7,15 +7,21 @@ from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request, WebSocket
 from fastapi.responses import HTMLResponse
+from sqlalchemy import select
+from sqlalchemy.orm import Session
 
+from agent.engine import RunSpec
+from agent.gridworld import make_task
 from app.admin.auth import COOKIE, CurrentAdmin, live_session
-from app.db.models import Participant
+from app.db.models import Participant, Run, Step
+from app.flow import DONE_STAGES
 from app.origins import origin_allowed
-from app.protocol import CloseCode
+from app.protocol import CloseCode, grid_description
 from app.routes.pages import templates
 from app.services import RowId, Services, SessionDep
 
 router = APIRouter(prefix="/admin")
+NOT_YET = object()
 
 
 @router.get("/watch/{participant_id}", response_class=HTMLResponse)
@@ -47,12 +53,15 @@ async def watch_socket(websocket: WebSocket, participant_id: RowId) -> None:
         await websocket.close(code=4401)
         return
     queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue()
-    watched = None
+    watched: Any = NOT_YET  # so that a participant who is not live is shown at once too
+    # the page sends nothing: reading is how a closed tab (or the server shutting down) is
+    # noticed while no message goes out, as when the participant is not live
+    closed = asyncio.create_task(closing(websocket))
     try:
-        while True:
+        while not closed.done():
             live = services.sessions.sessions.get(participant_id)
             if live is not watched:
-                if watched is not None:
+                if watched not in (None, NOT_YET):
                     watched.channel.watchers.discard(queue)
                 watched = live
                 if live is not None:
@@ -60,14 +69,61 @@ async def watch_socket(websocket: WebSocket, participant_id: RowId) -> None:
                     if live.run is not None:
                         await websocket.send_json(live.hello())
                 else:
-                    await websocket.send_json({"type": "idle", "message": "no live session now"})
-            try:
-                message = await asyncio.wait_for(queue.get(), timeout=1.0)
-            except TimeoutError:
-                continue
-            await websocket.send_json(message)
-    except Exception:  # the admin closed the page
+                    with services.db.session() as db:
+                        await websocket.send_json(not_live_message(db, participant_id))
+            message = asyncio.create_task(queue.get())
+            done, _ = await asyncio.wait(
+                {message, closed}, timeout=1.0, return_when="FIRST_COMPLETED"
+            )
+            if message in done:
+                await websocket.send_json(message.result())
+            else:
+                message.cancel()
+    except Exception:  # the admin closed the page while a message was going out
         pass
     finally:
-        if watched is not None:
+        closed.cancel()
+        if watched not in (None, NOT_YET):
             watched.channel.watchers.discard(queue)
+
+
+async def closing(websocket: WebSocket) -> None:
+    """Returns when the page closes its socket (anything else it sends is ignored)."""
+    while True:
+        try:
+            received = await websocket.receive()
+        except Exception:
+            return
+        if received["type"] == "websocket.disconnect":
+            return
+
+
+def not_live_message(db: Session, participant_id: int) -> dict[str, Any]:
+    """What a watcher sees of a participant who is not live: the last step of their latest
+    run, and whether they finished the study."""
+    participant = db.get(Participant, participant_id)
+    finished = participant is not None and participant.stage in DONE_STAGES
+    text = "finished the study" if finished else "not live now"
+    run = db.scalar(
+        select(Run).where(Run.participant_id == participant_id).order_by(Run.id.desc()).limit(1)
+    )
+    last = None
+    if run is not None:
+        last = db.scalar(
+            select(Step).where(Step.run_id == run.id).order_by(Step.index.desc()).limit(1)
+        )
+    if run is None or last is None:
+        return {"type": "idle", "message": text, "finished": finished}
+    task = make_task(RunSpec.from_dict(run.run_spec).task)
+    return {
+        "type": "ended",
+        "message": f"{text} (last seen in {run.phase}, step {last.index})",
+        "finished": finished,
+        "phase": run.phase,
+        "map": grid_description(task.grid, task.pit is not None),
+        "cell": [last.next_x, last.next_y],
+        "prev": [last.x, last.y],
+        "action": last.action,
+        "step": last.index,
+        "goals": run.goals,
+    }

@@ -20,6 +20,7 @@ function connect() {
   socket.addEventListener("message", (event) => {
     const m = JSON.parse(event.data);
     if (m.type === "hello") {
+      badge.textContent = "watching"; badge.dataset.state = "open";
       grid.setMap(m.map);
       const last = m.last_step;
       if (last) grid.show(last.cell, last.prev, last.action); else grid.show(m.position, null, null);
@@ -34,8 +35,16 @@ function connect() {
       presses.prepend(item);
       flash.className = `flash ${m.value > 0 ? "reward" : "punish"}`;
       requestAnimationFrame(() => requestAnimationFrame(() => { flash.className = "flash"; }));
+    } else if (m.type === "ended") {
+      // not live: the last step of the latest run, and whether the study was finished
+      grid.setMap(m.map);
+      grid.show(m.cell, m.prev, m.action);
+      counts.textContent = `step ${m.step} · water ${m.goals}`;
+      phaseName.textContent = `Participant ${root.dataset.participant}: ${m.message}`;
+      badge.textContent = m.finished ? "finished" : "not live"; badge.dataset.state = "closed";
     } else if (m.type === "idle") {
       phaseName.textContent = `Participant ${root.dataset.participant}: ${m.message}`;
+      badge.textContent = m.finished ? "finished" : "not live"; badge.dataset.state = "closed";
     }
   });
 }

@@ -376,3 +376,28 @@ def test_worker_ids_are_shown_only_hashed_outside_the_export(client: TestClient)
     export = client.get("/admin/experiments/short/export.zip").content
     with zipfile.ZipFile(io.BytesIO(export)) as exported:
         assert any(raw in exported.read(name).decode() for name in exported.namelist())
+
+
+def test_watching_a_finished_participant_shows_their_last_step(client: TestClient) -> None:
+    """Not live: the last step of their latest run and "finished", not a blank grid."""
+    from sqlalchemy import select
+
+    from app.db.models import Participant as Row
+    from app.db.models import Run, Step
+    from tools.simulate import simulate_experiment
+
+    log_in(client)
+    db = services(client).db
+    simulate_experiment(db, "continuing-task", 1, "crowd", 2, slug="sim", progress=False)
+    with db.session() as session:
+        pid = session.scalars(select(Row.id).where(Row.simulated.is_(True))).first()
+        run = session.scalars(select(Run).where(Run.participant_id == pid)).one()
+        last = session.scalars(
+            select(Step).where(Step.run_id == run.id).order_by(Step.index.desc())
+        ).first()
+    assert pid is not None and last is not None
+    with client.websocket_connect(f"/admin/ws/watch/{pid}") as watch:
+        shown = watch.receive_json()
+    assert shown["type"] == "ended" and shown["finished"] is True
+    assert shown["cell"] == [last.next_x, last.next_y] and shown["step"] == last.index
+    assert shown["map"]["width"] == 6 and "finished the study" in shown["message"]
