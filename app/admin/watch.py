@@ -70,10 +70,11 @@ async def watch_socket(websocket: WebSocket, participant_id: RowId) -> None:
                         await websocket.send_json(live.hello())
                 else:
                     with services.db.session() as db:
-                        await websocket.send_json(not_live_message(db, participant_id))
+                        shown = not_live_message(db, participant_id)
+                    await websocket.send_json(shown)
             message = asyncio.create_task(queue.get())
             done, _ = await asyncio.wait(
-                {message, closed}, timeout=1.0, return_when="FIRST_COMPLETED"
+                {message, closed}, timeout=1.0, return_when=asyncio.FIRST_COMPLETED
             )
             if message in done:
                 await websocket.send_json(message.result())
