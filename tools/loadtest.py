@@ -79,20 +79,44 @@ class Measurements:
 @dataclass(frozen=True)
 class Window:
     """Monotonic times (shared by all processes on Linux): participants arrive from ``start``
-    over ``ramp_s``; timing is measured from ``measure_from`` (when all have arrived) to
-    ``until``. Presses lost or duplicated count over the whole test."""
+    over ``ramp_s``; timing is measured from ``measure_from`` (once all have arrived) to
+    ``until``. Presses lost or duplicated count over the whole test.
+
+    The two ends live in memory shared with the coordinating process, which may open the
+    window only once every participant is in training; until it does, both are infinite."""
 
     start: float
     ramp_s: float
-    measure_from: float
-    until: float
+
+    @property
+    def measure_from(self) -> float:
+        return float(_shared.ends[0])
+
+    @property
+    def until(self) -> float:
+        return float(_shared.ends[1])
+
+
+@dataclass
+class _Shared:
+    ends: Any = None
+    """``RawArray('d', 2)``: the measurement window's monotonic start and end."""
+    in_training: Any = None
+    """``Value('i')``: participants whose training has begun."""
+
+
+_shared = _Shared()
+
+
+def _share(ends: Any, in_training: Any) -> None:
+    """Pool initializer: shared memory reaches worker processes only as they start."""
+    _shared.ends, _shared.in_training = ends, in_training
 
 
 async def participant(
     bases: list[str], slug: str, name: str, window: Window, out: Measurements
 ) -> None:
     base = bases[zlib.crc32(name.encode()) % len(bases)]
-    until = window.until
     async with httpx.AsyncClient(base_url=base, timeout=60, follow_redirects=False) as http:
         response = await http.get(
             f"/study/{slug}", params={"PROLIFIC_PID": name, "STUDY_ID": "load", "SESSION_ID": name}
@@ -128,11 +152,13 @@ async def participant(
 
     async with websockets.connect(url, max_size=2**20, open_timeout=60, compression=None) as ws:
         task = None
-        while time.monotonic() < until:
+        while time.monotonic() < window.until:
+            # woken at least once a second, to see the window's end once it is set
+            wait = min(1.0, max(0.01, window.until - time.monotonic()))
             try:
-                raw = await asyncio.wait_for(ws.recv(), timeout=max(0.01, until - time.monotonic()))
+                raw = await asyncio.wait_for(ws.recv(), timeout=wait)
             except TimeoutError:
-                break
+                continue
             now = time.monotonic()
             message = orjson.loads(raw)
             kind = message["type"]
@@ -155,6 +181,8 @@ async def participant(
             elif kind == "step":
                 if not in_training and message["phase"] == "training":
                     in_training = True
+                    with _shared.in_training.get_lock():
+                        _shared.in_training.value += 1
                     if now <= window.measure_from:
                         out.training_when_measured += 1
                 measured = last_step_at is not None and last_step_at >= window.measure_from
@@ -227,7 +255,9 @@ def worker(args: tuple[list[str], str, list[str], Window, int, int]) -> Measurem
                 out.failures.append(f"{name}: {type(error).__name__}: {error}")
 
         async def cpu_in_window() -> None:
-            await asyncio.sleep(window.measure_from - time.monotonic())
+            while (wait := window.measure_from - time.monotonic()) == float("inf"):
+                await asyncio.sleep(0.05)
+            await asyncio.sleep(wait)
             began = time.process_time()
             await asyncio.sleep(window.until - time.monotonic())
             out.cpu_s = time.process_time() - began
@@ -270,21 +300,35 @@ def run_loadtest(
     run_id: str,
     ramp_s: float | None = None,
     settle_s: float = 10.0,
+    wait_for_training_s: float = 0.0,
 ) -> dict[str, Any]:
     """Participants arrive over ``ramp_s`` (default 20 a second, at most 60 s); timing is
     measured for ``duration`` seconds from ``settle_s`` after the last has arrived (time for
-    the control period and the 5-step practice the benchmark sets, so all measured are in
-    training)."""
+    the control period and the 5-step practice the benchmark sets), or, with
+    ``wait_for_training_s``, from when every participant is in training, waited for that
+    much longer at most (a slow machine's participants take longer over practice)."""
     names = [f"load-{run_id}-{i}" for i in range(participants)]
     processes = max(1, min(processes, participants))
     ramp = ramp_s if ramp_s is not None else min(60.0, participants / 20)
+    context = multiprocessing.get_context("spawn")
+    ends = context.RawArray("d", [float("inf"), float("inf")])
+    in_training = context.Value("i", 0)
     start = time.monotonic() + 3.0  # time for the worker processes to start
-    window = Window(start, ramp, start + ramp + settle_s, start + ramp + settle_s + duration)
-    with multiprocessing.get_context("spawn").Pool(processes) as pool:
+    window = Window(start, ramp)
+    with context.Pool(processes, initializer=_share, initargs=(ends, in_training)) as pool:
         pending = pool.map_async(
             worker,
             [(bases, slug, names[i::processes], window, i, processes) for i in range(processes)],
         )
+        settled = start + ramp + settle_s
+        time.sleep(max(0.0, settled - time.monotonic()))
+        give_up = settled + wait_for_training_s
+        while in_training.value < participants and time.monotonic() < give_up:
+            time.sleep(0.05)
+        measure_from = max(settled, time.monotonic())
+        ends[1] = measure_from + duration  # the end first: a window is never open-ended
+        ends[0] = measure_from
+        _share(ends, in_training)
         time.sleep(max(0.0, window.measure_from - time.monotonic()))
         before = [server_usage(pid) for pid in server_pids]
         machine_before = machine_cpu()

@@ -229,13 +229,12 @@ def test_disconnect_pauses_and_reconnect_resumes_at_the_same_step(client: TestCl
         assert "pause" in kinds and "resume" in kinds
 
 
-def training_steps_stored(client: TestClient) -> int:
-    with services(client).db.session() as db:
-        count = db.scalar(
-            select(func.count()).select_from(Step).join(Run).where(Run.phase == "training")
-        )
-    assert count is not None
-    return count
+def training_steps_taken(client: TestClient) -> int:
+    """The live engine's own count of training steps (the log's writer may still be storing
+    the last ones, so the stored count can lag behind it)."""
+    (session,) = services(client).sessions.sessions.values()
+    assert session.run is not None and session.run.phase == "training"
+    return session.run.engine.steps
 
 
 def test_hidden_page_pauses_stepping(client: TestClient) -> None:
@@ -248,9 +247,9 @@ def test_hidden_page_pauses_stepping(client: TestClient) -> None:
         time.sleep(0.2)
         ws.send_json({"type": "ping", "id": 1, "t": 3.1})
         trainer.until("pong")
-        count = training_steps_stored(client)
+        count = training_steps_taken(client)
         time.sleep(0.2)
-        assert training_steps_stored(client) == count
+        assert training_steps_taken(client) == count
         ws.send_json({"type": "visibility", "hidden": False, "t": 3.5})
         assert trainer.until("step")["step"] == count
 
@@ -363,9 +362,9 @@ def test_no_step_is_taken_while_the_page_is_not_taking_its_messages(client: Test
         # what a send the socket could not take leaves behind (see ParticipantSession.send)
         session.channel.backlog = (cast(Any, session.channel.ws), deque(), draining)
         time.sleep(0.05)
-        count = training_steps_stored(client)
+        count = training_steps_taken(client)
         time.sleep(0.2)  # 20 steps' worth
-        assert training_steps_stored(client) == count
+        assert training_steps_taken(client) == count
         session.channel.backlog = None  # drained
         client.portal.call(draining.set_result, None)
         while (step := trainer.until("step"))["step"] < count:

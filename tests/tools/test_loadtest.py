@@ -16,7 +16,15 @@ def test_small_load_test_loses_and_duplicates_nothing(sqlite_url: str) -> None:
         sqlite_url, step_ms="100", episode_end_pause_ms="125", practice_steps="20"
     ) as base:
         report = run_loadtest(
-            [base], "demo", participants=50, duration=10.0, processes=2, server_pids=[], run_id="ci"
+            [base],
+            "demo",
+            participants=50,
+            duration=10.0,
+            processes=2,
+            server_pids=[],
+            run_id="ci",
+            settle_s=2.0,
+            wait_for_training_s=120.0,  # the window opens once all are in training
         )
     assert report["failed_participants"] == 0, report["failures"]
     assert report["step_intervals"] > 50 * 50  # every participant stepped all through the window
