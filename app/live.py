@@ -352,6 +352,7 @@ class ParticipantSession:
                     seq=message.seq,
                     value=float(message.value),
                     key=message.key,
+                    code=message.code,
                     participant_time=message.t,
                     step_on_screen=message.step,
                     auto_repeat=message.repeat,

@@ -102,13 +102,16 @@ class ShownMsg(_Message):
 
 
 class FeedbackMsg(_Message):
-    """A key went down: ``value`` +1 ('/') or −1 ('z'), at participant time ``t``."""
+    """A key went down: ``value`` +1 (the reward key) or −1 (the punish key), at participant
+    time ``t``."""
 
     type: Literal["feedback"]
     seq: int = Field(ge=0, le=10_000_000)
     value: Literal[1, -1]
     key: str = Field(max_length=16, pattern=r"^[^\x00-\x1f\x7f]*$")
     """The browser's ``event.key``: printable (a NUL could not even be stored in PostgreSQL)."""
+    code: str | None = Field(default=None, max_length=32, pattern=r"^[A-Za-z0-9]*$")
+    """The browser's ``event.code``, the physical key (``app.feedback_keys``)."""
     t: float
     step: int = Field(ge=-1)
     repeat: bool = False

@@ -9,6 +9,8 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
+from app.i18n import N_
+
 MAX_ANSWER = 4000
 """Characters of an answer kept."""
 
@@ -39,16 +41,18 @@ class Question:
 
 
 SURVEY: tuple[Question, ...] = (
-    Question("strategy", "How did you decide when to reward and when to punish Kermitbot?", "text"),
+    Question(
+        "strategy", N_("How did you decide when to reward and when to punish Kermitbot?"), "text"
+    ),
     Question(
         "learning",
-        "How well did Kermitbot learn from you? (1 = not at all, 5 = very well)",
+        N_("How well did Kermitbot learn from you? (1 = not at all, 5 = very well)"),
         "scale",
         choices=("1", "2", "3", "4", "5"),
     ),
     Question(
         "problems",
-        "Did anything go wrong (for example, the page froze or keys did not work)?",
+        N_("Did anything go wrong (for example, the page froze or keys did not work)?"),
         "text",
         lines=2,
     ),

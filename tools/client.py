@@ -10,6 +10,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from app.feedback_keys import FeedbackKeys
 from app.protocol import FINAL_CLOSE_CODES, PROTOCOL_VERSION, RESEND_PER_S, CloseCode
 
 __all__ = [
@@ -51,9 +52,18 @@ def shown(step: int, t: float, phase: str) -> Message:
 def feedback(
     seq: int, value: int, t: float, step: int, phase: str, *, repeat: bool = False
 ) -> Message:
-    key = "/" if value > 0 else "z"
+    keys = FeedbackKeys()  # the study's, as a US keyboard types them
+    key, code = (keys.reward_label, keys.reward) if value > 0 else (keys.punish_label, keys.punish)
     return _message(
-        "feedback", seq=seq, value=value, key=key, t=t, step=step, phase=phase, repeat=repeat
+        "feedback",
+        seq=seq,
+        value=value,
+        key=key,
+        code=code,
+        t=t,
+        step=step,
+        phase=phase,
+        repeat=repeat,
     )
 
 

@@ -46,6 +46,7 @@ from app.db.models import (
 )
 from app.db.session import Database
 from app.experiments import create_from_preset
+from app.feedback_keys import FeedbackKeys
 from app.flow import balanced_choice
 from app.runs import credit_rows, feedback_row, step_row
 from tools.batch import parallel_imap
@@ -53,6 +54,9 @@ from tools.populations import population_named
 
 SIMULATION_EPOCH = datetime(2026, 1, 1, tzinfo=UTC)
 NETWORK_DELAY = 0.02  # virtual seconds from a press to the server, for server_time columns
+
+STUDY_KEYS = FeedbackKeys()
+"""What a simulated trainer's presses are stored as: the study's keys."""
 
 
 class SimulationError(ValueError):
@@ -321,7 +325,8 @@ def logged_rows(
                     run_id,
                     seq=event.seq,
                     value=event.value,
-                    key="/" if event.value > 0 else "z",
+                    key=STUDY_KEYS.reward_label if event.value > 0 else STUDY_KEYS.punish_label,
+                    code=STUDY_KEYS.reward if event.value > 0 else STUDY_KEYS.punish,
                     participant_time=event.time,
                     step_on_screen=event.step_on_screen,
                     auto_repeat=False,

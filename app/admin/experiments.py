@@ -8,6 +8,7 @@ from urllib.parse import quote
 
 from fastapi import APIRouter, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, Response
+from markupsafe import Markup
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
@@ -18,10 +19,13 @@ from app.admin.auth import CurrentAdmin, audit
 from app.admin.common import back, client_ip, experiment_or_404
 from app.admin.condition_form import COLUMNS, read_condition
 from app.admin.monitor import monitor
+from app.consent import FIELDS, consent_of, edited
 from app.db.models import Experiment
 from app.experiments import create_experiment, create_from_preset
+from app.feedback_keys import US_LABELS, FeedbackKeys, keys_of
+from app.i18n import LANGUAGES, language_of
 from app.links import UnsafeLinkError, checked_link
-from app.routes.pages import templates
+from app.routes.pages import DEVICE, consent_shown, journey, templates
 from app.services import Services, ServicesDep, SessionDep, Slug
 
 router = APIRouter(prefix="/admin")
@@ -159,6 +163,33 @@ def experiment_page(
             "monitor": monitor(db, services.sessions, experiment),
             "statuses": STATUSES,
             "exclusions": exclusion_counts(services, slug),
+            "keys": keys_of(experiment.settings),
+            "key_choices": US_LABELS,
+            "consent": consent_of(experiment.settings),
+            "consent_fields": FIELDS,
+            "languages": LANGUAGES,
+            "language": language_of(experiment.settings),
+        },
+    )
+
+
+@router.get("/experiments/{slug}/consent-preview", response_class=HTMLResponse)
+def consent_preview(
+    request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep, services: ServicesDep
+) -> HTMLResponse:
+    """The consent page as participants see it, with the form switched off."""
+    experiment = experiment_or_404(db, slug)
+    shown, version = consent_shown(experiment, services.settings)
+    return templates.TemplateResponse(
+        request,
+        "consent.html",
+        {
+            "preview": True,
+            "token": "",
+            "consent_html": Markup(shown),
+            "consent_version": version,
+            "journey": journey(experiment, "consent", services.settings),
+            "device": DEVICE,
         },
     )
 
@@ -221,10 +252,15 @@ async def update_settings(
     if code != experiment.completion_code:
         changes["completion_code"] = [experiment.completion_code, code]
         experiment.completion_code = code
-    url = check_completion_url(str(form.get("completion_url", "")), services)
+    url = (
+        check_completion_url(str(form["completion_url"]), services)
+        if "completion_url" in form
+        else experiment.completion_url
+    )
     if url != experiment.completion_url:
         changes["completion_url"] = [experiment.completion_url, url]
         experiment.completion_url = url
+    changes |= participant_texts(experiment, form)
     for condition in experiment.conditions:
         value = form.get(f"target_{condition.id}")
         if value is not None and str(value).strip():
@@ -242,6 +278,50 @@ async def update_settings(
     audit(db, admin, "settings-changed", experiment.id, client_ip(request), **changes)
     db.commit()
     return back(f"/admin/experiments/{slug}")
+
+
+def participant_texts(experiment: Experiment, form: Any) -> dict[str, Any]:
+    """The keys, the language and the consent texts from the settings form (fields left out
+    of the form keep their values); returns what changed, for the audit log."""
+    changes: dict[str, Any] = {}
+    settings = dict(experiment.settings)
+    keys = keys_of(settings)
+    if "reward_key" in form or "punish_key" in form:
+        try:
+            chosen = FeedbackKeys(
+                str(form.get("reward_key", keys.reward)), str(form.get("punish_key", keys.punish))
+            )
+        except ValueError as error:
+            raise HTTPException(status_code=400, detail=str(error)) from error
+        if chosen != keys:
+            changes["feedback keys"] = [keys.to_dict(), chosen.to_dict()]
+            settings["feedback_keys"] = chosen.to_dict()
+    language = str(form.get("language", language_of(settings)))
+    if language not in LANGUAGES:
+        raise HTTPException(
+            status_code=400, detail=f"language must be one of {', '.join(LANGUAGES)}"
+        )
+    if language != language_of(settings):
+        changes["language"] = [language_of(settings), language]
+        settings["language"] = language
+    consent = consent_of(settings)
+    texts = {f.name: str(form[f"consent_{f.name}"]) for f in FIELDS if f"consent_{f.name}" in form}
+    if texts:
+        if any(len(t) > MAX_CONSENT_TEXT for t in texts.values()):
+            raise HTTPException(
+                status_code=400,
+                detail=f"a consent text is longer than {MAX_CONSENT_TEXT} characters",
+            )
+        updated = edited(consent, {**consent.texts, **texts})
+        if updated.version != consent.version:
+            changes["consent version"] = [consent.version, updated.version]
+            settings["consent"] = updated.to_dict()
+    if changes:
+        experiment.settings = settings  # a new dict: the JSON column sees the change
+    return changes
+
+
+MAX_CONSENT_TEXT = 5000
 
 
 # --- data ------------------------------------------------------------------------------------

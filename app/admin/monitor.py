@@ -47,14 +47,17 @@ def condition_counts(db: Session, experiment: Experiment) -> list[dict[str, Any]
     return result
 
 
-def connection_state(reasons: set[str], attached: bool) -> str:
-    if not attached or DISCONNECTED in reasons:
-        return "disconnected"
+def run_state(reasons: set[str]) -> str:
+    """Whether the run steps, and if not, why (the first reason a participant can act on)."""
+    if DISCONNECTED in reasons:
+        return "paused: page disconnected"
     if HIDDEN in reasons:
-        return "page hidden"
+        return "paused: page hidden"
     if NOT_STARTED in reasons:
         return "waiting for Start"
-    return "running"
+    if reasons:
+        return "paused"
+    return "stepping"
 
 
 def active_sessions(
@@ -76,7 +79,8 @@ def active_sessions(
                 "goals": engine.goals,
                 "steps_left": engine.steps_left,
                 "feedback_per_100_steps": round(100.0 * presses / steps, 1) if steps else 0.0,
-                "connection": connection_state(live.pause_reasons, live.channel.ws is not None),
+                "run_state": run_state(live.pause_reasons),
+                "socket": "connected" if live.channel.ws is not None else "disconnected",
                 "rtt_ms": live.rtt_ms,
             }
         )

@@ -127,6 +127,10 @@ class Participant(Base):
     simulated: Mapped[bool] = mapped_column(Boolean, default=False)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     consented_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    consent_version: Mapped[int | None] = mapped_column(Integer)
+    """The version of the experiment's consent text the participant agreed to."""
+    consent_sha256: Mapped[str | None] = mapped_column(String(64))
+    """The SHA-256 of that text exactly as the page showed it (``app.consent``)."""
     completed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     last_seen_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
 
@@ -212,6 +216,9 @@ class Feedback(Base):
     seq: Mapped[int] = mapped_column(Integer)
     value: Mapped[float] = mapped_column(Double)
     key: Mapped[str] = mapped_column(String(16))
+    """What the participant's layout typed (``KeyboardEvent.key``)."""
+    code: Mapped[str | None] = mapped_column(String(32))
+    """The physical key (``KeyboardEvent.code``); None for presses stored before it was."""
     participant_time: Mapped[float] = mapped_column(Double)
     server_time: Mapped[float] = mapped_column(Double)
     step_on_screen: Mapped[int] = mapped_column(Integer)

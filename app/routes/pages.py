@@ -8,73 +8,127 @@ from urllib.parse import quote
 from fastapi import APIRouter, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
+from markupsafe import Markup
+from pydantic import BaseModel
 from sqlalchemy import select, text
 from sqlalchemy.orm import Session
 
-from app.db.models import Experiment, Participant, SurveyAnswer, utcnow
-from app.flow import LIVE_STAGES, NewcomerLimit, advance, enter_study, record_event
+from app.consent import consent_of, digest
+from app.db.models import Experiment, Participant, Refusal, SurveyAnswer, utcnow
+from app.feedback_keys import keys_of
+from app.flow import LIVE_STAGES, NewcomerLimit, advance, enter_study, record_event, refuse
+from app.i18n import N_, gettext, install, language_of, use_language
+from app.journey import Progress, progress
 from app.links import MTURK_HOSTS, safe_link
 from app.protocol import page_constants
 from app.services import ServicesDep, SessionDep, Slug, Token
-from app.settings import ROOT
+from app.settings import ROOT, Settings
 from app.survey import MAX_ANSWER, questions_of, read_answers
 
 router = APIRouter()
 templates = Jinja2Templates(directory=str(ROOT / "templates"))
+install(templates.env)
 
 INSTRUCTION_PAGES = 4
+
+
+class DeviceRequirement(BaseModel):
+    """What the task needs of a participant's device (as Prolific studies declare it): a
+    keyboard and a pointer, not a touch screen only, and a window that fits the maze."""
+
+    min_width: int = 900
+    min_height: int = 600
+
+
+DEVICE = DeviceRequirement()
+DEVICE_REFUSALS = {
+    "touch-only": (
+        N_("Please use a computer"),
+        N_(
+            "This study needs a computer with a keyboard: you teach the robot with two keys. "
+            "It cannot be done on a phone or a tablet. Thank you for your interest."
+        ),
+    ),
+    "small-window": (
+        N_("Please make the window larger"),
+        N_(
+            "The maze needs a window of at least {min_width} × {min_height} pixels. Please "
+            "enlarge this window (or use a larger screen); the study continues once it fits."
+        ),
+    ),
+}
 PROLIFIC_COMPLETE = "https://app.prolific.com/submissions/complete"
+PROLIFIC_RETURN_AFTER_S = 10
+"""A finished Prolific participant is sent back after this long (the code stays on screen)."""
 REFUSALS = {
     "unknown": (
-        "Study not found",
-        "This link does not lead to a study. Please check the link you were given.",
+        N_("Study not found"),
+        N_("This link does not lead to a study. Please check the link you were given."),
     ),
     "paused": (
-        "Not accepting participants now",
-        "This study is not accepting participants at the moment. Please try again later.",
+        N_("Not accepting participants now"),
+        N_("This study is not accepting participants at the moment. Please try again later."),
     ),
     "closed": (
-        "Study closed",
-        "This study has finished and is no longer accepting participants. "
-        "Thank you for your interest.",
+        N_("Study closed"),
+        N_(
+            "This study has finished and is no longer accepting participants. "
+            "Thank you for your interest."
+        ),
     ),
     "preview": (
-        "Kermitbot study",
-        "Accept the task to begin. You will teach a small robot to find water by rewarding "
-        "and punishing it; it takes about 15 minutes.",
+        N_("Kermitbot study"),
+        N_(
+            "Accept the task to begin. You will teach a small robot to find water by rewarding "
+            "and punishing it; it takes about 15 minutes."
+        ),
     ),
     "repeat": (
-        "Thank you",
-        "Our records show that you have already taken part in this study, so you cannot take "
-        "part again. Thank you for your interest.",
+        N_("Thank you"),
+        N_(
+            "Our records show that you have already taken part in this study, so you cannot take "
+            "part again. Thank you for your interest."
+        ),
     ),
     "other-experiment": (
-        "Thank you",
-        "Our records show that you have already taken part in a related study, so you cannot "
-        "take part in this one. Thank you for your interest.",
+        N_("Thank you"),
+        N_(
+            "Our records show that you have already taken part in a related study, so you cannot "
+            "take part in this one. Thank you for your interest."
+        ),
     ),
     "identity-unconfirmed": (
-        "Please continue in your first browser",
-        "This study was started with your ID in another browser or window. Please continue "
-        "it there, or open it again from the study's page on your recruiting site. If you "
-        "think this is a mistake, please contact the researcher.",
+        N_("Please continue in your first browser"),
+        N_(
+            "This study was started with your ID in another browser or window. Please continue "
+            "it there, or open it again from the study's page on your recruiting site. If you "
+            "think this is a mistake, please contact the researcher."
+        ),
     ),
     "rate-limited": (
-        "Please try again later",
-        "Many people have started this study from your network in a short time. Please try "
-        "again in a while.",
+        N_("Please try again later"),
+        N_(
+            "Many people have started this study from your network in a short time. Please try "
+            "again in a while."
+        ),
     ),
     "abandoned": (
-        "Session ended",
-        "This session ended because the page was away for too long. Thank you for your time.",
+        N_("Session ended"),
+        N_("This session ended because the page was away for too long. Thank you for your time."),
     ),
 }
 
 
-def message_page(request: Request, reason: str, status: int = 200) -> HTMLResponse:
+def message_page(
+    request: Request, reason: str, status: int = 200, experiment: Experiment | None = None
+) -> HTMLResponse:
+    use_language(language_of(experiment.settings) if experiment else "en")
     title, body = REFUSALS[reason]
     return templates.TemplateResponse(
-        request, "message.html", {"title": title, "body": body}, status_code=status
+        request,
+        "message.html",
+        {"title": gettext(title), "body": gettext(body)},
+        status_code=status,
     )
 
 
@@ -89,6 +143,12 @@ def experiment_of(db: Session, participant: Participant) -> Experiment:
     experiment = db.get(Experiment, participant.experiment_id)
     assert experiment is not None
     return experiment
+
+
+def journey(experiment: Experiment, stage: str, settings: Settings) -> Progress:
+    """The participant's progress bar; the training is as long as the longest condition's."""
+    longest = max((c.max_steps for c in experiment.conditions), default=0)
+    return progress(stage, settings.step_ms / 1000, settings.practice_steps, longest)
 
 
 def to_stage(token: str) -> RedirectResponse:
@@ -134,7 +194,7 @@ def enter(request: Request, slug: Slug, db: SessionDep, services: ServicesDep) -
     )
     db.commit()
     if entry.participant is None:
-        return message_page(request, entry.refusal or "unknown", 200)
+        return message_page(request, entry.refusal or "unknown", 200, experiment)
     response = to_stage(entry.participant.token)
     response.set_cookie(
         cookie, entry.participant.token, httponly=True, samesite="lax", max_age=7 * 86400
@@ -148,14 +208,25 @@ def stage_page(request: Request, token: Token, db: SessionDep, services: Service
     experiment = experiment_of(db, participant)
     participant.last_seen_at = utcnow()
     db.commit()
+    use_language(language_of(experiment.settings))
     context: dict[str, Any] = {"token": token, "experiment": experiment, "participant": participant}
     stage = participant.stage
+    if stage in ("consent", *LIVE_STAGES, "survey"):
+        context["journey"] = journey(experiment, stage, services.settings)
     if stage == "consent":
+        shown, version = consent_shown(experiment, services.settings)
+        context |= {
+            "consent_html": Markup(shown),
+            "consent_version": version,
+            "changed": request.query_params.get("changed") == "1",
+            "device": DEVICE,
+        }
         return templates.TemplateResponse(request, "consent.html", context)
     if stage == "instructions":
         return RedirectResponse(f"/p/{token}/instructions/1", status_code=303)
     if stage in LIVE_STAGES:
         context["pit"] = experiment.settings.get("instruction_variant") == "pit"
+        context["keys"] = keys_of(experiment.settings)
         context["protocol"] = page_constants()
         return templates.TemplateResponse(request, "task.html", context)
     if stage == "survey":
@@ -170,20 +241,77 @@ def stage_page(request: Request, token: Token, db: SessionDep, services: Service
             "complete.html",
             {**context, **completion(participant, experiment, services.settings.completion_hosts)},
         )
-    return message_page(request, "abandoned")
+    return message_page(request, "abandoned", experiment=experiment)
+
+
+def consent_shown(experiment: Experiment, settings: Settings) -> tuple[str, int]:
+    """The consent text exactly as the page shows it, and its version."""
+    consent = consent_of(experiment.settings)
+    minutes = journey(experiment, "consent", settings).parts[0].minutes_left
+    shown = templates.get_template("_consent_text.html").render(consent=consent, minutes=minutes)
+    return shown, consent.version
 
 
 @router.post("/p/{token}/consent")
-def give_consent(token: Token, db: SessionDep, agree: Annotated[str, Form()] = "") -> Response:
+def give_consent(
+    token: Token,
+    db: SessionDep,
+    services: ServicesDep,
+    agree: Annotated[str, Form()] = "",
+    version: Annotated[str, Form(max_length=12)] = "",
+) -> Response:
     participant = participant_or_404(db, token)
     if participant.stage == "consent":
         if agree != "yes":
             raise HTTPException(status_code=400, detail="please tick the box to agree")
+        experiment = experiment_of(db, participant)
+        shown, current = consent_shown(experiment, services.settings)
+        if version and version != str(current):  # agreed to a text that has since changed
+            return RedirectResponse(f"/p/{token}?changed=1", status_code=303)
         participant.consented_at = utcnow()
-        record_event(db, participant, "consent")
+        participant.consent_version = current
+        participant.consent_sha256 = digest(shown)
+        record_event(db, participant, "consent", detail={"version": current})
         advance(db, participant, "instructions")
         db.commit()
     return to_stage(token)
+
+
+DEVICE_PROBLEM = "^(touch-only|small-window)$"
+
+
+@router.post("/p/{token}/device")
+def device_refused(
+    request: Request,
+    token: Token,
+    db: SessionDep,
+    reason: Annotated[str, Form(pattern=DEVICE_PROBLEM)],
+    width: Annotated[int, Form(ge=0, le=100_000)] = 0,
+    height: Annotated[int, Form(ge=0, le=100_000)] = 0,
+) -> dict[str, str]:
+    """The consent page's word that this device cannot take part (``DEVICE``): recorded as
+    a refusal before consent. The participant stays at consent, so a window made larger (or
+    the link opened on a computer) continues."""
+    participant = participant_or_404(db, token)
+    experiment = experiment_of(db, participant)
+    recorded = db.scalar(
+        select(Refusal.id).where(
+            Refusal.participant_id == participant.id, Refusal.reason == f"device-{reason}"
+        )
+    )
+    if participant.stage == "consent" and recorded is None:  # once, however often it is sent
+        refuse(
+            db,
+            experiment,
+            f"device-{reason}",
+            {"width": str(width), "height": str(height)},
+            request.headers.get("user-agent"),
+            participant=participant,
+        )
+        db.commit()
+    use_language(language_of(experiment.settings))
+    title, body = DEVICE_REFUSALS[reason]
+    return {"title": gettext(title), "body": gettext(body).format(**DEVICE.model_dump())}
 
 
 @router.get("/p/{token}/instructions/{page}", response_class=HTMLResponse)
@@ -198,6 +326,7 @@ def instructions(
     experiment = experiment_of(db, participant)
     record_event(db, participant, "instruction-page", detail={"page": page})
     db.commit()
+    use_language(language_of(experiment.settings))
     return templates.TemplateResponse(
         request,
         "instructions.html",
@@ -206,7 +335,10 @@ def instructions(
             "page": page,
             "pages": INSTRUCTION_PAGES,
             "pit": experiment.settings.get("instruction_variant") == "pit",
+            "keys": keys_of(experiment.settings),
+            "note": consent_of(experiment.settings).instructions_note(),
             "step_seconds": f"{services.settings.step_ms / 1000:g}",
+            "journey": journey(experiment, "instructions", services.settings),
         },
     )
 
@@ -246,7 +378,7 @@ def completion(
             safe_link(experiment.completion_url, hosts)
             or f"https://app.prolific.com/submissions/complete?cc={quote(code)}"
         )
-        return {"code": code, "redirect_url": url}
+        return {"code": code, "redirect_url": url, "redirect_after_s": PROLIFIC_RETURN_AFTER_S}
     if participant.platform == "mturk":
         submit_to = safe_link(participant.turk_submit_to, MTURK_HOSTS)
         base = (submit_to or "https://www.mturk.com").rstrip("/")

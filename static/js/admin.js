@@ -46,7 +46,7 @@ if (experiment) {
       link.href = `/admin/watch/${s.participant_id}`; link.textContent = "watch"; link.className = "watch";
       watch.appendChild(link);
       return [cell(s.participant_id), cell(s.phase), cell(s.step), cell(s.goals), cell(s.feedback_per_100_steps),
-        cell(s.connection), cell(s.rtt_ms == null ? "" : `${s.rtt_ms} ms`), watch];
+        cell(s.run_state), cell(s.socket), cell(s.rtt_ms == null ? "" : `${s.rtt_ms} ms`), watch];
     });
     fillTable(document.getElementById("errors"), data.errors, (e) => [cell(e.participant_id), cell(`${e.ago_s} s`), cell(e.code), cell(e.message)]);
     fillTable(document.getElementById("refusals"), data.refusals, (r) => [cell(r.when), cell(r.reason)]);

@@ -50,6 +50,7 @@ export class GridView {
 
   drawRobot(svg) {
     const g = el("g", { class: "robot", id: "robot" }, svg);
+    this.halo = el("rect", { x: 3, y: 3, width: 94, height: 94, rx: 24, class: "halo", id: "halo" }, g);
     el("rect", { x: 8, y: 30, width: 10, height: 40, rx: 3, fill: "#555" }, g);
     el("rect", { x: 82, y: 30, width: 10, height: 40, rx: 3, fill: "#555" }, g);
     el("rect", { x: 16, y: 18, width: 68, height: 64, rx: 16, fill: "#3bb54a", stroke: "#1f6e29", "stroke-width": 4 }, g);
@@ -57,6 +58,11 @@ export class GridView {
     el("circle", { cx: 62, cy: 44, r: 11, fill: "#fff" }, g);
     this.pupils = [el("circle", { cx: 38, cy: 44, r: 5, fill: "#111" }, g), el("circle", { cx: 62, cy: 44, r: 5, fill: "#111" }, g)];
     return g;
+  }
+
+  // Rings the robot in the colour of a press ("reward" or "punish"), or clears the ring.
+  acknowledge(kind) {
+    if (this.halo) this.halo.setAttribute("class", kind ? `halo ${kind}` : "halo");
   }
 
   show(cell, prev, action) {

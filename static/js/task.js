@@ -2,11 +2,13 @@
 import { participantTime } from "./clock.js";
 import { Connection } from "./connection.js";
 import { GridView } from "./grid.js";
+import { labelKeys } from "./keys.js";
 
 const root = document.getElementById("task");
 const token = root.dataset.token;
 const pit = root.dataset.pit === "yes";
 const grid = new GridView(document.getElementById("grid"));
+const board = document.getElementById("board");
 const overlay = document.getElementById("overlay");
 const overlayTitle = document.getElementById("overlay-title");
 const overlayText = document.getElementById("overlay-text");
@@ -17,26 +19,32 @@ const connectionBadge = document.getElementById("connection");
 const flash = document.getElementById("flash");
 const controlHelp = document.getElementById("control-help");
 
-const PHASES = {
-  control: {
-    name: "Driving practice",
-    title: "Driving practice",
-    text: "Use the arrow keys to drive Kermitbot to the water. Do it twice to learn the maze.",
-  },
-  practice: {
-    name: "Practice training",
-    title: "Practice training",
-    text: (hello) => `Now Kermitbot moves by itself on a small practice map, one step every ${seconds(hello.step_ms)}. Press / to reward and z to punish. This practice does not count.`,
-  },
-  training: {
-    name: "Training",
-    title: "Training",
-    text: "Teach Kermitbot to find the water as fast as possible" + (pit ? ", and to avoid the black pit that takes it back to the start." : ".") + " Press / to reward and z to punish.",
-  },
+// The page's words, in the experiment's language; fill("… {name} …", { name }) fills them in.
+const TEXTS = JSON.parse(document.getElementById("texts").textContent);
+const fill = (text, values) => text.replace(/\{(\w+)\}/g, (whole, name) => (name in values ? String(values[name]) : whole));
+
+// The experiment's two physical keys, labelled as the participant's layout types them.
+const KEYS = {
+  reward: root.dataset.rewardCode, punish: root.dataset.punishCode,
+  labels: { [root.dataset.rewardCode]: root.dataset.rewardLabel, [root.dataset.punishCode]: root.dataset.punishLabel },
 };
+labelKeys(KEYS.labels).then((labels) => { KEYS.labels = labels; });
+const pressKeys = () => fill(TEXTS.keys, { reward: KEYS.labels[KEYS.reward], punish: KEYS.labels[KEYS.punish] });
 
 // "0.8 seconds", from the step period the server drives the run at
-const seconds = (ms) => `${Number((ms / 1000).toFixed(2))} second${ms === 1000 ? "" : "s"}`;
+const seconds = (ms) => (ms === 1000 ? TEXTS.one_second : fill(TEXTS.seconds, { n: Number((ms / 1000).toFixed(2)).toLocaleString(document.documentElement.lang) }));
+
+const PHASES = {
+  control: { name: TEXTS.control_name, text: () => TEXTS.control_text },
+  practice: {
+    name: TEXTS.practice_name,
+    text: (hello) => fill(TEXTS.practice_text, { seconds: seconds(hello.step_ms), keys: pressKeys() }),
+  },
+  training: {
+    name: TEXTS.training_name,
+    text: () => fill(pit ? TEXTS.training_text_pit : TEXTS.training_text, { keys: pressKeys() }),
+  },
+};
 
 const state = {
   phase: null, started: false, step: -1, seq: 0, goalsNeeded: null, ended: false, lastMove: 0, start: null, restart: null,
@@ -73,13 +81,15 @@ function showOverlay(title, text, withStart) {
 }
 
 function showCounts(goals, stepsLeft) {
-  if (state.phase === "control") counts.textContent = `Water reached: ${goals} of ${state.goalsNeeded}`;
-  else counts.textContent = `Water reached: ${goals}` + (stepsLeft != null ? ` · Steps left: ${stepsLeft}` : "");
+  if (state.phase === "control") counts.textContent = fill(TEXTS.goals_of, { goals, needed: state.goalsNeeded });
+  else counts.textContent = fill(TEXTS.goals, { goals }) + (stepsLeft != null ? ` · ${fill(TEXTS.steps_left, { left: stepsLeft })}` : "");
 }
 
 function drawStep(message) {
   // Draw in the next animation frame and report that frame's time as when it was shown.
   requestAnimationFrame((frameTime) => {
+    // a step of a phase that has since ended would be drawn on the next phase's map
+    if (message.phase !== state.phase) return;
     if (state.saving) {  // the server saved what it waited for: the run goes on
       state.saving = false;
       overlay.hidden = true;
@@ -99,7 +109,20 @@ function drawStep(message) {
   });
 }
 
+// The progress bar the server drew for the stage the page was opened in, moved on to the
+// live phase the server says the participant is in now.
+function showJourney(phase) {
+  const parts = [...document.querySelectorAll("#journey li")];
+  const here = parts.findIndex((li) => li.dataset.stage === phase);
+  if (here < 0) return;
+  parts.forEach((li, i) => { li.className = i < here ? "done" : i === here ? "current" : ""; });
+  const left = document.getElementById("journey-left");
+  left.textContent = left.dataset.format
+    .replace("{part}", here + 1).replace("{parts}", parts.length).replace("{left}", parts[here].dataset.left);
+}
+
 function onHello(message) {
+  showJourney(message.phase);
   state.phase = message.phase;
   state.goalsNeeded = message.goals_needed;
   state.ended = false;
@@ -107,6 +130,8 @@ function onHello(message) {
   state.creditWindowS = (message.credit_window_ms || 0) / 1000;
   state.clockGuardS = (message.clock_guard_ms || 0) / 1000;
   grid.setMap(message.map);
+  // the board takes the map's shape (the practice map is wider than it is high)
+  board.style.aspectRatio = `${message.map.width} / ${message.map.height}`;
   state.start = message.map.start;
   clearTimeout(state.restart);
   const last = message.last_step;
@@ -129,7 +154,7 @@ function onHello(message) {
     overlay.hidden = true;
     connection.send({ type: "ready" });
   } else {
-    showOverlay(phase.title, typeof phase.text === "function" ? phase.text(message) : phase.text, true);
+    showOverlay(phase.name, phase.text(message), true);
   }
   connection.resendOutbox();
   if (message.phase !== "control" && state.step >= 0) reportClock(message.phase);
@@ -139,7 +164,7 @@ function onHello(message) {
 // when (the run ends for credit then). The answer stays in the outbox until the run_end.
 function onStop(message) {
   const phase = message.phase;
-  showOverlay("Well done!", phase === "training" ? "Training is over. One moment…" : "Get ready for the next part…", false);
+  showOverlay(TEXTS.well_done, phase === "training" ? TEXTS.training_over : TEXTS.next_part, false);
   if (state.stopped.has(phase)) return;  // answered: the outbox resends it after a reconnection
   state.stopped.add(phase);
   const stoppedAt = participantTime();
@@ -153,11 +178,11 @@ function onStop(message) {
 function onRunEnd(message) {
   state.ended = true;
   if (message.url) {
-    showOverlay("Well done!", "Training is over. One moment…", false);
+    showOverlay(TEXTS.well_done, TEXTS.training_over, false);
     connection.stop();
     setTimeout(() => location.assign(message.url), 1200);
   } else {
-    showOverlay("Well done!", "Get ready for the next part…", false);
+    showOverlay(TEXTS.well_done, TEXTS.next_part, false);
   }
 }
 
@@ -172,10 +197,10 @@ function onMessage(message) {
     case "error":
       if (message.code === "saving") {
         state.saving = true;
-        showOverlay("Saving…", "One moment: Kermitbot waits until your training so far is saved.", false);
+        showOverlay(TEXTS.saving, TEXTS.saving_text, false);
       }
       if (message.code === "abandoned" || message.code === "replaced") {
-        showOverlay("Session ended", message.code === "replaced" ? "This study is open in another tab or window." : "This session has ended.", false);
+        showOverlay(TEXTS.session_ended, message.code === "replaced" ? TEXTS.replaced : TEXTS.abandoned, false);
       }
       break;
     default: break;
@@ -184,8 +209,8 @@ function onMessage(message) {
 
 function onState(s) {
   connectionBadge.dataset.state = s;
-  connectionBadge.textContent = { open: "connected", connecting: "connecting…", closed: "reconnecting…", done: "done" }[s] || s;
-  if (s === "closed" && !state.ended) showOverlay("Connection lost", "Reconnecting… Kermitbot waits for you.", false);
+  connectionBadge.textContent = TEXTS[`state_${s}`] || s;
+  if (s === "closed" && !state.ended) showOverlay(TEXTS.connection_lost, TEXTS.reconnecting, false);
 }
 
 const connection = new Connection(`/ws/${token}`, { onMessage, onState });
@@ -197,9 +222,34 @@ startButton.addEventListener("click", () => {
   startButton.blur();
 });
 
-function showFlash(kind) {
+// A press is acknowledged in its key's colour, around the board, around the robot and on
+// the key's legend, for PRESS_SHOWN_MS (long enough to be seen) before fading out.
+const PRESS_SHOWN_MS = 250;
+let pressShown = null;
+
+function showPress(kind) {
+  clearTimeout(pressShown);
   flash.className = `flash ${kind}`;
-  requestAnimationFrame(() => requestAnimationFrame(() => { flash.className = "flash"; }));
+  grid.acknowledge(kind);
+  for (const key of document.querySelectorAll("[data-feedback-key]")) {
+    key.classList.toggle("pressed", key.classList.contains(kind));
+  }
+  pressShown = setTimeout(() => {
+    flash.className = "flash";
+    grid.acknowledge(null);
+    for (const key of document.querySelectorAll("[data-feedback-key]")) key.classList.remove("pressed");
+  }, PRESS_SHOWN_MS);
+}
+
+// +1 for the reward key, -1 for the punish key, by physical key; a browser that gives no
+// code (some virtual keyboards) is matched by the US label instead.
+function feedbackValue(event) {
+  const code = event.code && event.code !== "Unidentified" ? event.code : null;
+  if (code) return code === KEYS.reward ? 1 : code === KEYS.punish ? -1 : 0;
+  const typed = (event.key || "").toLowerCase();
+  if (typed === root.dataset.rewardLabel) return 1;
+  if (typed === root.dataset.punishLabel) return -1;
+  return 0;
 }
 
 const ARROWS = { ArrowUp: "up", ArrowDown: "down", ArrowLeft: "left", ArrowRight: "right" };
@@ -213,18 +263,16 @@ document.addEventListener("keydown", (event) => {
     connection.send({ type: "move", action: ARROWS[event.key] });
     return;
   }
-  let value = 0;
-  if (event.key === "/") value = 1;
-  else if (event.key === "z" || event.key === "Z") value = -1;
+  const value = feedbackValue(event);
   if (!value) return;
   event.preventDefault(); // "/" opens quick find in Firefox
   if (state.phase === "control" || !overlay.hidden || state.step < 0 || state.stopped.has(state.phase)) return;
   state.seq += 1;
   const seq = state.seq;
   connection.sendReliably(`feedback:${seq}`, {
-    type: "feedback", seq, value, key: event.key, t, step: state.step, repeat: event.repeat, phase: state.phase,
+    type: "feedback", seq, value, key: event.key, code: event.code || null, t, step: state.step, repeat: event.repeat, phase: state.phase,
   });
-  if (!event.repeat) showFlash(value > 0 ? "reward" : "punish");
+  if (!event.repeat) showPress(value > 0 ? "reward" : "punish");
 });
 
 document.addEventListener("visibilitychange", () => {

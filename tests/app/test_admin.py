@@ -262,7 +262,12 @@ def test_monitor_counts_and_active_sessions(client: TestClient) -> None:
         assert sum(active.values()) == 1
         (session,) = data["sessions"]
         assert session["phase"] == "training" and session["step"] >= 3 and session["rtt_ms"] == 42
-        assert session["connection"] == "running"
+        assert session["run_state"] == "stepping" and session["socket"] == "connected"
+        ws.send_json({"type": "visibility", "hidden": True, "t": 2.0})
+        ws.send_json({"type": "ping", "id": 2, "t": 2.1})
+        trainer.until("pong")
+        (session,) = client.get("/admin/api/experiments/short/monitor").json()["sessions"]
+        assert session["run_state"] == "paused: page hidden" and session["socket"] == "connected"
     assert csrf
 
 

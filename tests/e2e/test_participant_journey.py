@@ -3,62 +3,24 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 from sqlalchemy import func, select
 
-from agent.config import LearnerConfig
-from agent.engine import RunSpec, StopRule
-from agent.gridworld import TaskSpec
-from agent.presets import ConditionSpec
 from app.db.models import Credit, Feedback, Participant, Run, SessionEvent, Step, SurveyAnswer
 from app.db.session import Database
-from app.experiments import create_experiment
-from app.main import prepare_database
-from app.settings import Settings
-from tests.live_server import live_server
+from tests.e2e.conftest import ARROWS, TRAINING_STEPS, StudyServer, launch
 
 pytestmark = pytest.mark.browser
 
-CHROMIUM = "/usr/bin/chromium"
-ARROWS = ["ArrowLeft"] * 4 + ["ArrowDown"] * 5 + ["ArrowRight"] * 5 + ["ArrowUp"] * 5
-TRAINING_STEPS = 16
 
-
-@pytest.fixture
-def server(tmp_path: Path) -> Iterator[tuple[str, str]]:
-    url = f"sqlite:///{tmp_path / 'e2e.db'}"
-    db = prepare_database(Settings(database_url=url))
-    with db.transaction() as session:
-        create_experiment(
-            session,
-            "e2e",
-            [
-                ConditionSpec(
-                    "vi-0.99",
-                    RunSpec(TaskSpec(), LearnerConfig(gamma=0.99), StopRule(TRAINING_STEPS, 10)),
-                )
-            ],
-            name="Browser test",
-            completion_code="E2E-OK",
-        )
-    db.dispose()
-    with live_server(url, step_ms="250", practice_steps="6", secret_key="e2e") as base:
-        yield base, url
-
-
-def test_participant_completes_the_study_in_chromium(server: tuple[str, str]) -> None:
+def test_participant_completes_the_study_in_chromium(server: StudyServer) -> None:
     from playwright.sync_api import expect, sync_playwright
 
-    base, url = server
+    base, url = server.base, server.database_url
     started = time.time()
     with sync_playwright() as p:
-        browser = p.chromium.launch(
-            executable_path=CHROMIUM,
-            args=["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"],
-        )
+        browser = launch(p)
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         errors: list[str] = []
         page.on("pageerror", lambda e: errors.append(str(e)))

@@ -26,6 +26,8 @@ IDENTITY_COLUMNS = {
     "hit_id",
     "turk_submit_to",
 }
+NEVER_SHOWN_A_PAGE = {"consent_version", "consent_sha256"}
+"""What a participant agreed to is the text a page showed them: a simulated one saw none."""
 
 
 def dump(url: str) -> dict[str, list[tuple[Any, ...]]]:
@@ -163,6 +165,6 @@ def test_simulated_rows_have_the_shape_of_live_rows(client: TestClient) -> None:
             assert live_rows and sim_rows
             assert filled_columns(list(live_rows)) == filled_columns(list(sim_rows)), model.__name__
         assert filled_columns([live_run]) == filled_columns([sim_run])
-        live_columns = filled_columns([live_p]) - IDENTITY_COLUMNS
+        live_columns = filled_columns([live_p]) - IDENTITY_COLUMNS - NEVER_SHOWN_A_PAGE
         assert live_columns - {"worker_id"} == filled_columns([sim_p]) - {"worker_id"}
         assert not live_p.simulated and sim_p.simulated
