@@ -28,7 +28,7 @@ def catalogue(path: Path, language: str | None = None) -> dict[str, tuple[str, b
     """msgid → (msgstr, fuzzy)."""
     with path.open("rb") as f:
         messages = read_po(f, locale=language)
-    return {m.id: (m.string, m.fuzzy) for m in messages if m.id and isinstance(m.id, str)}
+    return {m.id: (str(m.string), m.fuzzy) for m in messages if m.id and isinstance(m.id, str)}
 
 
 def test_the_template_holds_every_message_of_the_sources(tmp_path: Path) -> None:
