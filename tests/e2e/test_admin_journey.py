@@ -47,10 +47,28 @@ def test_admin_runs_a_study_in_chromium(tmp_path: Path) -> None:
         page.click("#login")
         expect(page.locator("h1").first).to_have_text("Experiments")
 
+        # every preset's name and title fit in the dropdown (its text is not cut off)
+        fits = page.evaluate(
+            """() => {
+                 const select = document.getElementById("preset");
+                 const style = getComputedStyle(select);
+                 const context = document.createElement("canvas").getContext("2d");
+                 context.font = `${style.fontSize} ${style.fontFamily}`;
+                 const widest = Math.max(...[...select.options].map(
+                   (o) => context.measureText(o.textContent).width));
+                 return [widest, select.clientWidth];
+               }"""
+        )
+        assert fits[0] + 40 <= fits[1], fits  # 40 px for the arrow and padding
         page.select_option("#preset", "local-bias")
         page.fill("#slug", "lb-e2e")
         page.click("#create-preset")
         expect(page.locator("#status")).to_have_text("open")
+        # what an experimenter watches while recruiting comes first, in view
+        monitor = page.locator("#sessions").bounding_box()
+        links = page.locator("#link-prolific").bounding_box()
+        assert monitor is not None and links is not None and monitor["y"] < links["y"]
+        assert monitor["y"] < 900, "the live monitor is below the fold"
         page.click("#copy-prolific")
         copied = page.evaluate("navigator.clipboard.readText()")
         placeholders = (
