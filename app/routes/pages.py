@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Any
 from urllib.parse import quote
 
+from babel.numbers import format_decimal
 from fastapi import APIRouter, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
@@ -337,7 +338,9 @@ def instructions(
             "pit": experiment.settings.get("instruction_variant") == "pit",
             "keys": keys_of(experiment.settings),
             "note": consent_of(experiment.settings).instructions_note(),
-            "step_seconds": f"{services.settings.step_ms / 1000:g}",
+            "step_seconds": format_decimal(
+                services.settings.step_ms / 1000, locale=language_of(experiment.settings)
+            ),
             "journey": journey(experiment, "instructions", services.settings),
         },
     )
