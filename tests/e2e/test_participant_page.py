@@ -28,16 +28,20 @@ new MutationObserver((records) => {
   }
 }).observe(document, { subtree: true, attributes: true, attributeFilter: ["data-cell"] });
 
-// Every state of the overlay, as [title, overlay visible, Start visible], when it changes.
-window.overlayStates = [];
+// Every state of the overlay, as [title, text, overlay visible, Start visible], when it
+// changes; kept in the tab's session storage, across the page's own navigations.
+window.overlayStates = JSON.parse(sessionStorage.getItem("overlayStates") || "[]");
 new MutationObserver(() => {
   const title = document.getElementById("overlay-title");
   if (!title) return;
   const shown = (el) => el.checkVisibility();
-  const now = [title.textContent, shown(document.getElementById("overlay")),
-    shown(document.getElementById("start"))];
+  const now = [title.textContent, document.getElementById("overlay-text").textContent,
+    shown(document.getElementById("overlay")), shown(document.getElementById("start"))];
   const last = window.overlayStates[window.overlayStates.length - 1];
-  if (!last || last.some((v, i) => v !== now[i])) window.overlayStates.push(now);
+  if (!last || last.some((v, i) => v !== now[i])) {
+    window.overlayStates.push(now);
+    sessionStorage.setItem("overlayStates", JSON.stringify(window.overlayStates));
+  }
 }).observe(document, { subtree: true, childList: true, characterData: true, attributes: true });
 """
 
@@ -144,11 +148,7 @@ def test_each_part_shows_what_it_says_and_nothing_else(server: StudyServer) -> N
         acknowledged = page.evaluate(MEASURE_ACKNOWLEDGEMENT, "punish")
         assert min(acknowledged.values()) >= 150, acknowledged
 
-        # the end of a part: "Well done!" without a Start button
         expect(page.locator("#overlay-title")).to_have_text("Training", timeout=10_000)
-        states = page.evaluate("window.overlayStates")
-        ends = [(shown, start) for title, shown, start in states if title == "Well done!"]
-        assert ends and all(shown and not start for shown, start in ends), states
         practice_width = practice.width * 100 + 12
         drawn = [
             cell for width, cell in page.evaluate("window.robotCells") if width == practice_width
@@ -164,6 +164,15 @@ def test_each_part_shows_what_it_says_and_nothing_else(server: StudyServer) -> N
         survey = page.locator("textarea[name=strategy]")
         survey.wait_for(timeout=30_000)
         expect(journey).to_contain_text("Part 6 of 6")
+        # the end of each part: "Well done!" without a Start button
+        states = page.evaluate("window.overlayStates")
+        ends = {
+            (text, shown, start) for title, text, shown, start in states if title == "Well done!"
+        }
+        assert ends == {
+            ("Get ready for the next part…", True, False),
+            ("Training is over. One moment…", True, False),
+        }, states
         survey.fill("Rewarded moves towards the water.")
         page.click("#submit-survey")
 
