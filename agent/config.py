@@ -12,6 +12,7 @@ from typing import Any, Literal, get_args
 from agent.credit import DelayDistribution, GammaDelay, UniformDelay
 from agent.features import RbfWidth, rbf_width_value
 from agent.planners.uct import UcbConstant, ucb_constant_value
+from agent.reward_model import REWARD_MODELS, RewardModelKind
 
 Algorithm = Literal["vi", "avi", "rvi"]
 ALGORITHMS: tuple[str, ...] = get_args(Algorithm)
@@ -51,8 +52,12 @@ class LearnerConfig:
     """``vi`` VI-TAMER, ``avi`` aVI-TAMER (UCT-guided), ``rvi`` RVI-TAMER (average reward)."""
     gamma: float = 0.99
     """Discount factor in [0, 1]; γ = 0 is plain TAMER. Ignored by ``rvi`` (γ = 1 semantics)."""
+    reward_model: RewardModelKind = "linear"
+    """Ĥ: ``linear`` (default, the grid-world studies: RBF features, gradient descent) or
+    ``knn`` (the Nexi robot, 003: k-nearest neighbours per action, k = ⌊√n⌋; see
+    ``agent.reward_model``)."""
     learning_rate: float = 0.2
-    """α of Ĥ's gradient descent (001, footnote 10)."""
+    """α of the linear Ĥ's gradient descent (001, footnote 10)."""
     rbf_width: RbfWidth | float = "code"
     """``code`` (default, adjacent activation e^-2), ``paper`` (σ² = 0.05, e^-10) or a number."""
     bias_feature: float = 0.1
@@ -85,6 +90,10 @@ class LearnerConfig:
             raise ValueError(f"unknown algorithm {self.algorithm!r}; use one of {ALGORITHMS}")
         if not 0.0 <= self.gamma <= 1.0:
             raise ValueError("γ must be in [0, 1]")
+        if self.reward_model not in REWARD_MODELS:
+            raise ValueError(
+                f"unknown reward model {self.reward_model!r}; use one of {REWARD_MODELS}"
+            )
         if self.learning_rate <= 0:
             raise ValueError("learning rate must be positive")
         rbf_width_value(self.rbf_width)

@@ -24,7 +24,7 @@ from agent.credit import CreditAssigner, FinishedStep, Press
 from agent.features import FloatArray, state_features
 from agent.gridworld import Task, TaskSpec, make_task
 from agent.planners import UctValueIteration, build_planner, planner_from_dict
-from agent.reward_model import RewardModel
+from agent.reward_model import build_reward_model
 
 SNAPSHOT_VERSION = 1
 
@@ -47,7 +47,9 @@ class Learner:
         self.seed = seed
         self.rng = np.random.Generator(np.random.PCG64(seed))
         self.features = state_features(task, config.rbf_width, config.bias_feature)
-        self.model = RewardModel(self.features, config.learning_rate)
+        self.model = build_reward_model(
+            config.reward_model, self.features, task.cells, config.learning_rate
+        )
         self.credit = CreditAssigner(config.delay.build())
         self.planner = build_planner(task, config)
         self.H: FloatArray = self.model.table()
@@ -118,9 +120,12 @@ class Learner:
 
     # --- internals ----------------------------------------------------------------------
     def _learn(self, finished: list[FinishedStep]) -> list[FinishedStep]:
+        learned = False
         for sample in finished:
-            self.model.update(sample.state, sample.action, sample.label)
-        if finished:
+            if self.model.learns_from(credited=bool(sample.credits)):
+                self.model.update(sample.state, sample.action, sample.label)
+                learned = True
+        if learned:
             self.H = self.model.table()
         return finished
 
@@ -181,8 +186,7 @@ class Learner:
             "config": self.config.to_dict(),
             "seed": self.seed,
             "rng": self.rng.bit_generator.state,
-            "weights": self.model.weights.tolist(),
-            "reward_updates": self.model.updates,
+            **self.model.to_dict(),  # the linear model's "weights", k-NN's "samples"
             "credit": self.credit.to_dict(),
             "planner": self.planner.to_dict(),
             "steps_taken": self.steps_taken,
@@ -196,8 +200,7 @@ class Learner:
         task = make_task(TaskSpec.from_dict(data["task"]))
         learner = cls(task, LearnerConfig.from_dict(data["config"]), int(data["seed"]))
         learner.rng.bit_generator.state = data["rng"]
-        learner.model.weights = np.asarray(data["weights"], dtype=np.float64)
-        learner.model.updates = int(data["reward_updates"])
+        learner.model.load(data)
         learner.credit = CreditAssigner.from_dict(data["credit"])
         learner.planner = planner_from_dict(task, data["planner"])
         learner.H = learner.model.table()

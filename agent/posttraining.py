@@ -24,6 +24,7 @@ from agent.planners import (
     build_planner,
 )
 from agent.planners.kernels import max_plus_closure, value_iteration_walks
+from agent.reward_model import build_reward_model
 
 OFF_PATH_STATES: tuple[Cell, ...] = (
     (2, 1), (3, 1), (4, 1), (2, 2), (2, 3), (3, 3), (4, 3), (2, 4), (3, 4), (4, 4),
@@ -55,7 +56,9 @@ class TrainedAgent:
 
     task_spec: TaskSpec
     config: LearnerConfig
-    weights: FloatArray
+    model: dict[str, Any]
+    """What Ĥ learned, as the snapshot keeps it (``agent.reward_model``: the linear model's
+    weights, by feature, or k-NN's samples, by cell)."""
     values_by_cell: dict[Cell, Any]  # V(s) (VI, RVI) or the Q(s, ·) row (aVI)
 
     @classmethod
@@ -67,13 +70,25 @@ class TrainedAgent:
         return cls(
             spec,
             LearnerConfig.from_dict(snapshot["config"]),
-            np.asarray(snapshot["weights"], dtype=np.float64),
+            {
+                key: snapshot[key]
+                for key in ("weights", "samples", "reward_updates")
+                if key in snapshot
+            },
             {cell: table[i] for i, cell in enumerate(task.cells)},
         )
 
     def reward_table(self, task: Task) -> FloatArray:
+        """Ĥ on ``task`` (the features of a cell are the same on every variant of the map)."""
         features = features_of(task.spec, self.config.rbf_width, self.config.bias_feature)
-        return np.ascontiguousarray(features @ self.weights.T)
+        if self.config.reward_model == "linear":
+            weights = np.asarray(self.model["weights"], dtype=np.float64)
+            return np.ascontiguousarray(features @ weights.T)
+        model = build_reward_model(
+            self.config.reward_model, features, list(task.cells), self.config.learning_rate
+        )
+        model.load(self.model)
+        return model.table()
 
     def planner_for(self, task: Task) -> Planner:
         """The agent's planner on ``task``, starting from its final values (by cell)."""

@@ -93,13 +93,23 @@ def gamma_label(gamma: float) -> str:
 
 
 def _condition(
-    name: str, algorithm: str, gamma: float, episodic: bool, stop: StopRule, pit: bool = False
+    name: str,
+    algorithm: str,
+    gamma: float,
+    episodic: bool,
+    stop: StopRule,
+    pit: bool = False,
+    reward_model: str = "linear",
 ) -> ConditionSpec:
     return ConditionSpec(
         name=name,
         run=RunSpec(
             TaskSpec(episodic=episodic, pit=pit),
-            LearnerConfig(algorithm=algorithm, gamma=gamma),  # type: ignore[arg-type]
+            LearnerConfig(
+                algorithm=algorithm,  # type: ignore[arg-type]
+                gamma=gamma,
+                reward_model=reward_model,  # type: ignore[arg-type]
+            ),
             stop,
         ),
         instruction_variant="pit" if pit else "standard",
@@ -151,6 +161,17 @@ PRESETS: dict[str, Preset] = {
                 _condition("VI-epis", "vi", 0.99, True, ALWAYS_450, pit=True),
                 _condition("aVI-cont", "avi", 0.99, False, ALWAYS_450, pit=True),
                 _condition("aVI-epis", "avi", 0.99, True, ALWAYS_450, pit=True),
+            ),
+            AnalysisWindow(threshold=10),
+        ),
+        Preset(
+            "nexi-knn",
+            "The Nexi robot's k-NN reward model on Loop-Maze",
+            "003 Algorithm 1 (not run on Loop-Maze by the papers)",
+            (
+                _condition("kNN-TAMER", "vi", 0.0, False, TEN_GOALS_450, reward_model="knn"),
+                _condition("linear-TAMER", "vi", 0.0, False, TEN_GOALS_450),
+                _condition("kNN-VI-cont", "vi", 0.99, False, TEN_GOALS_450, reward_model="knn"),
             ),
             AnalysisWindow(threshold=10),
         ),

@@ -24,6 +24,7 @@ its own, and a budget in TD updates is set only by runs stored before trajectori
 LABELS = {
     "algorithm": "algorithm",
     "gamma": "γ",
+    "reward_model": "Ĥ model",
     "learning_rate": "α",
     "rbf_width": "RBF width",
     "bias_feature": "bias feature",
@@ -39,6 +40,8 @@ TITLES = {
     "depth (the study's medians: 589 aVI-cont, 1,004 aVI-epis)",
     "ucb_constant": "code: 2·10/(1−γ), as the authors' code; paper: 1; or a number",
     "rbf_width": "code: adjacent activation e^-2; paper: σ² = 0.05; or a number",
+    "reward_model": "linear: RBF features (the grid-world studies); knn: k-nearest neighbours "
+    "per action, k = ⌊√n⌋ (003, the Nexi robot)",
 }
 DEFAULT_TARGET = 25
 

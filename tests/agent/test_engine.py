@@ -108,7 +108,7 @@ def test_replay_reproduces_a_logged_run() -> None:
     replayed, outputs = replay_run(spec, 4, log)
     assert replayed.steps == live.steps and replayed.goals == live.goals
     assert replayed.pits == live.pits and replayed.position == live.position
-    np.testing.assert_array_equal(replayed.learner.model.weights, live.learner.model.weights)
+    assert replayed.learner.model.to_dict() == live.learner.model.to_dict()
     assert isinstance(outputs[-1], RunFinished)
     assert all(isinstance(o, StepTaken) for o in outputs[:-1])
 

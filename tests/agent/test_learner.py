@@ -40,7 +40,7 @@ CONFIGS = {
 
 
 def same_state(a: Learner, b: Learner) -> None:
-    np.testing.assert_array_equal(a.model.weights, b.model.weights)
+    assert a.model.to_dict() == b.model.to_dict()
     np.testing.assert_array_equal(a.state_values(), b.state_values())
     np.testing.assert_array_equal(a.action_value_table(), b.action_value_table())
     assert a.reward_updates == b.reward_updates

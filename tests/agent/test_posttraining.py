@@ -16,6 +16,7 @@ from agent.posttraining import (
     value_iteration_walks_to_goal,
     walk_to_goal,
 )
+from agent.reward_model import LinearRewardModel
 
 
 def shaped_reward(task: Task, good: float = 1.0, bad: float = -1.0) -> np.ndarray:
@@ -58,6 +59,7 @@ def agent_with_reward(
     task = make_task(spec)
     learner = Learner(task, LearnerConfig(algorithm=algorithm, gamma=gamma, rbf_width="paper"), 0)  # type: ignore[arg-type]
     phi = learner.features
+    assert isinstance(learner.model, LinearRewardModel)
     for a in range(4):
         learner.model.weights[a] = np.linalg.lstsq(phi, H_target[:, a], rcond=None)[0]
     return TrainedAgent.from_snapshot(learner.snapshot())

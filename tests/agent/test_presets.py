@@ -49,6 +49,18 @@ def test_the_other_presets_read_whole_runs_with_their_thresholds() -> None:
         "continuing-task": 5,
         "local-bias": 10,
         "failure-state": 10,
+        "nexi-knn": 10,
     }
     goals = [True] * 7 + [False] * 3
     assert get_preset("local-bias").analysis.end(goals) == 10
+
+
+def test_the_nexi_preset_compares_the_reward_models() -> None:
+    nexi = get_preset("nexi-knn")
+    assert [(c.name, c.run.learner.reward_model, c.run.learner.gamma) for c in nexi.conditions] == [
+        ("kNN-TAMER", "knn", 0.0),
+        ("linear-TAMER", "linear", 0.0),
+        ("kNN-VI-cont", "knn", 0.99),
+    ]
+    assert {(c.run.stop.max_goals, c.run.stop.max_steps) for c in nexi.conditions} == {(10, 450)}
+    assert all(not c.run.task.episodic and not c.run.task.pit for c in nexi.conditions)

@@ -5,12 +5,12 @@ import pytest
 
 from agent.features import state_features
 from agent.gridworld import Task
-from agent.reward_model import RewardModel
+from agent.reward_model import LinearRewardModel
 
 
 def test_first_update_moves_weights_by_alpha_label_phi(loop_maze: Task) -> None:
     phi = state_features(loop_maze)
-    model = RewardModel(phi, learning_rate=0.2)
+    model = LinearRewardModel(phi, learning_rate=0.2)
     s = loop_maze.start
     error = model.update(s, 2, 1.0)
     assert error == 1.0
@@ -21,7 +21,7 @@ def test_first_update_moves_weights_by_alpha_label_phi(loop_maze: Task) -> None:
 
 def test_second_update_uses_the_new_prediction(loop_maze: Task) -> None:
     phi = state_features(loop_maze)
-    model = RewardModel(phi, learning_rate=0.2)
+    model = LinearRewardModel(phi, learning_rate=0.2)
     s = loop_maze.start
     model.update(s, 1, -1.0)
     norm = float(phi[s] @ phi[s])
@@ -34,7 +34,7 @@ def test_second_update_uses_the_new_prediction(loop_maze: Task) -> None:
 
 def test_table_matches_predictions(loop_maze: Task) -> None:
     rng = np.random.default_rng(3)
-    model = RewardModel(state_features(loop_maze))
+    model = LinearRewardModel(state_features(loop_maze))
     model.weights = rng.normal(size=model.weights.shape)
     table = model.table()
     for s in range(loop_maze.n_states):

@@ -27,9 +27,7 @@ def test_a_simulated_session_replays_to_itself() -> None:
     for preset, condition in (("continuing-task", 3), ("local-bias", 1), ("failure-state", 3)):
         session = run(4, preset, condition)
         engine, outputs = replay_run(session.engine.spec, session.engine.seed, session.events)
-        np.testing.assert_array_equal(
-            engine.learner.model.weights, session.engine.learner.model.weights
-        )
+        assert engine.learner.model.to_dict() == session.engine.learner.model.to_dict()
         np.testing.assert_array_equal(
             engine.learner.state_values(), session.engine.learner.state_values()
         )
@@ -93,9 +91,7 @@ def test_a_participant_who_leaves_pauses_the_run() -> None:
     # the replay sees the same timeline and ends where the simulation did
     engine, outputs = replay_run(spec, 8, session.events)
     assert [o for o in outputs if o is not outputs[-1]] == session.steps
-    np.testing.assert_array_equal(
-        engine.learner.model.weights, session.engine.learner.model.weights
-    )
+    assert engine.learner.model.to_dict() == session.engine.learner.model.to_dict()
 
 
 def test_no_step_is_taken_while_the_run_is_paused() -> None:

@@ -381,7 +381,7 @@ def test_a_restarted_server_rebuilds_the_run_from_the_log(settings: Settings) ->
             trainer.train(max_steps=8)
         live = services(first).sessions.sessions[participant_id(first, token)].run
         assert live is not None and isinstance(live.engine, SessionEngine)
-        weights = live.engine.learner.model.weights.copy()
+        learned = live.engine.learner.model.to_dict()
         steps_done = live.engine.steps
     with TestClient(create_app(settings)) as second:
         with second.websocket_connect(f"/ws/{token}") as ws:
@@ -389,7 +389,7 @@ def test_a_restarted_server_rebuilds_the_run_from_the_log(settings: Settings) ->
             assert hello["phase"] == "training" and hello["last_step"]["step"] == steps_done - 1
         rebuilt = services(second).sessions.sessions[participant_id(second, token)].run
         assert rebuilt is not None and isinstance(rebuilt.engine, SessionEngine)
-        np.testing.assert_array_equal(rebuilt.engine.learner.model.weights, weights)
+        assert rebuilt.engine.learner.model.to_dict() == learned
         assert rebuilt.engine.steps == steps_done
 
 
