@@ -116,6 +116,27 @@ def _condition(
     )
 
 
+BIG_MAZE_RBF_WIDTH = 1 / 784
+"""The authors' code's RBF width is in coordinates normalised to [0, 1]; on Loop-Maze (6 cells
+a side) it gives an adjacent cell the activation e^-2. On the 15-cell big maze the same
+activation needs width (1/14)² / 4."""
+
+
+def _big_maze_condition(name: str, algorithm: str) -> ConditionSpec:
+    """``big_maze`` (``agent/maps``): its shortest path is 34 moves, and 40 in-place sweeps
+    a step do not make VI-TAMER's values converge (54 are needed from zero values with a
+    uniform Ĥ: ``tests/agent/test_gridworld.py``), which 000's question about locally biased
+    updates needs. Continuing, γ = 0.99; 5 goals or 600 steps (8 minutes)."""
+    return ConditionSpec(
+        name,
+        RunSpec(
+            TaskSpec(map_name="big_maze"),
+            LearnerConfig(algorithm=algorithm, gamma=0.99, rbf_width=BIG_MAZE_RBF_WIDTH),  # type: ignore[arg-type]
+            StopRule(max_steps=600, max_goals=5),
+        ),
+    )
+
+
 FIVE_GOALS_300 = StopRule(max_steps=300, max_goals=5)
 TEN_GOALS_450 = StopRule(max_steps=450, max_goals=10)
 ALWAYS_450 = StopRule(max_steps=450, max_goals=None)
@@ -163,6 +184,16 @@ PRESETS: dict[str, Preset] = {
                 _condition("aVI-epis", "avi", 0.99, True, ALWAYS_450, pit=True),
             ),
             AnalysisWindow(threshold=10),
+        ),
+        Preset(
+            "big-maze",
+            "Locally biased updates where full sweeps do not converge",
+            "new: 000's question on a 15 × 15 maze",
+            (
+                _big_maze_condition("VI-cont", "vi"),
+                _big_maze_condition("aVI-cont", "avi"),
+            ),
+            AnalysisWindow(threshold=5),
         ),
         Preset(
             "nexi-knn",

@@ -130,3 +130,80 @@ def test_malformed_maps_are_refused() -> None:
         load_map("nowhere")
     with pytest.raises(ValueError, match="cannot block"):
         make_task(TaskSpec(blocked=((1, 1),)))
+
+
+def problems_of(text: str) -> list[str]:
+    with pytest.raises(MapFormatError) as refused:
+        parse_map(text, "mine")
+    return [str(p) for p in refused.value.problems]
+
+
+def test_a_map_is_refused_with_what_is_wrong_and_where() -> None:
+    ragged = "+---+---+\n| S   G |\n+---+--+\n"
+    assert problems_of(ragged) == [
+        "line 3: 8 characters where the top border has 9: every line of a map is as long as "
+        "its top border (a map is rectangular)"
+    ]
+    assert problems_of("+---+---+\n| S   X |\n+---+---+\n") == [
+        "line 2, column 7: unknown cell symbol 'X' at cell (1, 0): use . S G F or #",
+        "needs exactly one 'G' (water); found none",
+    ]
+    two_starts = "+---+---+---+\n| S   S   G |\n+---+---+---+\n"
+    assert problems_of(two_starts) == ["needs exactly one 'S' (start); found (0, 0), (1, 0)"]
+    # (2, 0) and (2, 1) are walled off from the water; the problem points at the first
+    walled = "+---+---+---+\n| S   G | . |\n+   +   +   +\n| .   . | . |\n+---+---+---+\n"
+    assert problems_of(walled) == [
+        "line 2, column 11: the water cannot be reached from 2 open cells: (2, 0), (2, 1) "
+        "(open a wall, or mark them # )"
+    ]
+    assert problems_of("+---+\n") == [
+        "a map is border and cell lines alternating, beginning and ending with a border "
+        "line: an odd number of lines, at least 3 (this has 1)"
+    ]
+
+
+def test_a_cell_behind_the_pit_reaches_the_water_by_the_start() -> None:
+    # (2, 0) is entered only from the pit's side: the pit sends the agent to the start
+    through_pit = "+---+---+---+\n| S   F   . |\n+   +---+---+\n| G |#######|\n+---+---+---+\n"
+    grid = parse_map(through_pit, "pit")
+    assert grid.pit == (1, 0) and grid.goal == (0, 1)
+
+
+def test_an_experimenters_map_travels_with_its_spec() -> None:
+    text = "+---+---+---+\n| S   .   G |\n+---+---+---+\n"
+    spec = TaskSpec(map_name="corridor", map_text=text, episodic=True)
+    again = TaskSpec.from_dict(spec.to_dict())
+    assert again == spec
+    task = make_task(again)
+    assert task.grid.width == 3 and shortest_path_lengths(task, task.goal)[task.start] == 2
+    assert "map_text" not in TaskSpec().to_dict()  # shipped maps are stored as before
+
+
+def test_the_big_maze_defeats_40_sweeps_a_step() -> None:
+    """000's question about locally biased updates matters where full sweeps do not settle
+    in a step: from zero values with Ĥ = −1 for every move (so V is minus the discounted
+    distance), the greedy policy of in-place sweeps is optimal everywhere only after 54."""
+    import numpy as np
+
+    from agent.planners.kernels import value_iteration_sweeps
+
+    task = make_task(TaskSpec(map_name="big_maze", episodic=True))
+    assert (task.grid.width, task.grid.height, task.n_states) == (15, 15, 225)
+    assert shortest_path_lengths(task, task.goal)[task.start] == 34
+    H = np.full((task.n_states, 4), -1.0)
+    best = optimal_actions(task)
+
+    def greedy_is_optimal(V: np.ndarray) -> bool:
+        q = H + 0.99 * V[task.model_next]
+        return all(
+            set(np.flatnonzero(q[s] >= q[s].max() - 1e-12)) <= set(best[s])
+            for s in range(task.n_states)
+            if best[s]
+        )
+
+    V = np.zeros(task.n_states)
+    sweeps = 0
+    while not greedy_is_optimal(V):
+        value_iteration_sweeps(V, H, task.model_next, task.absorbing, 0.99, 1)
+        sweeps += 1
+    assert sweeps == 54

@@ -49,6 +49,7 @@ def test_the_other_presets_read_whole_runs_with_their_thresholds() -> None:
         "continuing-task": 5,
         "local-bias": 10,
         "failure-state": 10,
+        "big-maze": 5,
         "nexi-knn": 10,
     }
     goals = [True] * 7 + [False] * 3
