@@ -15,7 +15,15 @@ import numpy as np
 
 from agent.config import LearnerConfig
 from agent.features import FloatArray, state_features
-from agent.gridworld import DOWN, UP, Cell, Task, TaskSpec, make_task
+from agent.gridworld import (
+    N_ACTIONS,
+    Cell,
+    IntArray,
+    Task,
+    TaskSpec,
+    make_task,
+    shortest_path_lengths,
+)
 from agent.planners import (
     Planner,
     RelativeValueIteration,
@@ -26,14 +34,78 @@ from agent.planners import (
 from agent.planners.kernels import max_plus_closure, value_iteration_walks
 from agent.reward_model import build_reward_model
 
-OFF_PATH_STATES: tuple[Cell, ...] = (
-    (2, 1), (3, 1), (4, 1), (2, 2), (2, 3), (3, 3), (4, 3), (2, 4), (3, 4), (4, 4),
-)  # fmt: skip
-BLOCKED_CELL: Cell = (5, 2)
-INTO_BLOCKED: tuple[tuple[Cell, int], ...] = (((5, 1), DOWN), ((5, 3), UP))
 STEP_LIMIT = 100
 """A test passes if the agent reaches the water in fewer than this many steps (000: "in less
 than 100 time steps"): on step 99 it passes, on step 100 it fails."""
+
+
+@functools.lru_cache(maxsize=32)
+def off_path_cells(spec: TaskSpec) -> tuple[Cell, ...]:
+    """The states on no shortest path from the start to the water (row by row): on
+    Loop-Maze the ten of 000's off-path test, (2, 1) … (4, 4)."""
+    task = task_of(spec)
+    to_goal = shortest_path_lengths(task, task.goal)
+    from_start = distances_from(task, task.start)
+    length = to_goal[task.start]
+    on_a_path = {s for s in range(task.n_states) if from_start[s] >= 0 and to_goal[s] >= 0
+                 and from_start[s] + to_goal[s] == length}  # fmt: skip
+    return tuple(task.cells[s] for s in range(task.n_states)
+                 if s not in on_a_path and not task.terminal[s])  # fmt: skip
+
+
+@functools.lru_cache(maxsize=32)
+def blocked_path_setting(spec: TaskSpec) -> tuple[Cell, tuple[tuple[Cell, int], ...]] | None:
+    """The cell 000's blocked-path test blocks, and the moves that led into it: of the cells
+    on a shortest path (start and water excepted), the one whose blocking lengthens the way
+    to the water most while leaving it reachable, the first row by row among equals. On
+    Loop-Maze, (5, 2) (the way grows from 19 to 25 moves), entered from (5, 1) down and
+    (5, 3) up. None if no such cell exists."""
+    task = task_of(spec)
+    to_goal = shortest_path_lengths(task, task.goal)
+    from_start = distances_from(task, task.start)
+    length = to_goal[task.start]
+    best: tuple[int, Cell] | None = None
+    for s in range(task.n_states):
+        cell = task.cells[s]
+        if s in (task.start, task.goal) or task.terminal[s]:
+            continue
+        if from_start[s] < 0 or to_goal[s] < 0 or from_start[s] + to_goal[s] != length:
+            continue
+        blocked = task_of(replace(spec, blocked=(*spec.blocked, cell)))
+        longer = int(shortest_path_lengths(blocked, blocked.goal)[blocked.start])
+        if longer > 0 and (best is None or longer > best[0]):
+            best = (longer, cell)
+    if best is None:
+        return None
+    cell = best[1]
+    target = task.state_of(cell)
+    into = tuple(
+        (task.cells[s], a)
+        for s in range(task.n_states)
+        for a in range(N_ACTIONS)
+        if int(task.env_next[s, a]) == target and s != target
+    )
+    return cell, into
+
+
+def distances_from(task: Task, source: int) -> IntArray:
+    """Real moves from ``source`` to every state (-1: unreachable); an episode ends at a
+    terminal state, so paths do not pass through one."""
+    dist = np.full(task.n_states, -1, dtype=np.int64)
+    dist[source] = 0
+    frontier = [source]
+    while frontier:
+        following: list[int] = []
+        for s in frontier:
+            if task.terminal[s] and s != source:
+                continue
+            for a in range(N_ACTIONS):
+                s2 = int(task.env_next[s, a])
+                if dist[s2] < 0:
+                    dist[s2] = dist[s] + 1
+                    following.append(s2)
+        frontier = following
+    return dist
 
 
 @functools.lru_cache(maxsize=32)
@@ -142,7 +214,7 @@ def off_path_test(agent: TrainedAgent) -> dict[Cell, int | None]:
     task = task_of(agent.task_spec)
     H = agent.reward_table(task)
     planner = agent.planner_for(task)
-    cells = [cell for cell in OFF_PATH_STATES if cell in task.index]
+    cells = list(off_path_cells(agent.task_spec))
     if isinstance(planner, ValueIteration):
         starts = [task.state_of(c) for c in cells]
         return dict(
@@ -154,10 +226,16 @@ def off_path_test(agent: TrainedAgent) -> dict[Cell, int | None]:
 
 
 def blocked_path_test(agent: TrainedAgent) -> int | None:
-    """(5, 2) blocked and Ĥ of the two transitions that led into it set to 0: steps from S."""
-    task = task_of(replace(agent.task_spec, blocked=(BLOCKED_CELL,)))
+    """A cell of the path blocked (``blocked_path_setting``: (5, 2) on Loop-Maze) and Ĥ of
+    the transitions that led into it set to 0: steps from S, or None (also when the map has
+    no cell to block: ``blocked_path_setting``)."""
+    setting = blocked_path_setting(agent.task_spec)
+    if setting is None:
+        return None
+    blocked_cell, into_blocked = setting
+    task = task_of(replace(agent.task_spec, blocked=(*agent.task_spec.blocked, blocked_cell)))
     H = agent.reward_table(task)
-    for cell, action in INTO_BLOCKED:
+    for cell, action in into_blocked:
         H[task.state_of(cell), action] = 0.0
     planner = agent.planner_for(task)
     if isinstance(planner, ValueIteration):

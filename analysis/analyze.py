@@ -15,8 +15,10 @@ import orjson
 from agent.gridworld import TaskSpec
 from agent.posttraining import (
     TrainedAgent,
+    blocked_path_setting,
     blocked_path_test,
     has_positive_circuit,
+    off_path_cells,
     off_path_test,
     task_of,
 )
@@ -284,7 +286,7 @@ def post_training_note(snapshots: int, full: int, qualified: int) -> str | None:
     if full == 0:
         return "no agent succeeded fully (000 runs the off-path and blocked-path tests on those)"
     if qualified == 0:
-        return "the off-path and blocked-path tests are defined on Loop-Maze only"
+        return "every state of this map is on a shortest path: there is no off-path state"
     return None
 
 
@@ -299,7 +301,8 @@ def snapshot_of(run: dict[str, Any]) -> dict[str, Any] | str | None:
 
 def post_train(job: tuple[dict[str, Any] | str | None, bool]) -> dict[str, Any]:
     """One final snapshot's post-training results: its positive circuit, and for a fully
-    successful agent on Loop-Maze the off-path and blocked-path tests."""
+    successful agent the off-path and blocked-path tests (their states and blocked cell
+    found from the map's shortest paths: 000's on Loop-Maze; ``agent.posttraining``)."""
     data, full = job
     snapshot: dict[str, Any] = orjson.loads(data) if isinstance(data, str) else data or {}
     agent = TrainedAgent.from_snapshot(snapshot)
@@ -307,11 +310,12 @@ def post_train(job: tuple[dict[str, Any] | str | None, bool]) -> dict[str, Any]:
     extra: dict[str, Any] = {
         "positive_circuit": has_positive_circuit(task, agent.reward_table(task))
     }
-    if full and task.grid.name == "loop_maze":
+    if full and off_path_cells(agent.task_spec):
         off = off_path_test(agent)
         extra["off_path"] = {f"{x},{y}": steps for (x, y), steps in off.items()}
         extra["off_path_successes"] = sum(v is not None for v in off.values())
-        extra["blocked_path"] = blocked_path_test(agent)
+        if blocked_path_setting(agent.task_spec) is not None:
+            extra["blocked_path"] = blocked_path_test(agent)
     return extra
 
 
@@ -341,7 +345,9 @@ def post_training(
         qualified = [m for m in group if "off_path" in m.extra]
         circuits = [m.extra["positive_circuit"] for m in group if "positive_circuit" in m.extra]
         fractions = [m.extra["off_path_successes"] / len(m.extra["off_path"]) for m in qualified]
-        blocked = [m.extra["blocked_path"] is not None for m in qualified]
+        blocked = [
+            m.extra["blocked_path"] is not None for m in qualified if "blocked_path" in m.extra
+        ]
         results[name] = {
             "qualified": len(qualified),
             "off_path_success_mean": float(np.mean(fractions)) if fractions else None,
@@ -349,6 +355,7 @@ def post_training(
             if len(fractions) > 1
             else None,
             "blocked_path_successes": sum(blocked),
+            "blocked_path_tested": len(blocked),
             "positive_circuit_fraction": float(np.mean(circuits)) if circuits else None,
             "positive_circuits": sum(circuits),
             "snapshots": len(circuits),

@@ -286,7 +286,8 @@ def markdown(
         "|---|---|---|---|---|---|---|",
     ]
     for name, p in data["post_training"].items():
-        blocked = f"{p['blocked_path_successes']} of {p['qualified']}" if p["qualified"] else "—"
+        tested = p.get("blocked_path_tested", p["qualified"])
+        blocked = f"{p['blocked_path_successes']} of {tested}" if tested else "—"
         circuits = f"{p['positive_circuits']} of {p['snapshots']}" if p["snapshots"] else "—"
         off = (
             f"{fmt(p['off_path_success_mean'], 3)} ± {fmt(p['off_path_success_se'], 2)}"

@@ -3,15 +3,16 @@ from __future__ import annotations
 import numpy as np
 
 from agent.config import LearnerConfig
-from agent.gridworld import LEFT, RIGHT, UP, Task, TaskSpec, make_task, optimal_actions
+from agent.gridworld import DOWN, LEFT, RIGHT, UP, Task, TaskSpec, make_task, optimal_actions
 from agent.learner import Learner
 from agent.planners import ValueIteration
 from agent.posttraining import (
-    OFF_PATH_STATES,
     TrainedAgent,
+    blocked_path_setting,
     blocked_path_test,
     greedy_reward_path_is_optimal,
     has_positive_circuit,
+    off_path_cells,
     off_path_test,
     value_iteration_walks_to_goal,
     walk_to_goal,
@@ -68,7 +69,7 @@ def agent_with_reward(
 def test_agent_shaped_towards_the_goal_passes_the_off_path_test(loop_maze: Task) -> None:
     agent = agent_with_reward(shaped_reward(loop_maze), TaskSpec(), gamma=0.0)
     results = off_path_test(agent)
-    assert set(results) == set(OFF_PATH_STATES)
+    assert set(results) == set(off_path_cells(TaskSpec()))
     assert all(steps is not None and steps < 100 for steps in results.values())
 
 
@@ -147,7 +148,7 @@ def test_shared_value_iteration_walks_equal_one_walk_at_a_time() -> None:
     outcomes = set()
     for episodic in (False, True):
         task = make_task(TaskSpec(episodic=episodic))
-        starts = [task.state_of(c) for c in OFF_PATH_STATES] + [task.start]
+        starts = [task.state_of(c) for c in off_path_cells(TaskSpec())] + [task.start]
         for trial in range(30):
             H = rng.normal(0.0, 1.0, size=(task.n_states, 4)) + 0.8 * shaped_reward(task)
             gamma = (0.0, 0.7, 0.9, 0.99)[trial % 4]
@@ -160,3 +161,17 @@ def test_shared_value_iteration_walks_equal_one_walk_at_a_time() -> None:
                 assert walk_to_goal(task, H, alone, start) == steps
                 outcomes.add(steps is None)
     assert outcomes == {True, False}
+
+
+def test_the_papers_cells_are_what_the_rule_finds_on_loop_maze() -> None:
+    """000's ten off-path states and its blocked cell (5, 2), entered from (5, 1) down and
+    (5, 3) up, found from Loop-Maze's shortest paths; on another map, its own."""
+    assert off_path_cells(TaskSpec()) == (
+        (2, 1), (3, 1), (4, 1), (2, 2), (2, 3), (3, 3), (4, 3), (2, 4), (3, 4), (4, 4),
+    )  # fmt: skip
+    assert blocked_path_setting(TaskSpec()) == ((5, 2), (((5, 1), DOWN), ((5, 3), UP)))
+    corridor = TaskSpec(
+        map_name="corridor", map_text="+---+---+---+\n| S   .   G |\n+---+---+---+\n"
+    )
+    assert off_path_cells(corridor) == ()
+    assert blocked_path_setting(corridor) is None  # blocking (1, 0) cuts the water off
