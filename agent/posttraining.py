@@ -34,6 +34,8 @@ from agent.planners import (
 from agent.planners.kernels import max_plus_closure, value_iteration_walks
 from agent.reward_model import build_reward_model
 
+OFF_PATH_STARTS = 10
+"""000's off-path test starts from the 10 states off Loop-Maze's path."""
 STEP_LIMIT = 100
 """A test passes if the agent reaches the water in fewer than this many steps (000: "in less
 than 100 time steps"): on step 99 it passes, on step 100 it fails."""
@@ -42,15 +44,21 @@ than 100 time steps"): on step 99 it passes, on step 100 it fails."""
 @functools.lru_cache(maxsize=32)
 def off_path_cells(spec: TaskSpec) -> tuple[Cell, ...]:
     """The states on no shortest path from the start to the water (row by row): on
-    Loop-Maze the ten of 000's off-path test, (2, 1) … (4, 4)."""
+    Loop-Maze the ten of 000's off-path test, (2, 1) … (4, 4). Where there are more than
+    ``OFF_PATH_STARTS``, that many of them, evenly spaced in row order."""
     task = task_of(spec)
     to_goal = shortest_path_lengths(task, task.goal)
     from_start = distances_from(task, task.start)
     length = to_goal[task.start]
     on_a_path = {s for s in range(task.n_states) if from_start[s] >= 0 and to_goal[s] >= 0
                  and from_start[s] + to_goal[s] == length}  # fmt: skip
-    return tuple(task.cells[s] for s in range(task.n_states)
-                 if s not in on_a_path and not task.terminal[s])  # fmt: skip
+    off = [
+        task.cells[s] for s in range(task.n_states) if s not in on_a_path and not task.terminal[s]
+    ]
+    if len(off) <= OFF_PATH_STARTS:
+        return tuple(off)
+    # a bigger map: 000's count of starts, spread evenly over the off-path states
+    return tuple(off[i * len(off) // OFF_PATH_STARTS] for i in range(OFF_PATH_STARTS))
 
 
 @functools.lru_cache(maxsize=32)
@@ -59,7 +67,7 @@ def blocked_path_setting(spec: TaskSpec) -> tuple[Cell, tuple[tuple[Cell, int], 
     on a shortest path (start and water excepted), the one whose blocking lengthens the way
     to the water most while leaving it reachable, the first row by row among equals. On
     Loop-Maze, (5, 2) (the way grows from 19 to 25 moves), entered from (5, 1) down and
-    (5, 3) up. None if no such cell exists."""
+    (5, 3) up. None if blocking no cell both lengthens the way and leaves it open."""
     task = task_of(spec)
     to_goal = shortest_path_lengths(task, task.goal)
     from_start = distances_from(task, task.start)
@@ -73,7 +81,7 @@ def blocked_path_setting(spec: TaskSpec) -> tuple[Cell, tuple[tuple[Cell, int], 
             continue
         blocked = task_of(replace(spec, blocked=(*spec.blocked, cell)))
         longer = int(shortest_path_lengths(blocked, blocked.goal)[blocked.start])
-        if longer > 0 and (best is None or longer > best[0]):
+        if longer > length and (best is None or longer > best[0]):
             best = (longer, cell)
     if best is None:
         return None

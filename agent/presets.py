@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 from agent.config import LearnerConfig
 from agent.engine import RunSpec, StopRule
-from agent.gridworld import TaskSpec
+from agent.gridworld import TaskSpec, make_task
 
 GAMMAS = (0.0, 0.7, 0.9, 0.99, 1.0)
 
@@ -27,6 +27,14 @@ class ConditionSpec:
     @property
     def algorithm(self) -> str:
         return self.run.learner.algorithm
+
+    def on_map(self, name: str, text: str) -> ConditionSpec:
+        """This condition on an experimenter's map (its text in the ``agent.gridworld``
+        format; refused with ``MapFormatError`` or, if the condition has the pit and the map
+        none, ``ValueError``)."""
+        task = replace(self.run.task, map_name=name, map_text=text, blocked=())
+        make_task(task)
+        return replace(self, run=replace(self.run, task=task))
 
 
 @dataclass(frozen=True)

@@ -86,10 +86,16 @@ def serve(args: argparse.Namespace) -> int:
 def simulate(args: argparse.Namespace) -> int:
     """Run a whole experiment from a preset with simulated trainers, into the database."""
     from app.db.session import Database, upgrade_schema
+    from app.maps import MapRefusedError
     from app.settings import Settings
     from tools.simulate import SimulationError, simulate_experiment
 
     url = args.db or Settings().database_url
+    try:
+        chosen = read_map(args.map) if args.map else None
+    except MapRefusedError as error:
+        print(f"kermitbot simulate: the map is not usable: {error}")
+        return 2
     upgrade_schema(url)
     db = Database(url)
     try:
@@ -102,8 +108,9 @@ def simulate(args: argparse.Namespace) -> int:
             args.slug,
             not args.quiet,
             args.workers,
+            map_text=chosen,
         )
-    except (SimulationError, KeyError) as error:
+    except (SimulationError, KeyError, ValueError) as error:
         print(f"kermitbot simulate: {error}")
         return 2
     finally:
@@ -282,6 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--slug", help="experiment slug (default sim-PRESET-POPULATION-sSEED)")
     p.add_argument("--workers", type=int, help="processes (default: every core)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--map", help="a map file of your own (default: the preset's map)")
     p.set_defaults(run=simulate)
     p = commands.add_parser("bots", help=bots.__doc__)
     p.add_argument("--url", required=True, help="the server, e.g. http://127.0.0.1:8000")
@@ -355,6 +363,22 @@ def build_parser() -> argparse.ArgumentParser:
         "--password-stdin", action="store_true", help="read the password from standard input"
     )
     p.set_defaults(run=admin)
+
+    p = commands.add_parser("map", help=map_check.__doc__)
+    p.add_argument("action", choices=("check",))
+    p.add_argument("file", help="a map in the text format of agent/maps/")
+    p.add_argument("--name", help="the map's name (default: the file's)")
+    p.set_defaults(run=map_check)
+
+    p = commands.add_parser("experiment", help=experiment.__doc__)
+    p.add_argument("action", choices=("create",))
+    p.add_argument("slug", help="the experiment's slug (its link is /study/SLUG)")
+    p.add_argument("--preset", required=True, choices=sorted(PRESETS))
+    p.add_argument("--map", help="a map file of your own (default: the preset's map)")
+    p.add_argument("--name", help="the experiment's name (default: the preset's title)")
+    p.add_argument("--target", type=int, default=25, help="participants per condition")
+    p.add_argument("--db", help="SQLAlchemy database URL (default: the server's)")
+    p.set_defaults(run=experiment)
     return parser
 
 
@@ -395,6 +419,73 @@ def admin(args: argparse.Namespace) -> int:
             db.dispose()
     except (AccountError, ValueError) as error:
         print(f"kermitbot admin: {error}")
+        return 2
+    return 0
+
+
+def read_map(path: str) -> tuple[str, str]:
+    """(name, text) of a map file, checked; its name is the file's."""
+    from pathlib import Path
+
+    from app.maps import check_map
+
+    file = Path(path)
+    checked = check_map(file.stem.lower(), file.read_text(encoding="utf-8"))
+    return checked.name, checked.text
+
+
+def map_check(args: argparse.Namespace) -> int:
+    """Check a map file as the admin's map editor does: every problem and where it is, or
+    what task it makes."""
+    from pathlib import Path
+
+    from app.maps import MapRefusedError, check_map
+
+    file = Path(args.file)
+    try:
+        checked = check_map(args.name or file.stem.lower(), file.read_text(encoding="utf-8"))
+    except MapRefusedError as error:
+        print(f"{file}: not a usable map")
+        for problem in error.problems:
+            print(f"  {problem}")
+        return 1
+    for line in checked.describe():
+        print(line)
+    return 0
+
+
+def experiment(args: argparse.Namespace) -> int:
+    """Create an experiment from a preset, on its map or on a map file of your own."""
+    from app.db.session import Database, upgrade_schema
+    from app.experiments import create_from_preset
+    from app.maps import MapRefusedError
+    from app.settings import Settings
+
+    url = args.db or Settings().database_url
+    try:
+        chosen = read_map(args.map) if args.map else None
+        upgrade_schema(url)
+        db = Database(url)
+        try:
+            with db.transaction() as session:
+                created = create_from_preset(
+                    session,
+                    args.preset,
+                    args.slug,
+                    map_text=chosen,
+                    name=args.name or PRESETS[args.preset].title,
+                    target_per_condition=args.target,
+                )
+                on = f" on the map {chosen[0]!r}" if chosen else ""
+                print(f"experiment {created.slug!r}: the {len(created.conditions)} conditions "
+                      f"of {args.preset}{on}")  # fmt: skip
+        finally:
+            db.dispose()
+    except MapRefusedError as error:
+        print(f"kermitbot experiment: the map is not usable: {error}")
+        return 2
+    except ValueError as error:
+        print(f"kermitbot experiment: {error}")
         return 2
     return 0
 

@@ -49,6 +49,9 @@ def create_experiment(
         raise ValueError("all conditions of an experiment must share one instruction variant")
     if not conditions:
         raise ValueError("an experiment needs at least one condition")
+    if len({(c.run.task.map_name, c.run.task.map_text) for c in conditions}) != 1:
+        # the driving practice, before assignment, is on the experiment's map
+        raise ValueError("all conditions of an experiment must share one map")
     experiment = Experiment(
         slug=slug,
         name=name,
@@ -70,13 +73,22 @@ def create_experiment(
 
 
 def create_from_preset(
-    session: Session, preset_name: str, slug: str, **options: object
+    session: Session,
+    preset_name: str,
+    slug: str,
+    map_text: tuple[str, str] | None = None,
+    **options: object,
 ) -> Experiment:
+    """An experiment of a preset's conditions, on the preset's map or, with ``map_text``
+    (name, text), on an experimenter's own."""
     preset = get_preset(preset_name)
+    conditions = list(preset.conditions)
+    if map_text is not None:
+        conditions = [c.on_map(*map_text) for c in conditions]
     return create_experiment(
         session,
         slug,
-        list(preset.conditions),
+        conditions,
         name=str(options.pop("name", preset.title)),
         preset=preset.name,
         **options,  # type: ignore[arg-type]

@@ -109,8 +109,14 @@ class OpenedRun:
 
 
 def control_task(experiment: Experiment) -> TaskSpec:
-    """The control period is on Loop-Maze as trained, with the pit when the study has one."""
-    return TaskSpec(pit=experiment.settings.get("instruction_variant") == "pit")
+    """The control period is on the map trained on (all conditions share one: Loop-Maze, or
+    the experimenter's), continuing, with the pit when the study has one."""
+    trained = TaskSpec.from_dict(experiment.conditions[0].run_spec["task"])
+    return TaskSpec(
+        map_name=trained.map_name,
+        map_text=trained.map_text,
+        pit=experiment.settings.get("instruction_variant") == "pit",
+    )
 
 
 def phase_spec(

@@ -93,6 +93,7 @@ def simulate_experiment(
     slug: str | None = None,
     progress: bool = True,
     workers: int | None = None,
+    map_text: tuple[str, str] | None = None,
 ) -> tuple[str, list[ConditionSummary]]:
     get_preset(preset)
     try:
@@ -113,6 +114,7 @@ def simulate_experiment(
             session,
             preset,
             slug,
+            map_text=map_text,
             name=f"Simulation of {preset} ({population_name}, seed {seed})",
             completion_code=f"SIM{int(setup_rng.integers(16**6)):06X}",
         )

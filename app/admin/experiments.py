@@ -25,6 +25,8 @@ from app.experiments import create_experiment, create_from_preset
 from app.feedback_keys import US_LABELS, FeedbackKeys, keys_of
 from app.i18n import LANGUAGES, language_of
 from app.links import UnsafeLinkError, checked_link
+from app.maps import MAX_MAP_CHARACTERS, MapRefusedError, check_map
+from app.protocol import grid_description
 from app.routes.pages import DEVICE, consent_shown, journey, templates
 from app.services import Services, ServicesDep, SessionDep, Slug
 
@@ -61,6 +63,38 @@ def check_slug(db: Session, slug: str) -> str:
     return slug
 
 
+def map_of_form(name: str, text: str) -> tuple[str, str] | None:
+    """The experimenter's map from a form (None: the preset's own), or a 400 saying every
+    problem and where it is."""
+    if not text.strip():
+        return None
+    try:
+        checked = check_map(name, text)
+    except MapRefusedError as error:
+        raise HTTPException(
+            status_code=400, detail="the map: " + "; ".join(error.problems)
+        ) from error
+    return checked.name, checked.text
+
+
+@router.post("/api/maps/check")
+def check_map_api(
+    admin: CurrentAdmin,
+    map_name: Annotated[str, Form(max_length=100)] = "",
+    map_text: Annotated[str, Form(max_length=MAX_MAP_CHARACTERS)] = "",
+) -> dict[str, Any]:
+    """The map editor's preview: the map as participants will see it, or its problems."""
+    try:
+        checked = check_map(map_name, map_text)
+    except MapRefusedError as error:
+        return {"ok": False, "problems": error.problems}
+    return {
+        "ok": True,
+        "map": grid_description(checked.grid, checked.grid.pit is not None),
+        "summary": checked.describe(),
+    }
+
+
 def check_completion_url(url: str, services: Services) -> str | None:
     """A completion redirect URL as given (``None`` if blank), or a 400 saying why not."""
     if not url.strip():
@@ -84,22 +118,35 @@ def create_preset_experiment(
     target: Annotated[int, Form(ge=1, le=10_000)] = 25,
     completion_code: Annotated[str, Form()] = "",
     completion_url: Annotated[str, Form()] = "",
+    map_name: Annotated[str, Form(max_length=100)] = "",
+    map_text: Annotated[str, Form(max_length=MAX_MAP_CHARACTERS)] = "",
 ) -> Response:
     if preset not in PRESETS:
         raise HTTPException(status_code=400, detail=f"unknown preset {preset!r}")
     slug = check_slug(db, slug)
-    experiment = create_from_preset(
-        db,
-        preset,
-        slug,
-        name=name or PRESETS[preset].title,
-        study=study or None,
-        target_per_condition=target,
-        completion_code=completion_code or None,
-        completion_url=check_completion_url(completion_url, services),
-    )
+    try:
+        experiment = create_from_preset(
+            db,
+            preset,
+            slug,
+            map_text=map_of_form(map_name, map_text),
+            name=name or PRESETS[preset].title,
+            study=study or None,
+            target_per_condition=target,
+            completion_code=completion_code or None,
+            completion_url=check_completion_url(completion_url, services),
+        )
+    except ValueError as error:  # e.g. the preset has the pit and the map none
+        raise HTTPException(status_code=400, detail=f"the map: {error}") from error
     audit(
-        db, admin, "experiment-created", experiment.id, client_ip(request), preset=preset, slug=slug
+        db,
+        admin,
+        "experiment-created",
+        experiment.id,
+        client_ip(request),
+        preset=preset,
+        slug=slug,
+        map=experiment.conditions[0].run_spec["task"]["map_name"],
     )
     db.commit()
     return back(f"/admin/experiments/{slug}")
@@ -117,11 +164,16 @@ async def create_custom_experiment(
         raise HTTPException(status_code=400, detail=str(error)) from error
     if not rows:
         raise HTTPException(status_code=400, detail="give at least one condition a name")
+    chosen = map_of_form(str(form.get("map_name", "")), str(form.get("map_text", "")))
+    try:
+        conditions = [c.on_map(*chosen) if chosen else c for c, _ in rows]
+    except ValueError as error:
+        raise HTTPException(status_code=400, detail=f"the map: {error}") from error
     try:
         experiment = create_experiment(
             db,
             slug,
-            [c for c, _ in rows],
+            conditions,
             name=str(form.get("name", "")) or slug,
             study=str(form.get("study", "")) or None,
             completion_code=str(form.get("completion_code", "")) or None,

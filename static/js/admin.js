@@ -1,5 +1,49 @@
-// Admin pages: copy buttons, confirmations, the live monitor, on-demand reports.
+// Admin pages: copy buttons, confirmations, the map editor, the live monitor, reports.
+import { GridView } from "./grid.js";
+
 const csrf = document.body.dataset.csrf;
+
+// The map editor: a file's text goes into the text box; "Check and preview" draws the map as
+// participants will see it, or lists what is wrong and where.
+for (const editor of document.querySelectorAll("[data-map-editor]")) {
+  const text = editor.querySelector("[data-map-text]");
+  const result = editor.querySelector("[data-map-result]");
+  editor.querySelector("[data-map-file]").addEventListener("change", async (event) => {
+    const file = event.target.files[0];
+    if (file) text.value = await file.text();
+  });
+  editor.querySelector("[data-map-preview]").addEventListener("click", async () => {
+    const body = new URLSearchParams({ map_name: editor.querySelector("[name=map_name]").value, map_text: text.value });
+    const response = await fetch("/admin/api/maps/check", { method: "POST", body, headers: { "x-csrf-token": csrf, accept: "application/json" } });
+    result.replaceChildren();
+    if (!response.ok) { result.textContent = `Could not check the map: ${response.status}`; return; }
+    const answer = await response.json();
+    if (!answer.ok) {
+      const list = document.createElement("ul");
+      list.className = "error map-problems";
+      for (const problem of answer.problems) {
+        const item = document.createElement("li");
+        item.textContent = problem;
+        list.appendChild(item);
+      }
+      result.appendChild(list);
+      return;
+    }
+    for (const line of answer.summary) {
+      const p = document.createElement("p");
+      p.className = "small";
+      p.textContent = line;
+      result.appendChild(p);
+    }
+    const board = document.createElement("div");
+    board.className = "map-board";
+    board.style.aspectRatio = `${answer.map.width} / ${answer.map.height}`;
+    result.appendChild(board);
+    const grid = new GridView(board);
+    grid.setMap(answer.map);
+    grid.show(answer.map.start, null, null);
+  });
+}
 
 for (const button of document.querySelectorAll("button.copy")) {
   button.addEventListener("click", async () => {
