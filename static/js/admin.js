@@ -37,10 +37,10 @@ for (const editor of document.querySelectorAll("[data-map-editor]")) {
     }
     const board = document.createElement("div");
     board.className = "map-board";
-    board.style.aspectRatio = `${answer.map.width} / ${answer.map.height}`;
     result.appendChild(board);
     const grid = new GridView(board);
     grid.setMap(answer.map);
+    board.style.aspectRatio = grid.aspectRatio;
     grid.show(answer.map.start, null, null);
   });
 }

@@ -17,6 +17,8 @@ export class GridView {
   setMap(map) {
     this.map = map;
     this.container.replaceChildren();
+    // the drawing's own proportions (a 6-unit margin around the border), for its container
+    this.aspectRatio = `${map.width * CELL + 12} / ${map.height * CELL + 12}`;
     const svg = el("svg", { viewBox: `-6 -6 ${map.width * CELL + 12} ${map.height * CELL + 12}`, role: "img" });
     const open = new Set(map.open.map(([x, y]) => `${x},${y}`));
     for (let y = 0; y < map.height; y++) {

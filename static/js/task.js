@@ -131,7 +131,7 @@ function onHello(message) {
   state.clockGuardS = (message.clock_guard_ms || 0) / 1000;
   grid.setMap(message.map);
   // the board takes the map's shape (the practice map is wider than it is high)
-  board.style.aspectRatio = `${message.map.width} / ${message.map.height}`;
+  board.style.aspectRatio = grid.aspectRatio;
   state.start = message.map.start;
   clearTimeout(state.restart);
   const last = message.last_step;

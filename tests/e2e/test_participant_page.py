@@ -134,9 +134,8 @@ def test_each_part_shows_what_it_says_and_nothing_else(server: StudyServer) -> N
         assert visible_feedback_keys(page) == 2 and not page.locator("#control-help").is_visible()
         board = page.locator("#board").bounding_box()
         assert board is not None
-        assert board["width"] / board["height"] == pytest.approx(
-            practice.width / practice.height, rel=0.02
-        )
+        drawn_ratio = (practice.width * 100 + 12) / (practice.height * 100 + 12)
+        assert board["width"] / board["height"] == pytest.approx(drawn_ratio, rel=0.005)
         before = page.inner_text("#counts")
         page.click("#start")
         # presses count from the first step on screen (its count of steps left changes)
