@@ -17,9 +17,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cache
 from importlib import resources
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from agent.behaviours import TargetBehaviour
 
 Cell = tuple[int, int]
 
@@ -237,6 +241,9 @@ class TaskSpec:
     map_text: str | None = None
     """An experimenter's own map, in the text format above, kept with every condition and
     run that uses it, so that its runs replay exactly."""
+    behaviour: TargetBehaviour | None = None
+    """What the trainers are asked to teach, if not the water by a shortest path
+    (``agent.behaviours``); the learner never reads it."""
 
     def to_dict(self) -> dict[str, object]:
         data: dict[str, object] = {
@@ -247,6 +254,8 @@ class TaskSpec:
         }
         if self.map_text is not None:
             data["map_text"] = self.map_text
+        if self.behaviour is not None:
+            data["behaviour"] = self.behaviour.to_dict()
         return data
 
     @property
@@ -266,7 +275,14 @@ class TaskSpec:
             pit=bool(data.get("pit", False)),
             blocked=tuple((int(c[0]), int(c[1])) for c in blocked),
             map_text=str(data["map_text"]) if data.get("map_text") is not None else None,
+            behaviour=behaviour_from_dict(data.get("behaviour")),
         )
+
+
+def behaviour_from_dict(data: Any) -> TargetBehaviour | None:
+    from agent.behaviours import TargetBehaviour
+
+    return None if data is None else TargetBehaviour.from_dict(data)
 
 
 @dataclass(frozen=True, eq=False)
@@ -398,3 +414,13 @@ def optimal_actions(task: Task, target: int | None = None) -> list[list[int]]:
             ]
         )
     return result
+
+
+def wanted_actions(task: Task) -> list[list[int] | None]:
+    """For each state, the moves its trainer wants: those starting a shortest path to the
+    water, or the task's target behaviour's move (None where the behaviour does not judge)."""
+    behaviour = task.spec.behaviour
+    if behaviour is None:
+        return list(optimal_actions(task))
+    wanted = dict(behaviour.wanted)
+    return [[wanted[cell]] if cell in wanted else None for cell in task.cells]

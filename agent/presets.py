@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Literal
 
+from agent.behaviours import TargetBehaviour
 from agent.config import LearnerConfig
 from agent.engine import RunSpec, StopRule
 from agent.gridworld import TaskSpec, make_task
@@ -27,6 +28,12 @@ class ConditionSpec:
     @property
     def algorithm(self) -> str:
         return self.run.learner.algorithm
+
+    def teaching(self, behaviour: TargetBehaviour) -> ConditionSpec:
+        """This condition with a target behaviour for its trainers (``agent.behaviours``)."""
+        return replace(
+            self, run=replace(self.run, task=replace(self.run.task, behaviour=behaviour))
+        )
 
     def on_map(self, name: str, text: str) -> ConditionSpec:
         """This condition on an experimenter's map (its text in the ``agent.gridworld``

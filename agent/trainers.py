@@ -33,7 +33,7 @@ from typing import Protocol
 
 import numpy as np
 
-from agent.gridworld import Cell, Task, optimal_actions
+from agent.gridworld import Cell, Task, wanted_actions
 
 DELAY_SHAPE = 2.0
 DELAY_SCALE = 0.28
@@ -109,7 +109,8 @@ class SimulatedTrainer:
         self.task = task
         self.profile = profile
         self.rng = rng
-        self.best = optimal_actions(task)
+        self.best = wanted_actions(task)
+        """The moves wanted in each state: a shortest path's, or the target behaviour's."""
         self.steps_since_goal = 0
 
     def _sign(self, seen: SeenStep) -> float:
@@ -118,7 +119,10 @@ class SimulatedTrainer:
         if seen.pit:
             return -1.0
         state = self.task.state_of(seen.prev)
-        if seen.action in self.best[state]:
+        wanted = self.best[state]
+        if wanted is None:  # a cell the target behaviour does not judge
+            return 0.0
+        if seen.action in wanted:
             return 1.0 if rng.random() < p.reward_optimal else 0.0
         keep = 1.0 - p.adaptation if self.steps_since_goal > p.patience else 1.0
         punish = 1.0 - (1.0 - p.punish_suboptimal) * keep
@@ -136,7 +140,8 @@ class SimulatedTrainer:
         p, rng = self.profile, self.rng
         self.steps_since_goal = 0 if seen.goal else self.steps_since_goal + 1
         presses: list[tuple[float, float]] = []
-        if seen.goal and p.celebration_presses:
+        # the water is celebrated where it is what is taught
+        if seen.goal and p.celebration_presses and self.task.spec.behaviour is None:
             start = shown_at + self.delay()
             presses += [(start + i * p.burst_gap, 1.0) for i in range(p.celebration_presses)]
         elif rng.random() < p.react_probability:

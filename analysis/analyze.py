@@ -23,6 +23,7 @@ from agent.posttraining import (
     task_of,
 )
 from agent.presets import AnalysisWindow
+from analysis.behaviour import AgreementCurve, RunAgreement, agreement_by_step, agreement_curve
 from analysis.curves import GoalsCurve, goals_curve
 from analysis.data import Tables
 from analysis.heatmaps import HeatMap, heat_map
@@ -82,6 +83,8 @@ class Analysis:
     """Tests beside the papers' (the log-rank test of time to first goal)."""
     survival: list[SurvivalCurve] = field(default_factory=list)
     learning_curves: list[GoalsCurve] = field(default_factory=list)
+    behaviour: list[AgreementCurve] = field(default_factory=list)
+    """Agreement with the target behaviour over training (an experiment that teaches one)."""
 
     def analysed(self, condition: str | None = None) -> list[ParticipantMetrics]:
         return [
@@ -420,6 +423,7 @@ def analyze(
                 maps.append(made)
         note = heat_map_shortfall(conditions, metrics, len(maps))
     survival, learning = curves(conditions, metrics)
+    behaviour = behaviour_curves(tables, conditions, metrics, progress)
     return Analysis(
         experiment,
         window,
@@ -434,7 +438,30 @@ def analyze(
         additional_tests(conditions, metrics),
         survival,
         learning,
+        behaviour,
     )
+
+
+def behaviour_curves(
+    tables: Tables,
+    conditions: list[dict[str, Any]],
+    metrics: list[ParticipantMetrics],
+    progress: Progress[Any],
+) -> list[AgreementCurve]:
+    """Agreement with the target behaviour over training, per condition, when the
+    experiment teaches one (replaying each analysed run)."""
+    if not any(TaskSpec.from_dict(c["run_spec"]["task"]).behaviour for c in conditions):
+        return []
+    runs = {r["id"]: r for r in tables["runs"]}
+    analysed = [m for m in metrics if m.excluded is None and m.run_id is not None]
+    found: dict[str, list[RunAgreement]] = {}
+    for m in progress(analysed, "target behaviour"):
+        assert m.run_id is not None
+        measured = agreement_by_step(runs[m.run_id], *tables.run_rows(m.run_id))
+        if measured is not None:
+            m.extra["final_agreement"] = measured.final
+            found.setdefault(str(m.condition), []).append(measured)
+    return [agreement_curve(c["name"], found[c["name"]]) for c in conditions if c["name"] in found]
 
 
 def heat_map_shortfall(

@@ -205,6 +205,26 @@ def learning_curves(analysis: Analysis, folder: Path) -> list[Path] | None:
     return save(figure, folder, "learning_curves")
 
 
+def behaviour_agreement(analysis: Analysis, folder: Path) -> list[Path] | None:
+    curves = [c for c in analysis.behaviour if c.mean]
+    if not curves:
+        return None
+    figure, ax = plt.subplots(figsize=(8.5, 4.2))
+    for curve in curves:
+        (line,) = ax.plot(
+            curve.steps, curve.mean, lw=1.6, label=f"{curve.condition} (n = {curve.n})"
+        )
+        ax.fill_between(
+            curve.steps, curve.low, curve.high, color=line.get_color(), alpha=0.18, lw=0
+        )
+    ax.set_xlabel("step")
+    ax.set_ylabel("agreement with the target (mean, 95 % CI)")
+    ax.set_ylim(0, 1.05)
+    ax.set_title("Target behaviour: agreement of the greedy policy over training")
+    ax.legend(frameon=False, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return save(figure, folder, "behaviour_agreement")
+
+
 def survival_curves(analysis: Analysis, folder: Path) -> list[Path] | None:
     curves = analysis.survival
     if not curves:
@@ -305,6 +325,7 @@ def all_figures(analysis: Analysis, folder: Path) -> dict[str, list[Path]]:
         ("off_path_success", off_path_success),
         ("pvalues", pvalue_table),
         ("learning_curves", learning_curves),
+        ("behaviour_agreement", behaviour_agreement),
         ("time_to_first_goal", survival_curves),
         ("heat_maps", heat_maps),
     ):

@@ -12,8 +12,12 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from agent.gridworld import TaskSpec
 from analysis import metrics
 from analysis.analyze import FAMILIES, Analysis
+from analysis.behaviour import EVERY as BEHAVIOUR_EVERY
 from analysis.figures import all_figures
 from analysis.tidy import write_tests_csv
 
@@ -40,6 +44,39 @@ def clean(value: Any) -> Any:
     return value
 
 
+def behaviour_taught(analysis: Analysis) -> str | None:
+    for c in analysis.conditions:
+        taught = TaskSpec.from_dict(c["run_spec"]["task"]).behaviour
+        if taught is not None:
+            return f"{taught.name}: {taught.description}"
+    return None
+
+
+def behaviour_section(data: dict[str, Any]) -> list[str]:
+    """The target behaviour's agreement: what goals reached are to the papers' task."""
+    lines = [
+        "",
+        "## Target behaviour",
+        "",
+        f"Taught: {data['behaviour_taught'].rstrip('.')}. Agreement is the share of the cells the behaviour "
+        "judges where the agent's greedy move is the wanted one (a tie counts the share of its "
+        f"moves that are wanted), measured every {BEHAVIOUR_EVERY} steps by replaying each "
+        "analysed run with its own learner; the figure *behaviour_agreement* shows the mean "
+        "curve with a 95 % t-interval.",
+        "",
+        "| condition | n | final agreement (mean ± s.e.) | median |",
+        "|---|---|---|---|",
+    ]
+    for c in data["behaviour"]:
+        final = c["final"]
+        se = float(np.std(final, ddof=1) / np.sqrt(len(final))) if len(final) > 1 else None
+        lines.append(
+            f"| {c['condition']} | {c['n']} | {fmt(float(np.mean(final)), 3)} ± {fmt(se, 3)} | "
+            f"{fmt(float(np.median(final)), 3)} |"
+        )
+    return lines
+
+
 def results(analysis: Analysis) -> dict[str, Any]:
     experiment = analysis.experiment
     data: dict[str, Any] = clean(
@@ -54,6 +91,8 @@ def results(analysis: Analysis) -> dict[str, Any]:
             "post_training": analysis.post_training,
             "survival": [asdict(c) for c in analysis.survival],
             "learning_curves": [asdict(c) for c in analysis.learning_curves],
+            "behaviour": [asdict(c) for c in analysis.behaviour],
+            "behaviour_taught": behaviour_taught(analysis),
             "heat_map_note": analysis.heat_map_note,
             "heat_maps": [
                 {
@@ -297,6 +336,8 @@ def markdown(
         lines.append(
             f"| {name} | {p['snapshots']} | {p['qualified']} | {off} | {blocked} | {circuits} | {p['note'] or ''} |"
         )
+    if data["behaviour"]:
+        lines += behaviour_section(data)
     lines += ["", "## Figures", ""]
     if analysis.heat_map_note:
         lines += [f"{analysis.heat_map_note[0].upper()}{analysis.heat_map_note[1:]}.", ""]

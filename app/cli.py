@@ -6,6 +6,7 @@ import argparse
 import logging
 from collections.abc import Sequence
 
+from agent.behaviours import TargetBehaviour
 from agent.config import ALGORITHMS, LearnerConfig
 from agent.gridworld import ACTIONS, TaskSpec, make_task, optimal_actions
 from agent.learner import Learner
@@ -93,8 +94,9 @@ def simulate(args: argparse.Namespace) -> int:
     url = args.db or Settings().database_url
     try:
         chosen = read_map(args.map) if args.map else None
+        behaviour = read_behaviour(args, chosen)
     except MapRefusedError as error:
-        print(f"kermitbot simulate: the map is not usable: {error}")
+        print(f"kermitbot simulate: {error}")
         return 2
     upgrade_schema(url)
     db = Database(url)
@@ -109,6 +111,7 @@ def simulate(args: argparse.Namespace) -> int:
             not args.quiet,
             args.workers,
             map_text=chosen,
+            behaviour=behaviour,
         )
     except (SimulationError, KeyError, ValueError) as error:
         print(f"kermitbot simulate: {error}")
@@ -290,6 +293,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, help="processes (default: every core)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--map", help="a map file of your own (default: the preset's map)")
+    p.add_argument("--behaviour", help="a target behaviour file (agent/behaviours.py's format)")
+    p.add_argument("--teach", help="with --behaviour: what participants teach, in a sentence")
     p.set_defaults(run=simulate)
     p = commands.add_parser("bots", help=bots.__doc__)
     p.add_argument("--url", required=True, help="the server, e.g. http://127.0.0.1:8000")
@@ -377,6 +382,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--map", help="a map file of your own (default: the preset's map)")
     p.add_argument("--name", help="the experiment's name (default: the preset's title)")
     p.add_argument("--target", type=int, default=25, help="participants per condition")
+    p.add_argument("--behaviour", help="a target behaviour file (agent/behaviours.py's format)")
+    p.add_argument("--teach", help="with --behaviour: what participants teach, in a sentence")
     p.add_argument("--db", help="SQLAlchemy database URL (default: the server's)")
     p.set_defaults(run=experiment)
     return parser
@@ -434,6 +441,21 @@ def read_map(path: str) -> tuple[str, str]:
     return checked.name, checked.text
 
 
+def read_behaviour(
+    args: argparse.Namespace, chosen: tuple[str, str] | None
+) -> TargetBehaviour | None:
+    """The target behaviour of ``--behaviour FILE --teach SENTENCE``, on the chosen map."""
+    from pathlib import Path
+
+    from app.maps import check_behaviour, check_map
+
+    if not args.behaviour:
+        return None
+    grid = check_map(*chosen).grid if chosen else None
+    file = Path(args.behaviour)
+    return check_behaviour(file.read_text(encoding="utf-8"), args.teach or "", grid, file.stem)
+
+
 def map_check(args: argparse.Namespace) -> int:
     """Check a map file as the admin's map editor does: every problem and where it is, or
     what task it makes."""
@@ -464,6 +486,7 @@ def experiment(args: argparse.Namespace) -> int:
     url = args.db or Settings().database_url
     try:
         chosen = read_map(args.map) if args.map else None
+        behaviour = read_behaviour(args, chosen)
         upgrade_schema(url)
         db = Database(url)
         try:
@@ -473,6 +496,7 @@ def experiment(args: argparse.Namespace) -> int:
                     args.preset,
                     args.slug,
                     map_text=chosen,
+                    behaviour=behaviour,
                     name=args.name or PRESETS[args.preset].title,
                     target_per_condition=args.target,
                 )

@@ -7,6 +7,7 @@ import secrets
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from agent.behaviours import TargetBehaviour
 from agent.presets import PRACTICE_RUN, ConditionSpec, get_preset
 from app.db.models import Condition, Experiment
 from app.survey import SURVEY
@@ -52,6 +53,9 @@ def create_experiment(
     if len({(c.run.task.map_name, c.run.task.map_text) for c in conditions}) != 1:
         # the driving practice, before assignment, is on the experiment's map
         raise ValueError("all conditions of an experiment must share one map")
+    if len({c.run.task.behaviour for c in conditions}) != 1:
+        # the instructions, before assignment, say what to teach
+        raise ValueError("all conditions of an experiment must teach one behaviour")
     experiment = Experiment(
         slug=slug,
         name=name,
@@ -77,14 +81,17 @@ def create_from_preset(
     preset_name: str,
     slug: str,
     map_text: tuple[str, str] | None = None,
+    behaviour: TargetBehaviour | None = None,
     **options: object,
 ) -> Experiment:
     """An experiment of a preset's conditions, on the preset's map or, with ``map_text``
-    (name, text), on an experimenter's own."""
+    (name, text), on an experimenter's own; teaching ``behaviour`` if given."""
     preset = get_preset(preset_name)
     conditions = list(preset.conditions)
     if map_text is not None:
         conditions = [c.on_map(*map_text) for c in conditions]
+    if behaviour is not None:
+        conditions = [c.teaching(behaviour) for c in conditions]
     return create_experiment(
         session,
         slug,

@@ -10,10 +10,12 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
+from agent.behaviours import TargetBehaviour, parse_behaviour
 from agent.gridworld import (
     GridMap,
     MapFormatError,
     TaskSpec,
+    load_map,
     make_task,
     parse_map,
     shortest_path_lengths,
@@ -87,3 +89,16 @@ def check_map(name: str, text: str) -> CheckedMap:
     except MapFormatError as error:
         raise MapRefusedError([str(p) for p in error.problems]) from error
     return CheckedMap(name, text.replace("\r\n", "\n"), grid)
+
+
+def check_behaviour(
+    text: str, description: str, grid: GridMap | None = None, name: str = "behaviour"
+) -> TargetBehaviour:
+    """A target behaviour on ``grid`` (Loop-Maze if None), or ``MapRefusedError`` with every
+    problem and where it is."""
+    if len(text) > MAX_MAP_CHARACTERS:
+        raise MapRefusedError([f"the behaviour is longer than {MAX_MAP_CHARACTERS:,} characters"])
+    try:
+        return parse_behaviour(text, grid or load_map("loop_maze"), name, description)
+    except MapFormatError as error:
+        raise MapRefusedError([f"the behaviour: {p}" for p in error.problems]) from error

@@ -27,6 +27,7 @@ import numpy as np
 from sqlalchemy import insert, select
 from sqlalchemy.orm import Session
 
+from agent.behaviours import TargetBehaviour
 from agent.engine import RunSpec
 from agent.events import KeyPress, RunEnded, Shown, StepDue
 from agent.presets import AnalysisWindow, get_preset
@@ -94,6 +95,7 @@ def simulate_experiment(
     progress: bool = True,
     workers: int | None = None,
     map_text: tuple[str, str] | None = None,
+    behaviour: TargetBehaviour | None = None,
 ) -> tuple[str, list[ConditionSummary]]:
     get_preset(preset)
     try:
@@ -115,6 +117,7 @@ def simulate_experiment(
             preset,
             slug,
             map_text=map_text,
+            behaviour=behaviour,
             name=f"Simulation of {preset} ({population_name}, seed {seed})",
             completion_code=f"SIM{int(setup_rng.integers(16**6)):06X}",
         )

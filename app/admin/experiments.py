@@ -12,6 +12,8 @@ from markupsafe import Markup
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from agent.behaviours import TargetBehaviour
+from agent.gridworld import load_map
 from agent.presets import PRESETS, ConditionSpec
 from analysis.data import load_from_db
 from analysis.metrics import participant_metrics, window_for
@@ -25,7 +27,7 @@ from app.experiments import create_experiment, create_from_preset
 from app.feedback_keys import US_LABELS, FeedbackKeys, keys_of
 from app.i18n import LANGUAGES, language_of
 from app.links import UnsafeLinkError, checked_link
-from app.maps import MAX_MAP_CHARACTERS, MapRefusedError, check_map
+from app.maps import MAX_MAP_CHARACTERS, MapRefusedError, check_behaviour, check_map
 from app.protocol import grid_description
 from app.routes.pages import DEVICE, consent_shown, journey, templates
 from app.services import Services, ServicesDep, SessionDep, Slug
@@ -63,6 +65,19 @@ def check_slug(db: Session, slug: str) -> str:
     return slug
 
 
+def behaviour_of_form(
+    text: str, description: str, chosen_map: tuple[str, str] | None
+) -> TargetBehaviour | None:
+    """The target behaviour from a form (None: the water), on the form's map, or a 400."""
+    if not text.strip():
+        return None
+    try:
+        grid = check_map(*chosen_map).grid if chosen_map else None
+        return check_behaviour(text, description, grid)
+    except MapRefusedError as error:
+        raise HTTPException(status_code=400, detail="; ".join(error.problems)) from error
+
+
 def map_of_form(name: str, text: str) -> tuple[str, str] | None:
     """The experimenter's map from a form (None: the preset's own), or a 400 saying every
     problem and where it is."""
@@ -82,16 +97,26 @@ def check_map_api(
     admin: CurrentAdmin,
     map_name: Annotated[str, Form(max_length=100)] = "",
     map_text: Annotated[str, Form(max_length=MAX_MAP_CHARACTERS)] = "",
+    behaviour_text: Annotated[str, Form(max_length=MAX_MAP_CHARACTERS)] = "",
+    behaviour_description: Annotated[str, Form(max_length=300)] = "",
 ) -> dict[str, Any]:
-    """The map editor's preview: the map as participants will see it, or its problems."""
+    """The map editor's preview: the map (Loop-Maze if none is given) as participants will
+    see it, with the target behaviour's arrows, or every problem."""
     try:
-        checked = check_map(map_name, map_text)
+        checked = check_map(map_name, map_text) if map_text.strip() else None
+        grid = checked.grid if checked else load_map("loop_maze")
+        behaviour = (
+            check_behaviour(behaviour_text, behaviour_description, grid)
+            if behaviour_text.strip()
+            else None
+        )
     except MapRefusedError as error:
         return {"ok": False, "problems": error.problems}
     return {
         "ok": True,
-        "map": grid_description(checked.grid, checked.grid.pit is not None),
-        "summary": checked.describe(),
+        "map": grid_description(grid, grid.pit is not None),
+        "summary": checked.describe() if checked else ["Loop-Maze (no map given)"],
+        "behaviour": behaviour.to_dict() if behaviour else None,
     }
 
 
@@ -120,16 +145,20 @@ def create_preset_experiment(
     completion_url: Annotated[str, Form()] = "",
     map_name: Annotated[str, Form(max_length=100)] = "",
     map_text: Annotated[str, Form(max_length=MAX_MAP_CHARACTERS)] = "",
+    behaviour_text: Annotated[str, Form(max_length=MAX_MAP_CHARACTERS)] = "",
+    behaviour_description: Annotated[str, Form(max_length=300)] = "",
 ) -> Response:
     if preset not in PRESETS:
         raise HTTPException(status_code=400, detail=f"unknown preset {preset!r}")
     slug = check_slug(db, slug)
+    chosen = map_of_form(map_name, map_text)
     try:
         experiment = create_from_preset(
             db,
             preset,
             slug,
-            map_text=map_of_form(map_name, map_text),
+            map_text=chosen,
+            behaviour=behaviour_of_form(behaviour_text, behaviour_description, chosen),
             name=name or PRESETS[preset].title,
             study=study or None,
             target_per_condition=target,
@@ -165,10 +194,15 @@ async def create_custom_experiment(
     if not rows:
         raise HTTPException(status_code=400, detail="give at least one condition a name")
     chosen = map_of_form(str(form.get("map_name", "")), str(form.get("map_text", "")))
+    behaviour = behaviour_of_form(
+        str(form.get("behaviour_text", "")), str(form.get("behaviour_description", "")), chosen
+    )
     try:
         conditions = [c.on_map(*chosen) if chosen else c for c, _ in rows]
     except ValueError as error:
         raise HTTPException(status_code=400, detail=f"the map: {error}") from error
+    if behaviour is not None:
+        conditions = [c.teaching(behaviour) for c in conditions]
     try:
         experiment = create_experiment(
             db,

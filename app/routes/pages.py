@@ -14,6 +14,8 @@ from pydantic import BaseModel
 from sqlalchemy import select, text
 from sqlalchemy.orm import Session
 
+from agent.behaviours import TargetBehaviour
+from agent.gridworld import TaskSpec
 from app.consent import consent_of, digest
 from app.db.models import Experiment, Participant, Refusal, SurveyAnswer, utcnow
 from app.feedback_keys import keys_of
@@ -21,7 +23,7 @@ from app.flow import LIVE_STAGES, NewcomerLimit, advance, enter_study, record_ev
 from app.i18n import N_, gettext, install, language_of, use_language
 from app.journey import Progress, progress
 from app.links import MTURK_HOSTS, safe_link
-from app.protocol import page_constants
+from app.protocol import grid_description, page_constants
 from app.services import ServicesDep, SessionDep, Slug, Token
 from app.settings import ROOT, Settings
 from app.survey import MAX_ANSWER, questions_of, read_answers
@@ -152,6 +154,13 @@ def journey(experiment: Experiment, stage: str, settings: Settings) -> Progress:
     return progress(stage, settings.step_ms / 1000, settings.practice_steps, longest)
 
 
+def taught(experiment: Experiment) -> tuple[TargetBehaviour | None, TaskSpec]:
+    """What the experiment's trainers teach (None: the water), and its task (all conditions
+    share one map and one behaviour)."""
+    task = TaskSpec.from_dict(experiment.conditions[0].run_spec["task"])
+    return task.behaviour, task
+
+
 def to_stage(token: str) -> RedirectResponse:
     return RedirectResponse(f"/p/{token}", status_code=303)
 
@@ -228,6 +237,7 @@ def stage_page(request: Request, token: Token, db: SessionDep, services: Service
     if stage in LIVE_STAGES:
         context["pit"] = experiment.settings.get("instruction_variant") == "pit"
         context["keys"] = keys_of(experiment.settings)
+        context["behaviour"] = taught(experiment)[0]
         context["protocol"] = page_constants()
         return templates.TemplateResponse(request, "task.html", context)
     if stage == "survey":
@@ -327,6 +337,7 @@ def instructions(
     experiment = experiment_of(db, participant)
     record_event(db, participant, "instruction-page", detail={"page": page})
     db.commit()
+    behaviour, task = taught(experiment)
     use_language(language_of(experiment.settings))
     return templates.TemplateResponse(
         request,
@@ -338,6 +349,13 @@ def instructions(
             "pit": experiment.settings.get("instruction_variant") == "pit",
             "keys": keys_of(experiment.settings),
             "note": consent_of(experiment.settings).instructions_note(),
+            "behaviour": behaviour,
+            "behaviour_picture": {
+                "map": grid_description(task.grid, task.pit),
+                "wanted": behaviour.to_dict()["wanted"],
+            }
+            if behaviour
+            else None,
             "step_seconds": format_decimal(
                 services.settings.step_ms / 1000, locale=language_of(experiment.settings)
             ),

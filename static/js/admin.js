@@ -13,7 +13,12 @@ for (const editor of document.querySelectorAll("[data-map-editor]")) {
     if (file) text.value = await file.text();
   });
   editor.querySelector("[data-map-preview]").addEventListener("click", async () => {
-    const body = new URLSearchParams({ map_name: editor.querySelector("[name=map_name]").value, map_text: text.value });
+    const body = new URLSearchParams({
+      map_name: editor.querySelector("[name=map_name]").value,
+      map_text: text.value,
+      behaviour_text: editor.querySelector("[name=behaviour_text]").value,
+      behaviour_description: editor.querySelector("[name=behaviour_description]").value,
+    });
     const response = await fetch("/admin/api/maps/check", { method: "POST", body, headers: { "x-csrf-token": csrf, accept: "application/json" } });
     result.replaceChildren();
     if (!response.ok) { result.textContent = `Could not check the map: ${response.status}`; return; }
@@ -41,6 +46,7 @@ for (const editor of document.querySelectorAll("[data-map-editor]")) {
     const grid = new GridView(board);
     grid.setMap(answer.map);
     board.style.aspectRatio = grid.aspectRatio;
+    if (answer.behaviour) grid.drawBehaviour(answer.behaviour.wanted);
     grid.show(answer.map.start, null, null);
   });
 }

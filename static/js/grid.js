@@ -62,6 +62,19 @@ export class GridView {
     return g;
   }
 
+  // Arrows of a target behaviour: the move wanted in each cell it judges ([x, y, action]).
+  drawBehaviour(wanted) {
+    const layer = el("g", { class: "behaviour" }, this.svg);
+    for (const [x, y, action] of wanted) {
+      const [dx, dy] = LOOK[action];
+      const cx = x * CELL + 50, cy = y * CELL + 50;
+      el("line", { x1: cx - dx * 26, y1: cy - dy * 26, x2: cx + dx * 26, y2: cy + dy * 26,
+        stroke: "#c06000", "stroke-width": 7, "stroke-linecap": "round" }, layer);
+      el("path", { d: `M${cx + dx * 34} ${cy + dy * 34} L${cx + dx * 16 - dy * 14} ${cy + dy * 16 - dx * 14} L${cx + dx * 16 + dy * 14} ${cy + dy * 16 + dx * 14}z`,
+        fill: "#c06000" }, layer);
+    }
+  }
+
   // Rings the robot in the colour of a press ("reward" or "punish"), or clears the ring.
   acknowledge(kind) {
     if (this.halo) this.halo.setAttribute("class", kind ? `halo ${kind}` : "halo");

@@ -42,7 +42,9 @@ const PHASES = {
   },
   training: {
     name: TEXTS.training_name,
-    text: () => fill(pit ? TEXTS.training_text_pit : TEXTS.training_text, { keys: pressKeys() }),
+    text: () => (TEXTS.behaviour
+      ? fill(TEXTS.training_text_behaviour, { behaviour: TEXTS.behaviour, keys: pressKeys() })
+      : fill(pit ? TEXTS.training_text_pit : TEXTS.training_text, { keys: pressKeys() })),
   },
 };
 
