@@ -143,3 +143,46 @@ def test_the_cli_checks_a_map_and_creates_an_experiment_on_it(
         )
         == 2
     )
+
+
+BEHAVIOUR = """\
++---+---+---+---+
+| >   >   >   G |
++   +---+---+   +
+| ^   .   .   . |
++---+---+---+---+
+"""
+
+
+def test_a_target_behaviour_is_previewed_taught_and_shown(client: TestClient) -> None:
+    csrf = log_in(client)
+    chosen = {"map_name": "corridor", "map_text": CORRIDOR}
+    taught = {"behaviour_text": BEHAVIOUR, "behaviour_description": "Drive along the top."}
+    preview = client.post(
+        "/admin/api/maps/check", data={**chosen, **taught}, headers={"x-csrf-token": csrf}
+    ).json()
+    assert preview["behaviour"]["wanted"] == [
+        [0, 0, "right"], [1, 0, "right"], [2, 0, "right"], [0, 1, "up"],
+    ]  # fmt: skip
+    bad = client.post(
+        "/admin/api/maps/check",
+        data={**chosen, "behaviour_text": "+---+\n", "behaviour_description": "x"},
+        headers={"x-csrf-token": csrf},
+    ).json()
+    assert bad["problems"] == [
+        "the behaviour: 1 lines where the map has 5: write the behaviour on a copy of the map"
+    ]
+    form = {"csrf": csrf, "preset": "continuing-task", "slug": "taught", **chosen, **taught}
+    assert client.post("/admin/experiments", data=form).status_code == 200
+    created = experiment(client, "taught")
+    behaviours = {TaskSpec.from_dict(c.run_spec["task"]).behaviour for c in created.conditions}
+    (behaviour,) = behaviours
+    assert behaviour is not None and behaviour.description == "Drive along the top."
+    token = enter(client, "taught")
+    client.post(f"/p/{token}/consent", data={"agree": "yes"})
+    first = client.get(f"/p/{token}/instructions/1").text
+    assert "Your job is to teach the robot this: Drive along the top.</strong>" in first
+    assert 'id="behaviour-data"' in first
+    assert "find the water as fast as possible" not in first
+    to_control(client, token)
+    assert '"behaviour": "Drive along the top."' in client.get(f"/p/{token}").text

@@ -1,7 +1,8 @@
 """An experimenter's own map, in a real headless Chromium: the admin's editor refuses a map
 that cannot be a task, saying what is wrong and where, previews a good one as participants
-will see it, creates the experiment on it, and a participant drives and trains on that map
-to the completion code."""
+will see it with the target behaviour's arrows, creates the experiment on it, and a
+participant reads what to teach, then drives and trains on that map to the completion
+code."""
 
 from __future__ import annotations
 
@@ -24,6 +25,13 @@ CORRIDOR = """\
 | S   .   .   G |
 +   +---+---+   +
 | .   .   .   . |
++---+---+---+---+
+"""
+ALONG_THE_TOP = """\
++---+---+---+---+
+| >   >   >   G |
++   +---+---+   +
+| ^   .   .   . |
 +---+---+---+---+
 """
 WALLED = """\
@@ -67,9 +75,13 @@ def test_a_custom_map_from_the_admins_editor_to_the_completion_code(tmp_path: Pa
         page.go_back()
         form = page.locator("#custom-form")
         form.locator("textarea[name=map_text]").fill(CORRIDOR)
+        form.locator("details summary").click()  # the target behaviour
+        form.locator("input[name=behaviour_description]").fill("Drive along the top row.")
+        form.locator("textarea[name=behaviour_text]").fill(ALONG_THE_TOP)
         form.locator("[data-map-preview]").click()
         expect(form.locator(".map-board svg")).to_be_visible()
         expect(form.locator("[data-map-result]")).to_contain_text("shortest path 3 moves")
+        expect(form.locator(".map-board .behaviour line")).to_have_count(4)
         form.locator("button[type=submit]").click()
         expect(page.locator("#status")).to_have_text("open")
 
@@ -78,6 +90,9 @@ def test_a_custom_map_from_the_admins_editor_to_the_completion_code(tmp_path: Pa
         participant.goto(f"{base}/study/own-map?PROLIFIC_PID=map-1&STUDY_ID=s&SESSION_ID=x")
         participant.check("input[name=agree]")
         participant.click("button[type=submit]")
+        # what to teach, in words and as arrows on the map
+        expect(participant.locator(".instructions")).to_contain_text("Drive along the top row.")
+        expect(participant.locator("#behaviour-picture .behaviour line")).to_have_count(4)
         for _ in range(3):
             participant.click("#next")
         participant.click("#begin")
