@@ -261,6 +261,16 @@ def markdown(
         "",
         f"Preset: `{e['preset']}`. Analysis window: {data['window']['description']}; full success means at least "
         f"{data['window']['threshold']} goals. Simulated participants {'included' if analysis.include_simulated else 'excluded'}.",
+        *(
+            [
+                "",
+                f"**This experiment teaches a target behaviour** ({data['behaviour_taught']}): "
+                "what was taught is measured by the agreement in *Target behaviour* below; the "
+                "goals and the papers' tests describe only how often the agent reached the water.",
+            ]
+            if data["behaviour_taught"]
+            else []
+        ),
         "",
         "## Participants",
         "",

@@ -62,5 +62,6 @@ def test_the_final_agreement_is_the_stored_agents(tmp_path: Path) -> None:
     write_report(result, out)
     text = (out / "report.md").read_text()
     assert "## Target behaviour" in text and "Taught: down-left: Go down the left side." in text
+    assert "**This experiment teaches a target behaviour**" in text
     assert (out / "figures" / "behaviour_agreement.png").exists()
     db.dispose()
