@@ -202,8 +202,8 @@ PRESETS: dict[str, Preset] = {
         ),
         Preset(
             "big-maze",
-            "Locally biased updates where full sweeps do not converge",
-            "new: 000's question on a 15 × 15 maze",
+            "Local updates on a 15 × 15 maze",
+            "new; 000's question",
             (
                 _big_maze_condition("VI-cont", "vi"),
                 _big_maze_condition("aVI-cont", "avi"),
@@ -212,8 +212,8 @@ PRESETS: dict[str, Preset] = {
         ),
         Preset(
             "nexi-knn",
-            "The Nexi robot's k-NN reward model on Loop-Maze",
-            "003 Algorithm 1 (not run on Loop-Maze by the papers)",
+            "The Nexi robot's k-NN Ĥ on Loop-Maze",
+            "new; 003's Algorithm 1",
             (
                 _condition("kNN-TAMER", "vi", 0.0, False, TEN_GOALS_450, reward_model="knn"),
                 _condition("linear-TAMER", "vi", 0.0, False, TEN_GOALS_450),

@@ -14,8 +14,6 @@ from app.db.models import Experiment, Participant
 from app.experiments import create_experiment
 from app.services import Services
 
-SHORTEST_PATH = ["left"] * 4 + ["down"] * 5 + ["right"] * 5 + ["up"] * 5
-
 
 def short_conditions(max_steps: int = 12, pit: bool = False) -> list[ConditionSpec]:
     variant = "pit" if pit else "standard"

@@ -7,10 +7,24 @@ from typing import Any
 
 from starlette.testclient import WebSocketTestSession
 
+from agent.gridworld import ACTIONS, GridMap, Task, TaskSpec, make_task, optimal_actions
 from tools import client
 from tools.client import Inbox
 
-from .factories import SHORTEST_PATH
+
+def task_shown(shown: dict[str, Any]) -> Task:
+    """The task of a map as the page is sent it (``app.protocol.grid_description``)."""
+    grid = GridMap(
+        name=shown["name"],
+        width=shown["width"],
+        height=shown["height"],
+        open_cells=frozenset((x, y) for x, y in shown["open"]),
+        walls=frozenset(frozenset(((a[0], a[1]), (b[0], b[1]))) for a, b in shown["walls"]),
+        start=(shown["start"][0], shown["start"][1]),
+        goal=(shown["goal"][0], shown["goal"][1]),
+        pit=(shown["pit"][0], shown["pit"][1]) if shown["pit"] else None,
+    )
+    return make_task(TaskSpec(map_name=grid.name, pit=grid.pit is not None), grid)
 
 
 class Trainer:
@@ -51,13 +65,23 @@ class Trainer:
                 return message
 
     def drive_control(self, goals: int = 2) -> dict[str, Any]:
+        """Drive to the water ``goals`` times by a shortest path of the map the page shows."""
         hello = self.until("hello")
         assert hello["phase"] == "control"
         self.ws.send_json(client.ready())
+        task = task_shown(hello["map"])
+        best = optimal_actions(task)
+        position = tuple(hello["position"])
         for _ in range(goals):
-            for action in SHORTEST_PATH:
-                self.ws.send_json(client.move(action))
-                assert self.until("step")["phase"] == "control"
+            while True:
+                action = best[task.state_of(position)][0]
+                self.ws.send_json(client.move(ACTIONS[action]))
+                step = self.until("step")
+                assert step["phase"] == "control"
+                if step["goal"]:
+                    position = tuple(hello["map"]["start"])
+                    break
+                position = tuple(step["cell"])
         return self.until("run_end")
 
     def through_practice(self) -> None:
