@@ -1,10 +1,11 @@
-"""Microseconds per agent step (credit + Ĥ update + planning + action) on Loop-Maze.
+"""Microseconds per agent step (credit + Ĥ update + planning + action), Loop-Maze and big maze.
 
 Run: ``python benchmarks/agent_step.py [--steps N]``. Prints median and p99 per planner at
 its default budget, and aVI-TAMER at the study's median 589 and the default 1,000 planning
 trajectories (of depth 40) per step, continuing and episodic. Each step feeds
 the learner what a live session would: the action due, the "shown" report, and a key press
-on about half the steps.
+on about half the steps. The k-NN Ĥ's cost grows with its samples (one per credited step):
+its figures are over the benchmark's steps, more than a study's 450.
 """
 
 from __future__ import annotations
@@ -17,7 +18,10 @@ import numpy as np
 from agent.config import LearnerConfig
 from agent.gridworld import TaskSpec, make_task
 from agent.learner import Learner
+from agent.presets import BIG_MAZE_RBF_WIDTH
 
+BIG_MAZE_VI = LearnerConfig(algorithm="vi", rbf_width=BIG_MAZE_RBF_WIDTH)
+BIG_MAZE_AVI = LearnerConfig(algorithm="avi", rbf_width=BIG_MAZE_RBF_WIDTH)
 CASES: list[tuple[str, LearnerConfig, TaskSpec]] = [
     ("VI-TAMER (40 sweeps = 4,800 backups)", LearnerConfig(algorithm="vi", gamma=0.99), TaskSpec()),
     ("TAMER (VI, gamma 0)", LearnerConfig(algorithm="vi", gamma=0.0), TaskSpec()),
@@ -29,6 +33,10 @@ CASES: list[tuple[str, LearnerConfig, TaskSpec]] = [
     ),
     ("aVI-TAMER (1,000 trajectories)", LearnerConfig(algorithm="avi"), TaskSpec()),
     ("aVI-TAMER episodic (1,000 traj.)", LearnerConfig(algorithm="avi"), TaskSpec(episodic=True)),
+    ("TAMER on the k-NN Ĥ (gamma 0)", LearnerConfig(gamma=0.0, reward_model="knn"), TaskSpec()),
+    ("VI-TAMER on the k-NN Ĥ", LearnerConfig(reward_model="knn"), TaskSpec()),
+    ("VI-TAMER, big maze (36,000 backups)", BIG_MAZE_VI, TaskSpec(map_name="big_maze")),
+    ("aVI-TAMER, big maze (1,000 traj.)", BIG_MAZE_AVI, TaskSpec(map_name="big_maze")),
 ]
 
 
