@@ -12,9 +12,10 @@ import pytest
 
 from agent.config import LearnerConfig
 from agent.engine import RunSpec, SessionEngine, StopRule
-from agent.gridworld import Cell, TaskSpec, optimal_actions
+from agent.gridworld import Cell, TaskSpec
 from agent.learner import Learner
 from agent.reward_model import NearestNeighbourModel
+from tests.agent.test_teachability import goals_with_an_ideal_trainer
 
 Sample = tuple[Cell, int, float]
 
@@ -117,18 +118,5 @@ def test_learns_only_from_credited_steps_and_restores_exactly() -> None:
 def test_a_myopic_tamer_on_knn_can_be_taught_loop_maze() -> None:
     """The idealised trainer of test_teachability: +1 after each shortest-path move, −1
     after any other, pressed inside the credit window."""
-    goals = []
-    for seed in (1, 2, 3):
-        engine = SessionEngine(knn_tamer(300), seed)
-        best = optimal_actions(engine.task)
-        now, seq = 0.0, 0
-        while engine.end_reason is None:
-            state = engine.position
-            step = engine.step_due(now)
-            engine.shown(step.step, now)
-            seq += 1
-            engine.feedback(seq, 1.0 if step.action in best[state] else -1.0, now + 0.6, step.step)
-            now += 0.8
-        engine.end(now)
-        goals.append(engine.goals)
+    goals = [goals_with_an_ideal_trainer(knn_tamer(300), seed) for seed in (1, 2, 3)]
     assert min(goals) >= 5, goals
