@@ -256,7 +256,9 @@ def stage_page(request: Request, token: Token, db: SessionDep, services: Service
 
 
 def consent_shown(experiment: Experiment, settings: Settings) -> tuple[str, int]:
-    """The consent text exactly as the page shows it, and its version."""
+    """The consent text exactly as the page shows it (in the experiment's language), and its
+    version."""
+    use_language(language_of(experiment.settings))
     consent = consent_of(experiment.settings)
     minutes = journey(experiment, "consent", settings).parts[0].minutes_left
     shown = templates.get_template("_consent_text.html").render(consent=consent, minutes=minutes)

@@ -4,6 +4,7 @@ experiment's pages are German."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 import subprocess
@@ -19,7 +20,8 @@ from app.db.models import Experiment
 from app.i18n import LANGUAGES, LOCALE_DIR, SOURCE_LANGUAGE
 from app.settings import ROOT
 
-from .factories import create_short_experiment, enter, log_in, services, to_control
+from .factories import create_short_experiment, enter, log_in, participant, services, to_control
+from .test_consent import shown_consent
 
 PLACEHOLDER = re.compile(r"\{\w+\}|%\(\w+\)s")
 
@@ -75,7 +77,12 @@ def test_a_german_experiment_shows_german_pages(client: TestClient) -> None:
     assert '<html lang="de">' in consent
     assert "Einwilligung zur Teilnahme" in consent and "Teil 1 von 6" in consent
     assert "consent to take part" not in consent
-    client.post(f"/p/{token}/consent", data={"agree": "yes"})
+    client.post(f"/p/{token}/consent", data={"agree": "yes", "version": "0"})
+    with services(client).db.session() as db:
+        agreed = participant(db, token)
+        # what the participant agreed to is the German text their page showed
+        shown = hashlib.sha256(shown_consent(consent).encode()).hexdigest()
+        assert agreed.consent_sha256 == shown
     keys = client.get(f"/p/{token}/instructions/2").text
     assert "Ihre zwei Tasten" in keys and '<kbd data-code="Slash">/</kbd>' in keys
     to_control(client, token)
