@@ -21,7 +21,7 @@ import httpx
 import numpy as np
 import websockets
 
-from agent.gridworld import ACTIONS, Task, TaskSpec, make_task, optimal_actions
+from agent.gridworld import ACTIONS, Task, optimal_actions
 from agent.trainers import SeenStep, SimulatedTrainer, get_population
 from app.survey import SURVEY
 from tools import client
@@ -175,9 +175,7 @@ class Bot:
         phase = message["phase"]
         if phase != self.phase:  # a new phase (not a reconnect into the same one)
             self.phase = phase
-            self.task = make_task(
-                TaskSpec(map_name=message["map"]["name"], pit=bool(message["map"]["pit"]))
-            )
+            self.task = client.task_shown(message["map"])
             self.trainer = None
             if phase != "control":
                 self.trainer = SimulatedTrainer(self.task, self.population.draw(self.rng), self.rng)

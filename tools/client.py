@@ -10,6 +10,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from agent.gridworld import GridMap, Task, TaskSpec, make_task
 from app.feedback_keys import FeedbackKeys
 from app.protocol import FINAL_CLOSE_CODES, PROTOCOL_VERSION, RESEND_PER_S, CloseCode
 
@@ -162,3 +163,19 @@ class Outbox:
 
     def __len__(self) -> int:
         return len(self.waiting)
+
+
+def task_shown(shown: dict[str, Any]) -> Task:
+    """The task of the map a hello shows (``app.protocol.grid_description``): a shipped map
+    or an experimenter's own, which a client knows only from what it is shown."""
+    grid = GridMap(
+        name=shown["name"],
+        width=shown["width"],
+        height=shown["height"],
+        open_cells=frozenset((x, y) for x, y in shown["open"]),
+        walls=frozenset(frozenset(((a[0], a[1]), (b[0], b[1]))) for a, b in shown["walls"]),
+        start=(shown["start"][0], shown["start"][1]),
+        goal=(shown["goal"][0], shown["goal"][1]),
+        pit=(shown["pit"][0], shown["pit"][1]) if shown["pit"] else None,
+    )
+    return make_task(TaskSpec(map_name=grid.name, pit=grid.pit is not None), grid)

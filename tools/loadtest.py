@@ -35,7 +35,7 @@ import orjson
 import uvloop
 import websockets
 
-from agent.gridworld import ACTIONS, TaskSpec, make_task, optimal_actions
+from agent.gridworld import ACTIONS, optimal_actions
 from agent.timing import seconds_to_next_step
 from tools import client
 
@@ -167,9 +167,7 @@ async def participant(
                 phase = message["phase"]
                 window_s = (message["credit_window_ms"] or 0) / 1000
                 guard_s = message["clock_guard_ms"] / 1000
-                task = make_task(
-                    TaskSpec(map_name=message["map"]["name"], pit=bool(message["map"]["pit"]))
-                )
+                task = client.task_shown(message["map"])
                 await ws.send(_text(client.ready()))
                 last_step_at = last_sent_at = None
                 if message["phase"] == "control":

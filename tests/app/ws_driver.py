@@ -7,24 +7,9 @@ from typing import Any
 
 from starlette.testclient import WebSocketTestSession
 
-from agent.gridworld import ACTIONS, GridMap, Task, TaskSpec, make_task, optimal_actions
+from agent.gridworld import ACTIONS, optimal_actions
 from tools import client
-from tools.client import Inbox
-
-
-def task_shown(shown: dict[str, Any]) -> Task:
-    """The task of a map as the page is sent it (``app.protocol.grid_description``)."""
-    grid = GridMap(
-        name=shown["name"],
-        width=shown["width"],
-        height=shown["height"],
-        open_cells=frozenset((x, y) for x, y in shown["open"]),
-        walls=frozenset(frozenset(((a[0], a[1]), (b[0], b[1]))) for a, b in shown["walls"]),
-        start=(shown["start"][0], shown["start"][1]),
-        goal=(shown["goal"][0], shown["goal"][1]),
-        pit=(shown["pit"][0], shown["pit"][1]) if shown["pit"] else None,
-    )
-    return make_task(TaskSpec(map_name=grid.name, pit=grid.pit is not None), grid)
+from tools.client import Inbox, task_shown
 
 
 class Trainer:

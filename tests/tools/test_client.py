@@ -100,3 +100,21 @@ def test_a_client_reconnects_unless_the_close_is_final() -> None:
     assert client.reconnects_after(1006) and client.reconnects_after(CloseCode.ELSEWHERE)
     assert not client.reconnects_after(CloseCode.REPLACED)
     assert not client.reconnects_after(CloseCode.ABANDONED)
+
+
+def test_the_task_of_a_shown_map_is_the_task_itself() -> None:
+    """A client knows an experimenter's map only from the hello: the task it rebuilds from
+    what is shown moves as the server's does."""
+    import numpy as np
+
+    from agent.gridworld import TaskSpec, make_task
+    from app.protocol import grid_description
+    from tools.client import task_shown
+
+    own = "+---+---+---+\n| S   .   G |\n+   +---+   +\n| .   F   . |\n+---+---+---+\n"
+    for spec in (TaskSpec(pit=True), TaskSpec(map_name="corridor", map_text=own, pit=True)):
+        served = make_task(spec)
+        rebuilt = task_shown(grid_description(served.grid, True))
+        assert rebuilt.cells == served.cells and rebuilt.start == served.start
+        np.testing.assert_array_equal(rebuilt.env_next, served.env_next)
+        assert rebuilt.pit == served.pit and rebuilt.goal == served.goal
