@@ -110,7 +110,9 @@ class NearestNeighbourModel:
         self.updates = 0
 
     def predict(self, state: int, action: int) -> float:
-        return float(self._predictions(self.points[state : state + 1], action)[0])
+        scale = self._scale()
+        query = self._normalised(self.points[state : state + 1], scale)
+        return float(self._predictions(query, action, scale)[0])
 
     def learns_from(self, credited: bool) -> bool:
         return credited
@@ -122,31 +124,39 @@ class NearestNeighbourModel:
         return error
 
     def table(self) -> FloatArray:
+        scale = self._scale()  # the samples' range, shared by every action's neighbours
+        queries = self._normalised(self.points, scale)
         return np.ascontiguousarray(
-            np.stack([self._predictions(self.points, a) for a in range(self.n_actions)], axis=1)
+            np.stack([self._predictions(queries, a, scale) for a in range(self.n_actions)], axis=1)
         )
 
-    def _predictions(self, queries: FloatArray, action: int) -> FloatArray:
-        """Ĥ(q, action) for each row of ``queries`` (state features)."""
+    def _scale(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(minimum, span, counts) of the samples' features over all actions: a dimension
+        all samples agree on counts 0."""
+        every = np.array([cell for cell, _, _ in self.samples] or [(0, 0)], dtype=np.float64)
+        low, high = every.min(axis=0), every.max(axis=0)
+        return low, np.where(high > low, high - low, 1.0), (high > low).astype(np.float64)
+
+    @staticmethod
+    def _normalised(
+        points: FloatArray, scale: tuple[FloatArray, FloatArray, FloatArray]
+    ) -> FloatArray:
+        # (v − min) / (max − min) as written, so that equal distances are equal floats
+        low, span, counts = scale
+        result: FloatArray = (points - low) / span * counts
+        return result
+
+    def _predictions(
+        self, queries: FloatArray, action: int, scale: tuple[FloatArray, FloatArray, FloatArray]
+    ) -> FloatArray:
+        """Ĥ(q, action) for each row of ``queries`` (normalised state features)."""
         mine = [(cell, label) for cell, a, label in self.samples if a == action]
         k = math.isqrt(len(mine))
         if k == 0:
             return np.zeros(len(queries))
-        every = np.array([cell for cell, _, _ in self.samples], dtype=np.float64)
-        low, high = every.min(axis=0), every.max(axis=0)
-        span = np.where(high > low, high - low, 1.0)
-        counts = (high > low).astype(np.float64)  # a dimension all samples agree on counts 0
-
-        def normalised(points: FloatArray) -> FloatArray:
-            # (v − min) / (max − min) as written, so that equal distances are equal floats
-            result: FloatArray = (points - low) / span * counts
-            return result
-
-        states = normalised(np.array([cell for cell, _ in mine], dtype=np.float64))
+        states = self._normalised(np.array([cell for cell, _ in mine], dtype=np.float64), scale)
         labels = np.array([label for _, label in mine])
-        distance = np.sqrt(
-            ((normalised(queries)[:, None, :] - states[None, :, :]) ** 2).sum(axis=2)
-        )
+        distance = np.sqrt(((queries[:, None, :] - states[None, :, :]) ** 2).sum(axis=2))
         nearest = np.argsort(distance, axis=1, kind="stable")[:, :k]  # ties: learned first
         d = np.take_along_axis(distance, nearest, axis=1)
         result: FloatArray = (labels[nearest] * shrinkage(d)).sum(axis=1) / k

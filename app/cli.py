@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from agent.behaviours import TargetBehaviour
 from agent.config import ALGORITHMS, LearnerConfig
@@ -13,6 +14,9 @@ from agent.learner import Learner
 from agent.presets import PRESETS
 from agent.timing import seconds_to_next_step
 from agent.trainers import POPULATIONS
+
+if TYPE_CHECKING:
+    from app.maps import CheckedMap
 
 POPULATION_HELP = (
     f"trainers: {', '.join(sorted(POPULATIONS))}, or fitted:SLUG (fitted to that experiment's "
@@ -93,8 +97,9 @@ def simulate(args: argparse.Namespace) -> int:
 
     url = args.db or Settings().database_url
     try:
-        chosen = read_map(args.map) if args.map else None
-        behaviour = read_behaviour(args, chosen)
+        checked = read_map(args.map) if args.map else None
+        chosen = checked.named_text if checked else None
+        behaviour = read_behaviour(args, checked)
     except MapRefusedError as error:
         print(f"kermitbot simulate: {error}")
         return 2
@@ -430,44 +435,38 @@ def admin(args: argparse.Namespace) -> int:
     return 0
 
 
-def read_map(path: str) -> tuple[str, str]:
-    """(name, text) of a map file, checked; its name is the file's."""
+def read_map(path: str, name: str | None = None) -> CheckedMap:
+    """A map file, checked; its name is the file's unless given."""
     from pathlib import Path
 
     from app.maps import check_map
 
     file = Path(path)
-    checked = check_map(file.stem.lower(), file.read_text(encoding="utf-8"))
-    return checked.name, checked.text
+    return check_map(name or file.stem.lower(), file.read_text(encoding="utf-8"))
 
 
-def read_behaviour(
-    args: argparse.Namespace, chosen: tuple[str, str] | None
-) -> TargetBehaviour | None:
+def read_behaviour(args: argparse.Namespace, chosen: CheckedMap | None) -> TargetBehaviour | None:
     """The target behaviour of ``--behaviour FILE --teach SENTENCE``, on the chosen map."""
     from pathlib import Path
 
-    from app.maps import check_behaviour, check_map
+    from app.maps import check_behaviour
 
     if not args.behaviour:
         return None
-    grid = check_map(*chosen).grid if chosen else None
     file = Path(args.behaviour)
+    grid = chosen.grid if chosen else None
     return check_behaviour(file.read_text(encoding="utf-8"), args.teach or "", grid, file.stem)
 
 
 def map_check(args: argparse.Namespace) -> int:
     """Check a map file as the admin's map editor does: every problem and where it is, or
     what task it makes."""
-    from pathlib import Path
+    from app.maps import MapRefusedError
 
-    from app.maps import MapRefusedError, check_map
-
-    file = Path(args.file)
     try:
-        checked = check_map(args.name or file.stem.lower(), file.read_text(encoding="utf-8"))
+        checked = read_map(args.file, args.name)
     except MapRefusedError as error:
-        print(f"{file}: not a usable map")
+        print(f"{args.file}: not a usable map")
         for problem in error.problems:
             print(f"  {problem}")
         return 1
@@ -485,8 +484,9 @@ def experiment(args: argparse.Namespace) -> int:
 
     url = args.db or Settings().database_url
     try:
-        chosen = read_map(args.map) if args.map else None
-        behaviour = read_behaviour(args, chosen)
+        checked = read_map(args.map) if args.map else None
+        chosen = checked.named_text if checked else None
+        behaviour = read_behaviour(args, checked)
         upgrade_schema(url)
         db = Database(url)
         try:

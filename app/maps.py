@@ -41,6 +41,11 @@ class CheckedMap:
     text: str
     grid: GridMap
 
+    @property
+    def named_text(self) -> tuple[str, str]:
+        """(name, text), as an experiment stores the map."""
+        return self.name, self.text
+
     def summary(self) -> dict[str, Any]:
         """What an experimenter wants to know of the task the map makes."""
         spec = TaskSpec(map_name=self.name, map_text=self.text)
