@@ -118,6 +118,21 @@ def _max_value(Q, s):  # type: ignore[no-untyped-def]
     return best
 
 
+# A tree node is a row of ``tree``: its state, its visits, how many of its actions have been
+# tried, then per action its child and its tries. A child is a node (>= 0), none yet
+# (NO_NODE), or an entry of the roll-out chains (``_chain_link``).
+STATE, VISITS, TRIED, CHILD = 0, 1, 2, 3
+NO_NODE = -1
+N_ACTIONS = 4
+"""The kernel is written for the grid's four moves (the backup's maximum spelled out)."""
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _chain_link(entry):  # type: ignore[no-untyped-def]
+    """The child link to chain entry ``entry``, and back (the map is its own inverse)."""
+    return -2 - entry
+
+
 @njit(cache=True, nogil=True)
 def uct_planning(  # type: ignore[no-untyped-def]
     Q, H, T, absorbing, gamma, root, max_trajectories, max_updates, depth, c, priority, work
@@ -129,29 +144,43 @@ def uct_planning(  # type: ignore[no-untyped-def]
     depth); once all are tried, UCB: Q(s,a) + c·sqrt(ln n(node) / n(node,a)). On the way back
     each transition gets Q(s,a) ← Ĥ(s,a) + γ max_a' Q(s',a'), 0 beyond an absorbing state
     (step size 1: transitions and the policy are deterministic). A trajectory ends at depth
-    ``depth`` or at an absorbing state.
+    ``depth`` or at an absorbing state. Four actions (``N_ACTIONS``).
 
     Stops after ``max_trajectories`` trajectories or ``max_updates`` TD updates, whichever
     comes first (a trajectory is cut short to stay within ``max_updates``), and returns
     ``(updates, trajectories)``. ``work`` is a scratch ``uct_workspace`` whose capacity covers
-    the budget; the tree lives in it and only the nodes this call creates are initialised, so
-    a step costs what its trajectories cost, not what the workspace holds.
+    the budget; only the nodes this call creates are initialised, so a step costs what its
+    trajectories cost, not what the workspace holds.
+
+    **Roll-outs as chains.** Once a trajectory leaves the tree it creates a new node at every
+    step, each visited once with one action tried. Nearly all of a step's nodes are such, and
+    few of them are ever reached again. So a roll-out is kept as a chain of (state, action)
+    entries, the last with no action (a node created, never visited), and an entry becomes a
+    node (one visit, that action tried once, its child the next entry) only when a later
+    trajectory reaches it: the same tree, and so the same choices, as making every node at
+    once. (The roll-out's greedy choice is written out twice, not called: numba's inlining of
+    a helper here made the kernel markedly slower.)
     """
-    node_state, child, n_node, n_edge, n_tried, log_count, path_s, path_a = work
-    n_actions = H.shape[1]
+    tree, chain_state, chain_action, log_count, path_s, path_a = work
+    n_actions = N_ACTIONS
+    edge = CHILD + n_actions  # the column of action 0's tries
     untried = np.empty(n_actions, dtype=np.bool_)
-    all_true = np.ones(n_actions, dtype=np.bool_)
+    every = np.ones(n_actions, dtype=np.bool_)
+    no_tries = np.zeros(n_actions, dtype=np.int32)
     if absorbing[root] or max_trajectories <= 0 or max_updates <= 0:
         return 0, 0
-    node_state[0] = root
-    n_node[0] = 0
-    n_tried[0] = 0
+    tree[0, STATE] = root
+    tree[0, VISITS] = 0
+    tree[0, TRIED] = 0
     for a in range(n_actions):
-        child[0, a] = -1
-        n_edge[0, a] = 0
+        tree[0, CHILD + a] = NO_NODE
+        tree[0, edge + a] = 0
     n_nodes = 1
+    n_entries = 0
     updates = 0
     trajectories = 0
+    # Q is fixed during a descent, so each state's best action by Q (the roll-outs' choice)
+    # is found once per trajectory: greedy_action[s], found in trajectory greedy_stamp[s]
     greedy_stamp = np.full(Q.shape[0], -1, dtype=np.int64)
     greedy_action = np.zeros(Q.shape[0], dtype=np.int64)
     while updates < max_updates and trajectories < max_trajectories:
@@ -159,54 +188,97 @@ def uct_planning(  # type: ignore[no-untyped-def]
         length = 0
         limit = min(depth, max_updates - updates)
         while length < limit:
-            s = node_state[node]
+            row = tree[node]
+            s = row[STATE]
             if absorbing[s]:
                 break
-            if n_tried[node] == 0:  # a new node (the roll-out): the best action by Q
-                # Q is fixed during a descent, so each state's best action is found once
+            tried = row[TRIED]
+            tries = row[edge : edge + n_actions]
+            if tried == 0:  # a node never visited (the root, or a chain's last entry)
                 if greedy_stamp[s] == trajectories:
                     a = greedy_action[s]
                 else:
-                    a = _best_action(Q, s, priority, all_true, 0.0, n_edge[node], 0.0)
+                    a = _best_action(Q, s, priority, every, 0.0, no_tries, 0.0)
                     greedy_stamp[s] = trajectories
                     greedy_action[s] = a
-            elif n_tried[node] < n_actions:  # the best untried action by Q
+            elif tried < n_actions:  # the best untried action by Q
                 for b in range(n_actions):
-                    untried[b] = n_edge[node, b] == 0
-                a = _best_action(Q, s, priority, untried, 0.0, n_edge[node], 0.0)
+                    untried[b] = tries[b] == 0
+                a = _best_action(Q, s, priority, untried, 0.0, tries, 0.0)
             else:
-                bonus_numerator = log_count[n_node[node]]
-                a = _best_action(Q, s, priority, all_true, bonus_numerator, n_edge[node], c)
-            next_node = child[node, a]
-            if next_node == -1:
-                next_node = n_nodes
-                child[node, a] = next_node
-                node_state[next_node] = T[s, a]
-                n_node[next_node] = 0
-                n_tried[next_node] = 0
-                for b in range(n_actions):
-                    child[next_node, b] = -1
-                    n_edge[next_node, b] = 0
-                n_nodes += 1
-            if n_edge[node, a] == 0:
-                n_tried[node] += 1
-            n_node[node] += 1
-            n_edge[node, a] += 1
+                a = _best_action(Q, s, priority, every, log_count[row[VISITS]], tries, c)
+            if tries[a] == 0:
+                row[TRIED] = tried + 1
+            row[VISITS] += 1
+            tries[a] += 1
             path_s[length] = s
             path_a[length] = a
             length += 1
-            node = next_node
-        for i in range(length - 1, -1, -1):
-            s = path_s[i]
-            a = path_a[i]
-            s2 = T[s, a]
-            future = 0.0
-            if not absorbing[s2]:
-                future = _max_value(Q, s2)
-            Q[s, a] = H[s, a] + gamma * future
-            updates += 1
+            child = row[CHILD + a]
+            if child == NO_NODE:  # out of the tree: the roll-out, as a chain
+                row[CHILD + a] = _chain_link(n_entries)
+                s = T[s, a]
+                while True:
+                    chain_state[n_entries] = s
+                    if length >= limit or absorbing[s]:
+                        chain_action[n_entries] = NO_NODE
+                        n_entries += 1
+                        break
+                    if greedy_stamp[s] == trajectories:
+                        a = greedy_action[s]
+                    else:
+                        a = _best_action(Q, s, priority, every, 0.0, no_tries, 0.0)
+                        greedy_stamp[s] = trajectories
+                        greedy_action[s] = a
+                    chain_action[n_entries] = a
+                    n_entries += 1
+                    path_s[length] = s
+                    path_a[length] = a
+                    length += 1
+                    s = T[s, a]
+                break
+            if child < NO_NODE:  # a chain's entry, reached again: it becomes a node
+                entry = _chain_link(child)
+                child = n_nodes
+                n_nodes += 1
+                row[CHILD + a] = child
+                made = tree[child]
+                made[STATE] = chain_state[entry]
+                for b in range(n_actions):
+                    made[CHILD + b] = NO_NODE
+                    made[edge + b] = 0
+                b = chain_action[entry]
+                if b == NO_NODE:
+                    made[VISITS] = 0
+                    made[TRIED] = 0
+                else:
+                    made[VISITS] = 1
+                    made[TRIED] = 1
+                    made[edge + b] = 1
+                    made[CHILD + b] = _chain_link(entry + 1)
+            node = child
         if length == 0:
             break
+        # The backup, from the end. Each update's next state is the state updated just
+        # before, at the action just updated: its new value is taken from the register, in
+        # the same maximum as _max_value's, not read back from memory (this chain of dependent
+        # updates is the planner's critical path).
+        i = length - 1
+        s, a = path_s[i], path_a[i]
+        s2 = T[s, a]
+        future = 0.0 if absorbing[s2] else _max_value(Q, s2)
+        value = H[s, a] + gamma * future
+        Q[s, a] = value
+        for i in range(length - 2, -1, -1):
+            s2, a2 = s, a  # = T[s, a], not absorbing: the trajectory went on from it
+            s, a = path_s[i], path_a[i]
+            q0 = value if a2 == 0 else Q[s2, 0]
+            q1 = value if a2 == 1 else Q[s2, 1]
+            q2 = value if a2 == 2 else Q[s2, 2]
+            q3 = value if a2 == 3 else Q[s2, 3]
+            value = H[s, a] + gamma * max(max(q0, q1), max(q2, q3))
+            Q[s, a] = value
+        updates += length
         trajectories += 1
     return updates, trajectories
 
@@ -219,21 +291,32 @@ def fill_log_table(log_count):  # type: ignore[no-untyped-def]
         log_count[n] = math.log(float(n))
 
 
-def uct_workspace(nodes: int, depth: int, n_actions: int) -> tuple[np.ndarray, ...]:
-    """Scratch arrays for ``uct_planning``: room for ``nodes`` tree nodes, paths of ``depth``."""
+def uct_workspace(nodes: int, depth: int) -> tuple[np.ndarray, ...]:
+    """Scratch arrays for ``uct_planning``: room for ``nodes`` tree nodes (one per TD update,
+    plus the root) and paths of ``depth``. A chain entry, like a node, is made by a TD update,
+    so the chains need no more room than the nodes."""
     log_count = np.empty(nodes + 1)
     fill_log_table(log_count)
-    # 32-bit counts and links keep a step's tree (up to 40,000 nodes) in the cache
     return (
-        np.empty(nodes, dtype=np.int32),  # node_state
-        np.empty((nodes, n_actions), dtype=np.int32),  # child
-        np.empty(nodes, dtype=np.int32),  # n_node: visits of the node
-        np.empty((nodes, n_actions), dtype=np.int32),  # n_edge: tries of each action there
-        np.empty(nodes, dtype=np.int32),  # n_tried: actions tried at least once
+        # a node's fields side by side, 32-bit: a step's tree stays in the cache
+        np.empty((nodes, CHILD + 2 * N_ACTIONS), dtype=np.int32),  # tree
+        np.empty(nodes, dtype=np.int32),  # chain_state
+        np.empty(nodes, dtype=np.int32),  # chain_action
         log_count,
         np.empty(depth, dtype=np.int64),  # path_s
         np.empty(depth, dtype=np.int64),  # path_a
     )
+
+
+def workspace_capacity(work: tuple[np.ndarray, ...]) -> tuple[int, int]:
+    """The nodes and the path depth ``work`` has room for."""
+    return work[0].shape[0], work[4].shape[0]
+
+
+def root_tries(work: tuple[np.ndarray, ...]) -> np.ndarray:
+    """How often each action was tried at the root in the last ``uct_planning`` on ``work``."""
+    tries: np.ndarray = work[0][0, CHILD + N_ACTIONS : CHILD + 2 * N_ACTIONS].copy()
+    return tries
 
 
 def warm_up() -> None:
@@ -244,7 +327,7 @@ def warm_up() -> None:
     absorbing = np.zeros(2, dtype=np.bool_)
     value_iteration_sweeps(np.zeros(2), H, T, absorbing, 0.9, 1)
     relative_value_iteration_sweeps(np.zeros(2), H, T, absorbing, 0, 0.5, 1)
-    work = uct_workspace(5, 2, 4)
+    work = uct_workspace(5, 2)
     uct_planning(np.zeros((2, 4)), H, T, absorbing, 0.9, 0, 2, 4, 2, 1.0, np.zeros((2, 4)), work)
 
 

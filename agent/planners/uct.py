@@ -30,7 +30,7 @@ import numpy as np
 from agent.features import FloatArray
 from agent.gridworld import Task
 from agent.planners.base import as_float_array
-from agent.planners.kernels import uct_planning, uct_workspace
+from agent.planners.kernels import N_ACTIONS, uct_planning, uct_workspace, workspace_capacity
 
 UcbConstant = Literal["paper", "code"] | float
 
@@ -51,18 +51,16 @@ def ucb_constant_value(constant: UcbConstant, gamma: float) -> float:
 _scratch = threading.local()
 
 
-def scratch_workspace(nodes: int, depth: int, n_actions: int) -> tuple[np.ndarray, ...]:
+def scratch_workspace(nodes: int, depth: int) -> tuple[np.ndarray, ...]:
     """This thread's scratch space for a step's tree, grown to the largest asked for.
 
     The tree is rebuilt at every step, so nothing in it outlives a call: one workspace per
     thread serves every planner that thread runs, and stays in that core's cache instead of
-    one per participant (about 2 MB each at 1,000 trajectories) falling out of it."""
+    one per participant falling out of it."""
     work: tuple[np.ndarray, ...] | None = getattr(_scratch, "work", None)
-    fits = work is not None and work[1].shape[1] == n_actions
-    if work is None or not fits or work[0].shape[0] < nodes or work[6].shape[0] < depth:
-        if work is not None and fits:
-            nodes, depth = max(nodes, work[0].shape[0]), max(depth, work[6].shape[0])
-        work = uct_workspace(nodes, depth, n_actions)
+    held_nodes, held_depth = (0, 0) if work is None else workspace_capacity(work)
+    if work is None or held_nodes < nodes or held_depth < depth:
+        work = uct_workspace(max(nodes, held_nodes), max(depth, held_depth))
         _scratch.work = work
     return work
 
@@ -90,6 +88,8 @@ class UctValueIteration:
         budget = trajectories_per_step if updates_per_step is None else updates_per_step
         if budget is None or budget < 0 or depth < 1:
             raise ValueError("need a budget >= 0 and depth >= 1")
+        if task.env_next.shape[1] != N_ACTIONS:
+            raise ValueError(f"aVI-TAMER plans over the grid's {N_ACTIONS} moves")
         self.task = task
         self.gamma = float(gamma)
         self.trajectories_per_step = trajectories_per_step
@@ -120,7 +120,7 @@ class UctValueIteration:
             self.depth,
             self.c,
             priority,
-            scratch_workspace(self._nodes, self.depth, self.Q.shape[1]),
+            scratch_workspace(self._nodes, self.depth),
         )
         self.last_trajectories = int(trajectories)
         return int(updates)

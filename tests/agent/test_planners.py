@@ -11,7 +11,7 @@ import pytest
 from agent.features import FloatArray
 from agent.gridworld import DOWN, LEFT, RIGHT, UP, Task, TaskSpec, make_task
 from agent.planners import RelativeValueIteration, UctValueIteration, ValueIteration
-from agent.planners.kernels import uct_planning, uct_workspace
+from agent.planners.kernels import root_tries, uct_planning, uct_workspace
 from agent.planners.uct import UcbConstant, ucb_constant_value
 
 from .conftest import tiny_task
@@ -212,7 +212,7 @@ def root_visits(gamma: float, ucb_constant: UcbConstant, trajectories: int) -> l
     task = make_task(TaskSpec())
     H = np.zeros((30, 4))
     H[task.start, RIGHT] = 10.0
-    work = uct_workspace(trajectories + 1, 1, 4)
+    work = uct_workspace(trajectories + 1, 1)
     c = ucb_constant_value(ucb_constant, gamma)
     Q = np.zeros((30, 4))
     uct_planning(
@@ -229,8 +229,7 @@ def root_visits(gamma: float, ucb_constant: UcbConstant, trajectories: int) -> l
         np.zeros((30, 4)),
         work,
     )
-    n_edge = work[3]
-    return [float(n) for n in n_edge[0]]
+    return [float(n) for n in root_tries(work)]
 
 
 def test_at_gamma_1_the_code_constant_tries_the_least_tried_action() -> None:
