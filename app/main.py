@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import sys
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
@@ -56,12 +57,13 @@ def prepare_database(settings: Settings) -> Database:
 
 
 def create_app(
-    settings: Settings | None = None, *, manage_collector: bool = False, seat: str | None = None
+    settings: Settings | None = None, *, server_process: bool = False, seat: str | None = None
 ) -> FastAPI:
-    """The app. ``manage_collector`` (for a server process, not for tests that make many apps)
-    installs the server's garbage-collection policy (``app.collector``): CPython's own full
-    collections would stall every session's step loop under load. ``seat``: where a server
-    process listens (``app.leases.seat_of``); it takes over its predecessor's leases there."""
+    """The app. ``server_process`` (for a server process, not for tests that make many apps)
+    installs the server's garbage-collection policy (``app.collector``: CPython's own full
+    collections would stall every session's step loop under load) and its thread switch
+    interval (``Settings.switch_interval_ms``). ``seat``: where a server process listens
+    (``app.leases.seat_of``); it takes over its predecessor's leases there."""
     settings = settings or get_settings()
 
     @asynccontextmanager
@@ -74,7 +76,10 @@ def create_app(
         await manager.start()
         app.state.services = Services(settings, db, recorder, manager)
         app.state.report_jobs = ReportJobs()
-        collector = CollectorPolicy(settings.gc_full_every_s) if manage_collector else None
+        collector = CollectorPolicy(settings.gc_full_every_s) if server_process else None
+        switch_interval = sys.getswitchinterval()
+        if server_process:
+            sys.setswitchinterval(settings.switch_interval_ms / 1000)
         if collector is not None:
             collector.install()
             manager.collector_pauses = collector.pauses
@@ -86,6 +91,7 @@ def create_app(
             await manager.shutdown()
             if collector is not None:
                 collector.uninstall()
+            sys.setswitchinterval(switch_interval)
             await recorder.stop()
             db.dispose()
 

@@ -4,6 +4,7 @@ and a run planned that way is the run its log replays to."""
 from __future__ import annotations
 
 import os
+import sys
 import threading
 
 import pytest
@@ -28,6 +29,19 @@ def test_planning_threads_run_below_the_event_loop(client: TestClient) -> None:
     pool = services(client).sessions.planners
     niceness = pool.submit(lambda: os.getpriority(os.PRIO_PROCESS, threading.get_native_id()))
     assert niceness.result(timeout=5) == os.getpriority(os.PRIO_PROCESS, 0) + 10
+
+
+def test_a_server_process_switches_threads_at_its_interval_and_restores_it(
+    database_url: str,
+) -> None:
+    before = sys.getswitchinterval()
+    settings = make_settings(database_url, switch_interval_ms=0.5)
+    with TestClient(create_app(settings, server_process=True)) as client:
+        assert client.get("/healthz").status_code == 200
+        assert sys.getswitchinterval() == pytest.approx(0.0005)
+    assert sys.getswitchinterval() == before
+    with TestClient(create_app(settings)):  # an app made by a test leaves it alone
+        assert sys.getswitchinterval() == before
 
 
 def test_avi_steps_are_planned_off_the_loop_and_replay_exactly(
