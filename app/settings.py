@@ -47,8 +47,8 @@ class Settings(BaseSettings):
     """Threads that run aVI-TAMER's planning off the event loop (default: one per core)."""
     switch_interval_ms: float = Field(default=1.0, gt=0)
     """How long a server process's thread may hold the interpreter while another waits
-    (``sys.setswitchinterval``; CPython's default is 5 ms). A planning thread returning from
-    its kernel waits this long for the event loop to let it go on, so a short interval keeps
+    (``sys.setswitchinterval``; CPython's default is 5 ms). A planning thread back from its
+    kernel may wait this long for the busy event loop to let it go on: a short interval keeps
     both cores planning under load."""
     practice_steps: int = Field(default=60, ge=1)
     control_goals: int = Field(default=2, ge=1)

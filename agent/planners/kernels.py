@@ -14,6 +14,8 @@ import math
 import numpy as np
 from numba import njit
 
+from agent.gridworld import N_ACTIONS
+
 
 @njit(cache=True, nogil=True)
 def value_iteration_sweeps(V, H, T, absorbing, gamma, n_sweeps):  # type: ignore[no-untyped-def]
@@ -107,15 +109,10 @@ def _best_action(Q, s, priority, candidates_mask, bonus_numerator, counts, c):  
 
 @njit(cache=True, nogil=True, inline="always")
 def _max_value(Q, s):  # type: ignore[no-untyped-def]
-    """max_a Q(s, a), pairwise for four actions: a shorter dependency chain than a running
+    """max_a Q(s, a) over the four moves, pairwise: a shorter dependency chain than a running
     maximum, and the same value (the maximum of floats without NaN does not depend on the
     order, but for the sign of a zero, which compares equal)."""
-    if Q.shape[1] == 4:
-        return max(max(Q[s, 0], Q[s, 1]), max(Q[s, 2], Q[s, 3]))
-    best = Q[s, 0]
-    for a in range(1, Q.shape[1]):
-        best = max(best, Q[s, a])
-    return best
+    return max(max(Q[s, 0], Q[s, 1]), max(Q[s, 2], Q[s, 3]))
 
 
 # A tree node is a row of ``tree``: its state, its visits, how many of its actions have been
@@ -123,8 +120,6 @@ def _max_value(Q, s):  # type: ignore[no-untyped-def]
 # (NO_NODE), or an entry of the roll-out chains (``_chain_link``).
 STATE, VISITS, TRIED, CHILD = 0, 1, 2, 3
 NO_NODE = -1
-N_ACTIONS = 4
-"""The kernel is written for the grid's four moves (the backup's maximum spelled out)."""
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -144,7 +139,7 @@ def uct_planning(  # type: ignore[no-untyped-def]
     depth); once all are tried, UCB: Q(s,a) + c·sqrt(ln n(node) / n(node,a)). On the way back
     each transition gets Q(s,a) ← Ĥ(s,a) + γ max_a' Q(s',a'), 0 beyond an absorbing state
     (step size 1: transitions and the policy are deterministic). A trajectory ends at depth
-    ``depth`` or at an absorbing state. Four actions (``N_ACTIONS``).
+    ``depth`` or at an absorbing state. Written for the grid's four moves (``N_ACTIONS``).
 
     Stops after ``max_trajectories`` trajectories or ``max_updates`` TD updates, whichever
     comes first (a trajectory is cut short to stay within ``max_updates``), and returns

@@ -28,9 +28,9 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 
 from agent.features import FloatArray
-from agent.gridworld import Task
+from agent.gridworld import N_ACTIONS, Task
 from agent.planners.base import as_float_array
-from agent.planners.kernels import N_ACTIONS, uct_planning, uct_workspace, workspace_capacity
+from agent.planners.kernels import uct_planning, uct_workspace, workspace_capacity
 
 UcbConstant = Literal["paper", "code"] | float
 
