@@ -41,9 +41,6 @@ class TargetBehaviour:
     wanted: tuple[tuple[Cell, int], ...]
     """The cells the behaviour judges and the move wanted in each, row by row."""
 
-    def wanted_in(self, cell: Cell) -> int | None:
-        return dict(self.wanted).get(cell)
-
     def to_dict(self) -> dict[str, Any]:
         return {
             "name": self.name,

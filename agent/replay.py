@@ -8,12 +8,16 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 from agent.credit import FinishedStep
 from agent.engine import RunFinished, RunSpec, SessionEngine, StepTaken
 from agent.events import EngineEvent, KeyPress, Paused, Resumed, Shown, StepDue
+
+if TYPE_CHECKING:
+    from agent.gridworld import Task
+    from agent.learner import Learner
 
 
 def events_from_log(
@@ -47,6 +51,34 @@ def events_from_log(
         events.append((after_ordinal + 0.5, number, kind(p.get("participant_time"))))
     events.sort(key=lambda e: (e[0], e[1]))
     return _steps_before_pauses([e for _, _, e in events])
+
+
+def drive_logged_moves(
+    task: Task,
+    learners: Sequence[Learner],
+    steps: Sequence[Mapping[str, Any]],
+    presses: Sequence[Mapping[str, Any]],
+) -> Iterator[tuple[int, int]]:
+    """Put ``learners`` through a logged run: each step forced to the logged move from the
+    logged cell, with the run's reports and presses in the order the live driver applied
+    them. Yields ``(state, action)`` after each step is taken, so that the caller can look
+    at the learners then (analysis: heat maps, a target behaviour's agreement)."""
+    by_index = {s["index"]: s for s in steps}
+    taken = 0
+    for event in events_from_log(steps, presses):
+        if isinstance(event, StepDue):
+            logged = by_index[taken]
+            state = task.state_of((logged["x"], logged["y"]))
+            for learner in learners:
+                learner.act(state, event.now, forced=logged["action"])
+            taken += 1
+            yield state, logged["action"]
+        elif isinstance(event, Shown):
+            for learner in learners:
+                learner.step_shown(event.step, event.time)
+        elif isinstance(event, KeyPress):
+            for learner in learners:
+                learner.key_press(event.seq, event.value, event.time, event.step_on_screen)
 
 
 def _steps_before_pauses(events: list[EngineEvent]) -> list[EngineEvent]:

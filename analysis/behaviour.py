@@ -13,10 +13,9 @@ from scipy import stats
 
 from agent.behaviours import agreement
 from agent.engine import RunSpec
-from agent.events import KeyPress, Shown, StepDue
 from agent.gridworld import make_task
 from agent.learner import Learner
-from agent.replay import events_from_log
+from agent.replay import drive_logged_moves
 from analysis.effects import CONFIDENCE
 
 EVERY = 10
@@ -42,26 +41,14 @@ def agreement_by_step(
         return None
     task = make_task(spec.task)
     learner = Learner(task, spec.learner, run["seed"])
-    by_index = {s["index"]: s for s in steps}
 
     def measured() -> float:
         return agreement(behaviour, lambda cell: learner.greedy_actions(task.state_of(cell)))
 
     curve: list[float] = []
-    taken = 0
-    for event in events_from_log(steps, presses):
-        if isinstance(event, StepDue):
-            logged = by_index[taken]
-            learner.act(
-                task.state_of((logged["x"], logged["y"])), event.now, forced=logged["action"]
-            )
-            taken += 1
-            if taken % EVERY == 0:
-                curve.append(measured())
-        elif isinstance(event, Shown):
-            learner.step_shown(event.step, event.time)
-        elif isinstance(event, KeyPress):
-            learner.key_press(event.seq, event.value, event.time, event.step_on_screen)
+    for taken, _ in enumerate(drive_logged_moves(task, [learner], steps, presses), start=1):
+        if taken % EVERY == 0:
+            curve.append(measured())
     learner.finish(run.get("end_participant_time"))
     return RunAgreement(curve, measured())
 
@@ -82,9 +69,9 @@ class AgreementCurve:
 
 def agreement_curve(condition: str, runs: list[RunAgreement]) -> AgreementCurve:
     curves = [r.by_step or [r.final] for r in runs]
-    length = max((len(c) for c in curves), default=0)
     if not curves:
         return AgreementCurve(condition, 0, [], [], [], [], [])
+    length = max(len(c) for c in curves)
     matrix = np.array([c + [c[-1]] * (length - len(c)) for c in curves])
     mean = matrix.mean(axis=0)
     half = np.zeros(length)

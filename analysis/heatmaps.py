@@ -9,11 +9,10 @@ from typing import Any
 
 from agent.config import LearnerConfig
 from agent.engine import RunSpec
-from agent.events import KeyPress, Shown, StepDue
 from agent.gridworld import Cell, GridMap, make_task, shortest_path_lengths
 from agent.learner import Learner
 from agent.posttraining import greedy_reward_path_is_optimal
-from agent.replay import events_from_log
+from agent.replay import drive_logged_moves
 
 VI_SWEEPS = 2000
 AVI_TRAJECTORIES = 1000
@@ -55,31 +54,17 @@ def heat_map(
         ucb_constant=avi_settings.ucb_constant,
     )
     learners = [Learner(task, vi_config, run["seed"]), Learner(task, avi_config, run["seed"])]
-    by_index = {s["index"]: s for s in steps}
-    taken = 0
-    for event in events_from_log(steps, presses):
-        if isinstance(event, StepDue):
-            logged = by_index[taken]
-            state = task.state_of((logged["x"], logged["y"]))
-            for learner in learners:
-                learner.act(state, event.now, forced=logged["action"])
-            taken += 1
-            if greedy_reward_path_is_optimal(task, learners[0].H, optimal):
-                after = task.position_after(state, logged["action"])
-                return HeatMap(
-                    run["id"],
-                    taken - 1,
-                    task.cells[after],
-                    time_to_goal,
-                    dict(zip(task.cells, learners[0].state_values().tolist(), strict=True)),
-                    dict(zip(task.cells, learners[1].state_values().tolist(), strict=True)),
-                    task.grid,
-                    None if task.pit is None else task.cells[task.pit],
-                )
-        elif isinstance(event, Shown):
-            for learner in learners:
-                learner.step_shown(event.step, event.time)
-        elif isinstance(event, KeyPress):
-            for learner in learners:
-                learner.key_press(event.seq, event.value, event.time, event.step_on_screen)
+    for step, (state, action) in enumerate(drive_logged_moves(task, learners, steps, presses)):
+        if greedy_reward_path_is_optimal(task, learners[0].H, optimal):
+            after = task.position_after(state, action)
+            return HeatMap(
+                run["id"],
+                step,
+                task.cells[after],
+                time_to_goal,
+                dict(zip(task.cells, learners[0].state_values().tolist(), strict=True)),
+                dict(zip(task.cells, learners[1].state_values().tolist(), strict=True)),
+                task.grid,
+                None if task.pit is None else task.cells[task.pit],
+            )
     return None
