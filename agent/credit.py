@@ -18,6 +18,21 @@ may arrive before the "shown" report of the step they credit; they are kept unti
 they can credit is finished. A press stamped before a step it would have credited was
 finished (``too_late``) loses that share, since the learner has already learned from the
 step; the credits it did give are reported, so the loss is visible in the log.
+
+**Presses lost at an episode's end** (``EpisodeEndLoss``, the default ``episode_end_credit =
+"as-run"``). The released code's agents drop some presses around a move into the water (or
+the pit), and a lost press credits no step at all:
+
+* episodic (``DPAgent``): those made after the ``agent_end`` tick, one step period after the
+  move was shown, until the next move is shown (1.8 s of the 2.6 s the move is on screen):
+  the episode's first ``agent_step`` does not step the TAMER agent (``DPAgent.java:349``)
+  and the next overwrites its press list (line 348);
+* continuing (``DPForceContAgent``): those made while the move is on screen before
+  ``agent_end``: ``endHelper`` moves them out of the press list and clears it
+  (``GeneralAgent.java:708–709``), they are never passed on (``DPForceContAgent.java:52–65``)
+  and ``stepStartHelper`` overwrites them (``GeneralAgent.java:650``).
+
+The papers do not mention it. ``"full"`` credits every press by the delay rule.
 """
 
 from __future__ import annotations
@@ -139,6 +154,28 @@ class PendingStep:
     state: int
     action: int
     shown_at: float | None = None
+    ends_episode: bool = False
+    """The move goes into the water or the pit."""
+
+
+@dataclass(frozen=True)
+class EpisodeEndLoss:
+    """When the released code lost the presses around a move that ends an episode (see the
+    module's docstring), on the participant's clock: the ``agent_end`` tick comes
+    ``end_tick_s`` (one step period) after the move is shown."""
+
+    episodic: bool
+    end_tick_s: float
+
+    def window(self, shown_at: float, next_shown_at: float | None) -> tuple[float, float]:
+        """[from, until) of the presses lost for a move shown at ``shown_at``."""
+        end_tick = shown_at + self.end_tick_s
+        if not self.episodic:
+            return shown_at, end_tick
+        return end_tick, math.inf if next_shown_at is None else next_shown_at
+
+    def to_dict(self) -> dict[str, object]:
+        return {"episodic": self.episodic, "end_tick_s": self.end_tick_s}
 
 
 @dataclass(frozen=True)
@@ -164,11 +201,14 @@ class CreditAssigner:
     clock: float = -math.inf
     last_finished_step: int = -1
     finished_until: float = -math.inf
+    episode_end_loss: EpisodeEndLoss | None = None
+    """Presses lost around a move that ends an episode, as in the released code; ``None``:
+    none lost."""
 
-    def add_step(self, step: int, state: int, action: int) -> None:
+    def add_step(self, step: int, state: int, action: int, ends_episode: bool = False) -> None:
         if step != self.last_finished_step + 1 + len(self.steps):
             raise ValueError(f"step {step} registered out of order")
-        self.steps.append(PendingStep(step, state, action))
+        self.steps.append(PendingStep(step, state, action, ends_episode=ends_episode))
 
     def step_shown(self, step: int, time: float) -> None:
         for pending in self.steps:
@@ -224,12 +264,28 @@ class CreditAssigner:
         self.presses.clear()
         return done
 
+    def _lost_windows(self) -> list[tuple[float, float]]:
+        """The windows of lost presses of the pending steps. Every press a pending step can
+        still be credited by falls in a window of a pending step, or in none: a step's
+        window closes before its successor can be finished."""
+        loss = self.episode_end_loss
+        if loss is None:
+            return []
+        windows = []
+        for i, pending in enumerate(self.steps):
+            if pending.ends_episode and pending.shown_at is not None:
+                windows.append(loss.window(pending.shown_at, self._interval(i)[1]))
+        return windows
+
     def _finish_first(self, start: float | None, end: float | None) -> FinishedStep:
+        lost = self._lost_windows()
         pending = self.steps.pop(0)
         credits: list[tuple[int, float]] = []
         label = 0.0
         if start is not None and end is not None:
             for press in self.presses:
+                if any(low <= press.time < high for low, high in lost):
+                    continue
                 share = interval_credit(self.delay, press.time, start, end)
                 if share > 0.0:
                     credits.append((press.seq, share))
@@ -246,13 +302,15 @@ class CreditAssigner:
         self.presses = [p for p in self.presses if p.time > horizon]
 
     def to_dict(self) -> dict[str, object]:
+        loss = self.episode_end_loss
         return {
             "delay": self.delay.to_dict(),
-            "steps": [[s.step, s.state, s.action, s.shown_at] for s in self.steps],
+            "steps": [[s.step, s.state, s.action, s.shown_at, s.ends_episode] for s in self.steps],
             "presses": [[p.seq, p.value, p.time, p.step_on_screen] for p in self.presses],
             "clock": None if self.clock == -math.inf else self.clock,
             "last_finished_step": self.last_finished_step,
             "finished_until": None if self.finished_until == -math.inf else self.finished_until,
+            "episode_end_loss": None if loss is None else loss.to_dict(),
         }
 
     @classmethod
@@ -267,11 +325,16 @@ class CreditAssigner:
         until = data["finished_until"]
         last = data["last_finished_step"]
         assert isinstance(last, int)
+        loss = data.get("episode_end_loss")  # absent: stored before any press was lost
         return cls(
             delay=delay_from_dict(delay_data),
-            steps=[PendingStep(int(s[0]), int(s[1]), int(s[2]), s[3]) for s in steps],
+            steps=[
+                PendingStep(int(s[0]), int(s[1]), int(s[2]), s[3], bool(s[4:5] and s[4]))
+                for s in steps
+            ],
             presses=[Press(int(p[0]), float(p[1]), float(p[2]), int(p[3])) for p in presses],
             clock=-math.inf if clock is None else float(clock),  # type: ignore[arg-type]
             last_finished_step=last,
             finished_until=-math.inf if until is None else float(until),  # type: ignore[arg-type]
+            episode_end_loss=None if not isinstance(loss, dict) else EpisodeEndLoss(**loss),
         )

@@ -17,6 +17,7 @@ from agent.credit import FinishedStep
 from agent.events import EngineEvent, KeyPress, Paused, Resumed, Shown, StepDue
 from agent.gridworld import Cell, Task, TaskSpec, make_task
 from agent.learner import Learner
+from agent.timing import StudyClock
 
 END_GOALS = "goals"
 END_STEPS = "steps"
@@ -48,17 +49,21 @@ class StopRule:
 
 @dataclass(frozen=True)
 class RunSpec:
-    """Everything that defines a run: task variant, learner and stop rule."""
+    """Everything that defines a run: task variant, learner, stop rule and the schedule it
+    is driven at (the learner counts value iteration's sweeps and the episode end's lost
+    presses from it)."""
 
     task: TaskSpec = field(default_factory=TaskSpec)
     learner: LearnerConfig = field(default_factory=LearnerConfig)
     stop: StopRule = field(default_factory=StopRule)
+    timing: StudyClock = field(default_factory=StudyClock)
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "task": self.task.to_dict(),
             "learner": self.learner.to_dict(),
             "stop": self.stop.to_dict(),
+            "timing": self.timing.to_dict(),
         }
 
     @classmethod
@@ -67,6 +72,7 @@ class RunSpec:
             TaskSpec.from_dict(data["task"]),
             LearnerConfig.from_dict(data["learner"]),
             StopRule.from_dict(data["stop"]),
+            StudyClock.of(data),
         )
 
 
@@ -186,7 +192,7 @@ class SessionEngine:
         self.spec = spec
         self.seed = seed
         self.task: Task = make_task(spec.task)
-        self.learner = Learner(self.task, spec.learner, seed)
+        self.learner = Learner(self.task, spec.learner, seed, spec.timing)
         self.position = self.task.start
         self.steps = 0
         self.episode = 0

@@ -20,11 +20,12 @@ from typing import Any
 import numpy as np
 
 from agent.config import LearnerConfig
-from agent.credit import CreditAssigner, FinishedStep, Press
+from agent.credit import CreditAssigner, EpisodeEndLoss, FinishedStep, Press
 from agent.features import FloatArray, state_features
 from agent.gridworld import Task, TaskSpec, make_task
 from agent.planners import UctValueIteration, build_planner, planner_from_dict
 from agent.reward_model import build_reward_model
+from agent.timing import StudyClock
 
 SNAPSHOT_VERSION = 1
 
@@ -41,23 +42,34 @@ class Decision:
 
 
 class Learner:
-    def __init__(self, task: Task, config: LearnerConfig, seed: int) -> None:
+    def __init__(
+        self, task: Task, config: LearnerConfig, seed: int, clock: StudyClock | None = None
+    ) -> None:
         self.task = task
         self.config = config
         self.seed = seed
+        self.clock = clock or StudyClock()
+        """The schedule the run is driven at: what the released code did by elapsed time
+        (sweeps, the ``agent_end`` tick) is counted from it."""
         self.rng = np.random.Generator(np.random.PCG64(seed))
-        self.features = state_features(task, config.rbf_width, config.bias_feature)
+        self.features = state_features(task, config.rbf_width, config.bias_feature, config.rbf_exp)
         self.model = build_reward_model(
             config.reward_model, self.features, task.cells, config.learning_rate
         )
-        self.credit = CreditAssigner(config.delay.build())
+        loss = (
+            EpisodeEndLoss(task.spec.episodic, self.clock.step_s)
+            if config.episode_end_credit == "as-run"
+            else None
+        )
+        self.credit = CreditAssigner(config.delay.build(), episode_end_loss=loss)
         self.planner = build_planner(task, config)
         self.H: FloatArray = self.model.table()
         self.steps_taken = 0
         self.td_updates_total = 0
-        self.pending_plan: tuple[int, FloatArray] | None = None
-        """The planning a step left for the driver to run: (from state, priorities). Ĥ cannot
-        change meanwhile (nothing that learns may run until the plan has)."""
+        self.pending_plan: tuple[int, FloatArray, float] | None = None
+        """The planning a step left for the driver to run: (from state, priorities, the
+        step's scheduled seconds). Ĥ cannot change meanwhile (nothing that learns may run
+        until the plan has)."""
 
     # --- events -------------------------------------------------------------------------
     def step_shown(self, step: int, participant_time: float) -> None:
@@ -97,17 +109,24 @@ class Learner:
         finished = self._learn(self.credit.finish_ready())
         action = self._greedy_action(state) if forced is None else forced
         step = self.steps_taken
-        self.credit.add_step(step, state, action)
+        ends_episode = bool(self.task.terminal[self.task.env_next[state, action]])
+        self.credit.add_step(step, state, action, ends_episode)
         self.steps_taken += 1
-        self.pending_plan = (self.task.position_after(state, action), self._priority())
+        root = (
+            state
+            if self.config.avi_plan_from == "acted-in"
+            else self.task.position_after(state, action)
+        )
+        seconds = self.clock.seconds_to_next_step(ends_episode)
+        self.pending_plan = (root, self._priority(), seconds)
         td_updates = self.run_pending_plan() if plan else 0
         return Decision(step, state, action, tuple(finished), td_updates)
 
     def run_pending_plan(self) -> int:
         """The planning left pending by ``act(plan=False)``; returns its TD updates."""
         assert self.pending_plan is not None, "no planning is pending"
-        state, priority = self.pending_plan
-        updates = self.planner.plan(self.H, state, priority)
+        state, priority, seconds = self.pending_plan
+        updates = self.planner.plan(self.H, state, priority, seconds)
         self.td_updates_total += updates
         self.pending_plan = None
         return updates
@@ -185,6 +204,7 @@ class Learner:
             "task": self.task.spec.to_dict(),
             "config": self.config.to_dict(),
             "seed": self.seed,
+            "clock": self.clock.to_dict(),
             "rng": self.rng.bit_generator.state,
             **self.model.to_dict(),  # the linear model's "weights", k-NN's "samples"
             "credit": self.credit.to_dict(),
@@ -198,7 +218,8 @@ class Learner:
         if data.get("version") != SNAPSHOT_VERSION:
             raise ValueError(f"unsupported snapshot version {data.get('version')!r}")
         task = make_task(TaskSpec.from_dict(data["task"]))
-        learner = cls(task, LearnerConfig.from_dict(data["config"]), int(data["seed"]))
+        clock = StudyClock.of({"timing": data.get("clock")})
+        learner = cls(task, LearnerConfig.from_dict(data["config"]), int(data["seed"]), clock)
         learner.rng.bit_generator.state = data["rng"]
         learner.model.load(data)
         learner.credit = CreditAssigner.from_dict(data["credit"])

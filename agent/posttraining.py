@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from agent.config import LearnerConfig
-from agent.features import FloatArray, state_features
+from agent.features import FloatArray, RbfExp, state_features
 from agent.gridworld import (
     N_ACTIONS,
     Cell,
@@ -33,6 +33,7 @@ from agent.planners import (
 )
 from agent.planners.kernels import max_plus_closure, value_iteration_walks
 from agent.reward_model import build_reward_model
+from agent.timing import STEP_S
 
 OFF_PATH_STARTS = 10
 """000's off-path test starts from the 10 states off Loop-Maze's path."""
@@ -124,8 +125,8 @@ def task_of(spec: TaskSpec) -> Task:
 
 
 @functools.lru_cache(maxsize=32)
-def features_of(spec: TaskSpec, width: Any, bias: float) -> FloatArray:
-    features = state_features(task_of(spec), width, bias)
+def features_of(spec: TaskSpec, width: Any, bias: float, exp: RbfExp) -> FloatArray:
+    features = state_features(task_of(spec), width, bias, exp)
     features.setflags(write=False)
     return features
 
@@ -160,7 +161,8 @@ class TrainedAgent:
 
     def reward_table(self, task: Task) -> FloatArray:
         """Ĥ on ``task`` (the features of a cell are the same on every variant of the map)."""
-        features = features_of(task.spec, self.config.rbf_width, self.config.bias_feature)
+        config = self.config
+        features = features_of(task.spec, config.rbf_width, config.bias_feature, config.rbf_exp)
         if self.config.reward_model == "linear":
             weights = np.asarray(self.model["weights"], dtype=np.float64)
             return np.ascontiguousarray(features @ weights.T)
@@ -190,8 +192,8 @@ def value_iteration_walks_to_goal(
     its sweeps cover every state whatever the agent's position, so the walks share V."""
     steps = value_iteration_walks(
         planner.V.copy(), H, task.model_next, task.absorbing, planner.gamma,
-        planner.sweeps_per_step, task.env_next, task.terminal, task.start, task.goal,
-        np.array(starts, dtype=np.int64), limit,
+        planner.sweeps_during(STEP_S), planner.order, task.env_next, task.terminal,
+        task.start, task.goal, np.array(starts, dtype=np.int64), limit,
     )  # fmt: skip
     return [None if k < 0 else int(k) for k in steps]
 

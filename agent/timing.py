@@ -7,19 +7,49 @@ the water (or the pit) is drawn at its tick; the next tick only ends the episode
 its timer; the first tick after the pause starts the environment (the robot is drawn at the
 start) and the one after it is the agent's first move. The agent's step that reached the
 water is not closed until that first move (``agent_end`` records no end of the time step;
-``agent_start`` does), so it stays creditable throughout: 2·0.8 + 1.0 = 2.6 s, of which the
-first 1.8 s show the robot at the water and the last 0.8 s at the start.
+``agent_start`` does), so it is on screen 2·0.8 + 1.0 = 2.6 s, of which the first 1.8 s
+show the robot at the water and the last 0.8 s at the start. Presses during part of that
+time were lost in the code (``agent.credit``, ``EpisodeEndLoss``): the ``agent_end`` tick
+divides it, one step period after the move.
 
-The live driver, the simulation and the bots all take their timing from here; replays need
-none (events carry their own times).
+The live driver, the simulation and the bots take their timing from here, and the learner
+its clock (``StudyClock``): where the code did something by elapsed time (value iteration's
+sweeps, the ``agent_end`` tick), the learner counts it from this schedule, never a clock.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
 
 STEP_S = 0.8
 """The agent takes one step every 0.8 s (000, 001; the code's stepDurInMilliSecs)."""
 EPISODE_END_PAUSE_S = 1.0
 """The pause after an episode ends (the code's RunLocalExperiment.PAUSE_DUR_AFTER_EP)."""
+
+
+@dataclass(frozen=True)
+class StudyClock:
+    """The schedule a run is driven at: its step period and the pause after the water."""
+
+    step_s: float = STEP_S
+    episode_end_pause_s: float = EPISODE_END_PAUSE_S
+
+    def __post_init__(self) -> None:
+        if not (self.step_s > 0 and self.episode_end_pause_s >= 0):
+            raise ValueError("the step period must be positive and the pause >= 0")
+
+    def seconds_to_next_step(self, reached_end: bool) -> float:
+        return seconds_to_next_step(reached_end, self.step_s, self.episode_end_pause_s)
+
+    def to_dict(self) -> dict[str, float]:
+        return timing_record(self.step_s, self.episode_end_pause_s)
+
+    @classmethod
+    def of(cls, run_spec: dict[str, Any]) -> StudyClock:
+        """The clock a run (or a condition's spec) says it is driven at; the study's if it
+        does not say."""
+        return cls(*timing_of(run_spec))
 
 
 def timing_record(step_s: float = STEP_S, pause_s: float = EPISODE_END_PAUSE_S) -> dict[str, float]:

@@ -14,8 +14,9 @@ class Planner(Protocol):
     heavy: ClassVar[bool]
     """A step's planning takes long enough (milliseconds) to be worth another thread."""
 
-    def plan(self, H: FloatArray, state: int, priority: FloatArray) -> int:
-        """One step's worth of planning from ``state``; returns the TD updates performed."""
+    def plan(self, H: FloatArray, state: int, priority: FloatArray, seconds: float = ...) -> int:
+        """One step's worth of planning from ``state`` for a step on screen ``seconds`` of
+        the schedule; returns the TD updates performed."""
         ...
 
     def action_values(self, H: FloatArray, state: int) -> FloatArray:

@@ -18,14 +18,15 @@ from agent.gridworld import N_ACTIONS
 
 
 @njit(cache=True, nogil=True)
-def value_iteration_sweeps(V, H, T, absorbing, gamma, n_sweeps):  # type: ignore[no-untyped-def]
+def value_iteration_sweeps(V, H, T, absorbing, gamma, n_sweeps, order):  # type: ignore[no-untyped-def]
     """In-place (Gauss–Seidel) sweeps: V(s) = max_a H(s,a) + γ V(T(s,a)); V = 0 if absorbing.
 
-    Within a sweep, later states already see this sweep's values (main paper, footnote 4).
+    Each sweep visits the states in ``order``; within a sweep, later states already see this
+    sweep's values (main paper, footnote 4), so the order matters until V has converged.
     """
-    n_states, n_actions = H.shape
+    n_actions = H.shape[1]
     for _ in range(n_sweeps):
-        for s in range(n_states):
+        for s in order:
             if absorbing[s]:
                 V[s] = 0.0
                 continue
@@ -35,7 +36,7 @@ def value_iteration_sweeps(V, H, T, absorbing, gamma, n_sweeps):  # type: ignore
                 if q > best:
                     best = q
             V[s] = best
-    return n_sweeps * n_states * n_actions
+    return n_sweeps * order.shape[0] * n_actions
 
 
 @njit(cache=True, nogil=True)
@@ -320,7 +321,7 @@ def warm_up() -> None:
     H = np.zeros((2, 4))
     T = np.zeros((2, 4), dtype=np.int64)
     absorbing = np.zeros(2, dtype=np.bool_)
-    value_iteration_sweeps(np.zeros(2), H, T, absorbing, 0.9, 1)
+    value_iteration_sweeps(np.zeros(2), H, T, absorbing, 0.9, 1, np.arange(2))
     relative_value_iteration_sweeps(np.zeros(2), H, T, absorbing, 0, 0.5, 1)
     work = uct_workspace(5, 2)
     uct_planning(np.zeros((2, 4)), H, T, absorbing, 0.9, 0, 2, 4, 2, 1.0, np.zeros((2, 4)), work)
@@ -328,7 +329,7 @@ def warm_up() -> None:
 
 @njit(cache=True, nogil=True)
 def value_iteration_walks(  # type: ignore[no-untyped-def]
-    V, H, T, absorbing, gamma, n_sweeps, env_next, terminal, start, goal, starts, limit
+    V, H, T, absorbing, gamma, n_sweeps, order, env_next, terminal, start, goal, starts, limit
 ):
     """Post-training walks of a value-iteration agent from several starts: at each step every
     walker takes the greedy action on V (the first of equal values), then V gets one step's
@@ -366,7 +367,7 @@ def value_iteration_walks(  # type: ignore[no-untyped-def]
             break
         if not settled:
             before[:] = V
-            value_iteration_sweeps(V, H, T, absorbing, gamma, n_sweeps)
+            value_iteration_sweeps(V, H, T, absorbing, gamma, n_sweeps, order)
             # sweeps that changed nothing change nothing again: V is the same from here on
             settled = np.array_equal(before, V)
     return result

@@ -34,7 +34,13 @@ PLANNERS: dict[str, PlannerEntry] = {
             "vi",
             "VI-TAMER",
             ValueIteration,
-            lambda task, c: ValueIteration(task, c.gamma, c.vi_sweeps_per_step),
+            lambda task, c: ValueIteration(
+                task,
+                c.gamma,
+                c.vi_sweeps_per_step,
+                sweep_interval_s=c.vi_sweep_interval_s,
+                order=c.vi_sweep_order,
+            ),
         ),
         PlannerEntry(
             "avi",

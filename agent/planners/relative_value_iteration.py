@@ -21,6 +21,7 @@ from agent.features import FloatArray
 from agent.gridworld import Task
 from agent.planners.base import as_float_array
 from agent.planners.kernels import relative_value_iteration_sweeps
+from agent.timing import STEP_S
 
 
 class RelativeValueIteration:
@@ -36,8 +37,8 @@ class RelativeValueIteration:
         self.V: FloatArray = np.zeros(task.n_states)
         self.gain = 0.0
 
-    def plan(self, H: FloatArray, state: int, priority: FloatArray) -> int:
-        del state, priority
+    def plan(self, H: FloatArray, state: int, priority: FloatArray, seconds: float = STEP_S) -> int:
+        del state, priority, seconds  # a count of sweeps a step, from no root
         if self.sweeps_per_step:
             self.gain = float(
                 relative_value_iteration_sweeps(

@@ -31,6 +31,7 @@ from agent.features import FloatArray
 from agent.gridworld import N_ACTIONS, Task
 from agent.planners.base import as_float_array
 from agent.planners.kernels import uct_planning, uct_workspace, workspace_capacity
+from agent.timing import STEP_S
 
 UcbConstant = Literal["paper", "code"] | float
 
@@ -102,7 +103,8 @@ class UctValueIteration:
         self._nodes = most_updates + 1  # a step's tree has a node per TD update at most
         self.last_trajectories = 0
 
-    def plan(self, H: FloatArray, state: int, priority: FloatArray) -> int:
+    def plan(self, H: FloatArray, state: int, priority: FloatArray, seconds: float = STEP_S) -> int:
+        del seconds  # a count of trajectories a step, however long it is on screen
         if self.trajectories_per_step is not None:
             most_trajectories, most_updates = self.trajectories_per_step, np.iinfo(np.int64).max
         else:

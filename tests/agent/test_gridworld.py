@@ -204,6 +204,8 @@ def test_the_big_maze_defeats_40_sweeps_a_step() -> None:
     V = np.zeros(task.n_states)
     sweeps = 0
     while not greedy_is_optimal(V):
-        value_iteration_sweeps(V, H, task.model_next, task.absorbing, 0.99, 1)
+        value_iteration_sweeps(
+            V, H, task.model_next, task.absorbing, 0.99, 1, np.arange(task.n_states)
+        )
         sweeps += 1
     assert sweeps == 54
