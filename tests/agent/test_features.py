@@ -19,10 +19,10 @@ def column(cell: tuple[int, int]) -> int:
         ("paper", math.exp(-10), math.exp(-20), math.exp(-40)),
     ],
 )
-def test_rbf_activations_match_closed_form(
+def test_exact_rbf_activations_match_closed_form(
     loop_maze: Task, width: str, adjacent: float, diagonal: float, two_away: float
 ) -> None:
-    phi = state_features(loop_maze, width)  # type: ignore[arg-type]
+    phi = state_features(loop_maze, width, exp="exact")  # type: ignore[arg-type]
     row = phi[loop_maze.state_of((2, 3))]
     assert row[column((2, 3))] == pytest.approx(1.0)
     assert row[column((3, 3))] == pytest.approx(adjacent, rel=1e-12)

@@ -75,7 +75,8 @@ def test_the_fit_recovers_the_trainers_that_made_the_logs() -> None:
     assert mean("reward_optimal") == pytest.approx(0.8, abs=0.06)
     adaptations = {p.adaptation for p in profiles}  # one, the pilot's
     assert len(adaptations) == 1 and adaptations.pop() == pytest.approx(0.5, abs=0.15)
-    assert {p.celebration_presses for p in profiles} == {2}
+    # each pilot's from its ten arrivals at the water: one in twenty may round to 1
+    assert sum(p.celebration_presses == 2 for p in profiles) >= 19
     assert [p.burst_gap for p in profiles] == pytest.approx([0.1] * len(profiles))
 
 

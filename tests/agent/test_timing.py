@@ -5,10 +5,12 @@ pause follows, one tick draws the start, and the next tick is the first move."""
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from agent.credit import FinishedStep
 from agent.events import KeyPress, StepDue
 from agent.presets import get_preset
 from agent.simulation import simulate_session
@@ -24,8 +26,10 @@ def test_the_move_into_the_water_stays_creditable_2_6_s_and_the_start_shows_at_1
     assert seconds_to_next_step(True, 0.1, 0.0) == pytest.approx(0.2)
 
 
-def test_simulated_sessions_keep_the_study_timing_and_credit_the_goal_throughout() -> None:
+def goal_moves_of(credit: str) -> tuple[list[FinishedStep], list[KeyPress]]:
+    """A simulated continuing session's moves into the water, finished, and its presses."""
     spec = get_preset("local-bias").conditions[0].run
+    spec = replace(spec, learner=replace(spec.learner, episode_end_credit=credit))  # type: ignore[arg-type]
     rng = np.random.default_rng(4)  # a trainer who gets there
     session = simulate_session(spec, 4, get_population("crowd").draw(rng), rng)
     due = [e.now for e in session.events if isinstance(e, StepDue) and e.now is not None]
@@ -38,14 +42,41 @@ def test_simulated_sessions_keep_the_study_timing_and_credit_the_goal_throughout
     }
     goals = [finished[s.step] for s in session.steps[:-1] if s.goal]
     assert goals, "the simulated trainer never taught the agent to reach the water"
-    presses = [e for e in session.events if isinstance(e, KeyPress)]
-    fully_inside = 0
     for goal in goals:
         assert goal.start is not None and goal.end is not None
         assert goal.end - goal.start == pytest.approx(2.6, abs=0.03)  # display latency
+    return goals, [e for e in session.events if isinstance(e, KeyPress)]
+
+
+def test_with_full_credit_the_move_into_the_water_is_creditable_throughout() -> None:
+    goals, presses = goal_moves_of("full")
+    fully_inside = 0
+    for goal in goals:
+        assert goal.start is not None and goal.end is not None
         # a press whose every possible delay (0.15–0.40 s) points inside the interval
         for press in presses:
             if goal.start + 0.40 <= press.time < goal.end + 0.15:
                 assert dict(goal.credits)[press.seq] == pytest.approx(1.0)
                 fully_inside += 1
     assert fully_inside > 0
+
+
+def test_as_run_continuing_credit_loses_the_presses_before_the_episode_end_tick() -> None:
+    """DPForceContAgent: presses made while the move into the water is on screen, before
+    the agent_end tick one period later, credit nothing; those after it credit the move."""
+    goals, presses = goal_moves_of("as-run")
+    credited: dict[int, float] = {}
+    for finished in goals:
+        for seq, share in finished.credits:
+            credited[seq] = credited.get(seq, 0.0) + share
+    lost = kept = 0
+    for goal in goals:
+        assert goal.start is not None and goal.end is not None
+        for press in presses:
+            if goal.start <= press.time < goal.start + STEP_S:
+                assert press.seq not in credited
+                lost += 1
+            elif goal.start + STEP_S + 0.40 <= press.time < goal.end + 0.15:
+                assert credited[press.seq] == pytest.approx(1.0)
+                kept += 1
+    assert lost > 0 and kept > 0
