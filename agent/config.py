@@ -16,7 +16,7 @@ from typing import Any, Literal, get_args
 
 from agent.credit import DelayDistribution, GammaDelay, UniformDelay
 from agent.features import RBF_EXPS, RbfExp, RbfWidth, rbf_width_value
-from agent.planners.uct import UcbConstant, ucb_constant_value
+from agent.planners.uct import UCB_AT_GAMMA_ONE, UcbAtGammaOne, UcbConstant, ucb_constant_value
 from agent.planners.value_iteration import SWEEP_ORDERS, SweepOrder
 from agent.reward_model import REWARD_MODELS, RewardModelKind
 
@@ -108,6 +108,10 @@ class LearnerConfig:
     ucb_constant: UcbConstant = "code"
     """aVI-TAMER: ``code`` (default: the authors' code, 2·10/(1−γ), 2,000 at γ = 0.99, the limit
     c → ∞ at γ = 1, see ``agent.planners.uct``), ``paper`` (1, as the paper states) or a number."""
+    ucb_at_gamma_1: UcbAtGammaOne = "uniform"
+    """aVI-TAMER at γ = 1, where the code's constant is infinite: ``uniform`` (default: every
+    bonus infinite, a uniform pick at every visit of a node, as Java's doubles made the code,
+    ``UCTNode.java``, ``getMaxUCTActI``) or ``least-tried`` (the limit c → ∞)."""
     rvi_step_size: float = 0.5
     """RVI-TAMER: aperiodicity-transform step size τ in (0, 1]."""
     tie_tolerance: float = 0.0
@@ -144,6 +148,7 @@ class LearnerConfig:
             ("vi_sweep_order", self.vi_sweep_order, SWEEP_ORDERS),
             ("episode_end_credit", self.episode_end_credit, EPISODE_END_CREDITS),
             ("avi_plan_from", self.avi_plan_from, PLAN_FROMS),
+            ("ucb_at_gamma_1", self.ucb_at_gamma_1, UCB_AT_GAMMA_ONE),
         ):
             if value not in allowed:
                 raise ValueError(f"unknown {name} {value!r}; use one of {allowed}")
@@ -187,6 +192,7 @@ LEGACY_CHOICES: dict[str, Any] = {
     "vi_sweep_order": "rows",
     "episode_end_credit": "full",
     "avi_plan_from": "next",
+    "ucb_at_gamma_1": "least-tried",
 }
 """What a configuration stored before each choice existed ran with: its value for a stored
 configuration that does not name it (every stored configuration names ``tie_tolerance``)."""

@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import heapq
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from agent.engine import RunFinished, RunSpec, SessionEngine, StepTaken
 from agent.events import EngineEvent, KeyPress, Paused, Resumed, RunEnded, Shown, StepDue
-from agent.timing import EPISODE_END_PAUSE_S, STEP_S, seconds_to_next_step
+from agent.timing import EPISODE_END_PAUSE_S, STEP_S, StudyClock, seconds_to_next_step
 from agent.trainers import SeenStep, SimulatedTrainer, TrainerProfile
 
 DISPLAY_LATENCY = (0.004, 0.030)
@@ -58,11 +58,19 @@ def simulate_session(
     profile: TrainerProfile,
     trainer_rng: np.random.Generator,
     *,
-    step_s: float = STEP_S,
-    pause_s: float = EPISODE_END_PAUSE_S,
+    step_s: float | None = None,
+    pause_s: float | None = None,
     start_time: float = 0.0,
     leaves: Sequence[Leave] = (),
 ) -> SimulatedSession:
+    """A run driven at ``step_s`` and ``pause_s`` (the spec's own clock where not given: the
+    learner counts its sweeps and the episode ends' lost presses from that clock too)."""
+    clock = StudyClock(
+        spec.timing.step_s if step_s is None else step_s,
+        spec.timing.episode_end_pause_s if pause_s is None else pause_s,
+    )
+    spec = replace(spec, timing=clock)
+    step_s, pause_s = clock.step_s, clock.episode_end_pause_s
     engine = SessionEngine(spec, engine_seed)
     leave_after = {leave.step: leave for leave in leaves}
     trainer = SimulatedTrainer(engine.task, profile, trainer_rng)

@@ -40,7 +40,7 @@ def agreement_by_step(
     if behaviour is None:
         return None
     task = make_task(spec.task)
-    learner = Learner(task, spec.learner, run["seed"])
+    learner = Learner(task, spec.learner, run["seed"], spec.timing)
 
     def measured() -> float:
         return agreement(behaviour, lambda cell: learner.greedy_actions(task.state_of(cell)))

@@ -42,7 +42,9 @@ def heat_map(
     spec = RunSpec.from_dict(run["run_spec"])
     task = make_task(spec.task)
     optimal = int(shortest_path_lengths(task, task.goal)[task.start])
-    vi_config = replace(spec.learner, algorithm="vi", vi_sweeps_per_step=VI_SWEEPS)
+    vi_config = replace(
+        spec.learner, algorithm="vi", vi_sweep_interval_s=None, vi_sweeps_per_step=VI_SWEEPS
+    )
     # an aVI-TAMER run keeps its own UCB constant and depth; others take the defaults
     avi_settings = spec.learner if spec.learner.algorithm == "avi" else LearnerConfig()
     avi_config = replace(
@@ -53,7 +55,10 @@ def heat_map(
         avi_depth=avi_settings.avi_depth,
         ucb_constant=avi_settings.ucb_constant,
     )
-    learners = [Learner(task, vi_config, run["seed"]), Learner(task, avi_config, run["seed"])]
+    learners = [
+        Learner(task, vi_config, run["seed"], spec.timing),
+        Learner(task, avi_config, run["seed"], spec.timing),
+    ]
     for step, (state, action) in enumerate(drive_logged_moves(task, learners, steps, presses)):
         if greedy_reward_path_is_optimal(task, learners[0].H, optimal):
             after = task.position_after(state, action)

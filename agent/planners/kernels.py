@@ -109,6 +109,22 @@ def _best_action(Q, s, priority, candidates_mask, bonus_numerator, counts, c):  
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _uniform_pick(priority, s, node, visits):  # type: ignore[no-untyped-def]
+    """One of the four moves, uniformly and afresh at each visit of a node, as the code's
+    UCB picks when every bonus is infinite (γ = 1): a splitmix64 hash of the step's random
+    priority of the state, the node and its visits, so a replay draws the same."""
+    x = np.uint64(priority[s, 0] * 9007199254740992.0)  # the priority's 53 bits
+    x ^= np.uint64(node) * np.uint64(0x9E3779B97F4A7C15)
+    x ^= np.uint64(visits) << np.uint64(32)
+    x ^= x >> np.uint64(30)
+    x *= np.uint64(0xBF58476D1CE4E5B9)
+    x ^= x >> np.uint64(27)
+    x *= np.uint64(0x94D049BB133111EB)
+    x ^= x >> np.uint64(31)
+    return np.int64(x % np.uint64(N_ACTIONS))
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _max_value(Q, s):  # type: ignore[no-untyped-def]
     """max_a Q(s, a) over the four moves, pairwise: a shorter dependency chain than a running
     maximum, and the same value (the maximum of floats without NaN does not depend on the
@@ -131,7 +147,19 @@ def _chain_link(entry):  # type: ignore[no-untyped-def]
 
 @njit(cache=True, nogil=True)
 def uct_planning(  # type: ignore[no-untyped-def]
-    Q, H, T, absorbing, gamma, root, max_trajectories, max_updates, depth, c, priority, work
+    Q,
+    H,
+    T,
+    absorbing,
+    gamma,
+    root,
+    max_trajectories,
+    max_updates,
+    depth,
+    c,
+    priority,
+    work,
+    uniform_when_infinite=False,
 ):
     """aVI-TAMER's planning for one step: UCT-chosen trajectories from ``root``.
 
@@ -144,9 +172,11 @@ def uct_planning(  # type: ignore[no-untyped-def]
 
     Stops after ``max_trajectories`` trajectories or ``max_updates`` TD updates, whichever
     comes first (a trajectory is cut short to stay within ``max_updates``), and returns
-    ``(updates, trajectories)``. ``work`` is a scratch ``uct_workspace`` whose capacity covers
-    the budget; only the nodes this call creates are initialised, so a step costs what its
-    trajectories cost, not what the workspace holds.
+    ``(updates, trajectories)``. With ``c`` = ∞ (γ = 1) UCB tries the least-tried action
+    at a node, or, ``uniform_when_infinite``, picks uniformly at every visit, as the code's
+    infinite bonuses did (``_uniform_pick``). ``work`` is a scratch ``uct_workspace`` whose
+    capacity covers the budget; only the nodes this call creates are initialised, so a step
+    costs what its trajectories cost, not what the workspace holds.
 
     **Roll-outs as chains.** Once a trajectory leaves the tree it creates a new node at every
     step, each visited once with one action tried. Nearly all of a step's nodes are such, and
@@ -201,6 +231,8 @@ def uct_planning(  # type: ignore[no-untyped-def]
                 for b in range(n_actions):
                     untried[b] = tries[b] == 0
                 a = _best_action(Q, s, priority, untried, 0.0, tries, 0.0)
+            elif uniform_when_infinite and math.isinf(c):
+                a = _uniform_pick(priority, s, node, row[VISITS])
             else:
                 a = _best_action(Q, s, priority, every, log_count[row[VISITS]], tries, c)
             if tries[a] == 0:

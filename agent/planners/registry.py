@@ -53,6 +53,7 @@ PLANNERS: dict[str, PlannerEntry] = {
                 c.avi_depth,
                 c.ucb_constant,
                 updates_per_step=c.avi_updates_per_step,
+                at_gamma_one=c.ucb_at_gamma_1,
             ),
         ),
         PlannerEntry(

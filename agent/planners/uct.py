@@ -14,16 +14,17 @@ replayed with the same cut-off (the last trajectory of a step cut short at the b
 **UCB constant.** The authors' code overrides the paper's "the confidence value for UCT is
 1" with 2·10/(1−γ) (2,000 at γ = 0.99; ``"code"``, the default, since the published results
 came from that code); the paper's 1 is ``"paper"``. At γ = 1 the code's formula divides by
-zero: we take the limit c → ∞, in which UCB tries the least-tried action at a node (ties by
-Q, then by the step's random priority). (Java's doubles would instead make every bonus
-infinite and pick uniformly at random; the study never ran aVI-TAMER at γ = 1.)
+zero: Java's doubles make every bonus infinite, and its UCB then picks uniformly among the
+actions at every visit of a node (``"uniform"``, the default); or we take the limit
+c → ∞, in which UCB tries the least-tried action at a node (ties by Q, then by the step's
+random priority: ``"least-tried"``). The study never ran aVI-TAMER at γ = 1.
 """
 
 from __future__ import annotations
 
 import math
 import threading
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, get_args
 
 import numpy as np
 
@@ -34,6 +35,8 @@ from agent.planners.kernels import uct_planning, uct_workspace, workspace_capaci
 from agent.timing import STEP_S
 
 UcbConstant = Literal["paper", "code"] | float
+UcbAtGammaOne = Literal["uniform", "least-tried"]
+UCB_AT_GAMMA_ONE: tuple[str, ...] = get_args(UcbAtGammaOne)
 
 
 def ucb_constant_value(constant: UcbConstant, gamma: float) -> float:
@@ -79,6 +82,7 @@ class UctValueIteration:
         ucb_constant: UcbConstant = "code",
         *,
         updates_per_step: int | None = None,
+        at_gamma_one: UcbAtGammaOne = "least-tried",
     ) -> None:
         """Give the budget as ``trajectories_per_step`` or, for a run stored with the earlier
         budget, as ``updates_per_step`` (then ``trajectories_per_step`` must be ``None``)."""
@@ -98,6 +102,9 @@ class UctValueIteration:
         self.depth = depth
         self.ucb_constant = ucb_constant
         self.c = ucb_constant_value(ucb_constant, gamma)
+        if at_gamma_one not in UCB_AT_GAMMA_ONE:
+            raise ValueError(f"unknown UCB rule at γ = 1 {at_gamma_one!r}")
+        self.at_gamma_one = at_gamma_one
         self.Q: FloatArray = np.zeros((task.n_states, task.env_next.shape[1]))
         most_updates = budget if updates_per_step is not None else budget * depth
         self._nodes = most_updates + 1  # a step's tree has a node per TD update at most
@@ -123,6 +130,7 @@ class UctValueIteration:
             self.c,
             priority,
             scratch_workspace(self._nodes, self.depth),
+            self.at_gamma_one == "uniform",
         )
         self.last_trajectories = int(trajectories)
         return int(updates)
@@ -150,6 +158,7 @@ class UctValueIteration:
             **budget,
             "depth": self.depth,
             "ucb_constant": self.ucb_constant,
+            "at_gamma_one": self.at_gamma_one,
             "Q": self.Q.tolist(),
         }
 
@@ -162,9 +171,16 @@ class UctValueIteration:
             data["depth"],
             data["ucb_constant"],
             updates_per_step=data.get("updates_per_step"),
+            at_gamma_one=data.get("at_gamma_one", "least-tried"),  # absent: stored before
         )
         planner.Q = as_float_array(data["Q"])
         return planner
 
 
-__all__ = ["UcbConstant", "UctValueIteration", "ucb_constant_value"]
+__all__ = [
+    "UCB_AT_GAMMA_ONE",
+    "UcbAtGammaOne",
+    "UcbConstant",
+    "UctValueIteration",
+    "ucb_constant_value",
+]

@@ -28,18 +28,34 @@ LABELS = {
     "learning_rate": "α",
     "rbf_width": "RBF width",
     "bias_feature": "bias feature",
+    "rbf_exp": "RBF exp",
+    "vi_sweep_interval_s": "VI sweep every (s)",
     "vi_sweeps_per_step": "VI sweeps",
+    "vi_sweep_order": "VI sweep order",
     "avi_trajectories_per_step": "aVI trajectories",
     "avi_depth": "aVI depth",
     "ucb_constant": "UCB c",
     "rvi_step_size": "RVI τ",
     "tie_tolerance": "tie tolerance",
+    "episode_end_credit": "episode-end credit",
+    "avi_plan_from": "aVI plans from",
+    "ucb_at_gamma_1": "UCB at γ = 1",
 }
 TITLES = {
     "avi_trajectories_per_step": "planning trajectories per step, each of depth up to aVI "
     "depth (the study's medians: 589 aVI-cont, 1,004 aVI-epis)",
     "ucb_constant": "code: 2·10/(1−γ), as the authors' code; paper: 1; or a number",
     "rbf_width": "code: adjacent activation e^-2; paper: σ² = 0.05; or a number",
+    "rbf_exp": "fast: the released code's approximate exponential; exact: the papers' Gaussians",
+    "vi_sweep_interval_s": "one sweep every this many seconds of the schedule, as the code's "
+    "timer (0.02: 40 a step, 130 over an episode's end); empty: VI sweeps at every step",
+    "vi_sweep_order": "columns: the code's order (x outer); rows: row by row",
+    "tie_tolerance": "0: exact ties, as the code; or a relative tolerance",
+    "episode_end_credit": "as-run: presses the released code lost at an episode's end are "
+    "lost; full: every press credited by the delay rule",
+    "avi_plan_from": "acted-in: from the state just acted in, as the code; next: from the next",
+    "ucb_at_gamma_1": "uniform: a uniform pick at every visit, as the code's infinite bonuses; "
+    "least-tried: the limit c → ∞",
     "reward_model": "linear: RBF features (the grid-world studies); knn: k-nearest neighbours "
     "per action, k = ⌊√n⌋ (003, the Nexi robot)",
 }

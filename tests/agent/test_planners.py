@@ -12,7 +12,7 @@ from agent.features import FloatArray
 from agent.gridworld import DOWN, LEFT, RIGHT, UP, Task, TaskSpec, make_task
 from agent.planners import RelativeValueIteration, UctValueIteration, ValueIteration
 from agent.planners.kernels import root_tries, uct_planning, uct_workspace
-from agent.planners.uct import UcbConstant, ucb_constant_value
+from agent.planners.uct import UcbConstant, scratch_workspace, ucb_constant_value
 
 from .conftest import tiny_task
 
@@ -238,6 +238,26 @@ def test_at_gamma_1_the_code_constant_tries_the_least_tried_action() -> None:
     # c = 1: the best action (Q = 10 after its first try) takes nearly every later trajectory
     visits = root_visits(1.0, "paper", 12)
     assert visits[RIGHT] == 9.0 and sum(visits) == 12.0
+
+
+def test_at_gamma_1_the_codes_infinite_bonuses_pick_uniformly_at_every_visit() -> None:
+    """Every bonus infinite: the code picks among all four at random each time, so the root's
+    tries after 1,000 trajectories are multinomial(1000, 1/4), not a round robin; the picks
+    come from the step's priorities, so the same priorities plan the same."""
+    task = make_task(TaskSpec())
+    H = np.random.default_rng(1).normal(size=(30, 4))
+    priority = np.random.default_rng(7).random(H.shape)
+    tries = {}
+    for rule in ("uniform", "least-tried"):
+        planner = UctValueIteration(task, 1.0, 1000, at_gamma_one=rule)
+        planner.plan(H, task.start, priority)
+        tries[rule] = [int(n) for n in root_tries(scratch_workspace(planner._nodes, 40))]
+        again = UctValueIteration(task, 1.0, 1000, at_gamma_one=rule)
+        again.plan(H, task.start, priority)
+        np.testing.assert_array_equal(again.Q, planner.Q)
+    assert tries["least-tried"] == [250] * 4
+    assert tries["uniform"] != [250] * 4 and sum(tries["uniform"]) == 1000
+    assert all(200 < n < 300 for n in tries["uniform"])  # 3.6 standard deviations each side
 
 
 def test_a_large_ucb_constant_spreads_trajectories_over_actions() -> None:

@@ -236,7 +236,7 @@ def test_value_iteration_sweeps_as_the_released_code_swept(index: int) -> None:
         np.testing.assert_allclose(planner.V, V, atol=1e-9, rtol=0)
         Q = np.array([planner.action_values(H, s) for s in range(task.n_states)])
         np.testing.assert_allclose(Q, table_of(snapshot["Q"], task), atol=1e-9, rtol=0)
-        theirs = [set()] * task.n_states
+        theirs: list[set[int]] = [set() for _ in range(task.n_states)]
         for pair, greedy in zip(released()["states"], snapshot["greedy"], strict=True):
             theirs[task.state_of(cell(pair))] = {CODE_TO_OURS[a] for a in greedy}
         assert greedy_sets(task, config, planner, H) == theirs
@@ -252,7 +252,7 @@ def test_row_by_row_sweeps_reach_other_values_where_forty_do_not_converge() -> N
     H = table_of(run["table"], task)
     after_40 = {}
     for order in ("columns", "rows"):
-        planner = ValueIteration(task, 0.99, 40, order=order)  # type: ignore[arg-type]
+        planner = ValueIteration(task, 0.99, 40, order=order)
         planner.plan(H, task.start, H)
         after_40[order] = planner.V
     assert np.abs(after_40["columns"] - after_40["rows"]).max() > 0.1
