@@ -5,7 +5,7 @@ included), plus one constant bias feature. Coordinates are normalised to [0, 1] 
 ``(width - 1)`` and ``(height - 1)``, as in the authors' code, and an activation is
 ``exp(-0.5 * d² / width)``.
 
-Two widths are offered (reference.md):
+Two widths are offered (``docs/references.md``):
 
 * ``"code"`` (default): width = 0.05 / 5 = 0.01 in normalised units, the value of the
   authors' study code that produced the published results; an adjacent cell's activation is

@@ -96,7 +96,10 @@ class Learner:
         press could lose credit. Returns the action and the samples learned from.
 
         ``forced`` makes the learner take a given action instead of its own choice: analysis
-        uses it to put another planner through a logged trajectory (the heat maps).
+        uses it to put a learner through a logged trajectory (the heat maps, a target
+        behaviour's agreement). The choice it replaces is still made, so the learner's
+        random draws (ties, then the planner's priorities) are those of the run it follows:
+        a forced replay of a run's own learner is that learner, bit for bit.
 
         With ``plan=False`` the step's planning is left pending (the decision's
         ``td_updates`` is 0) for the driver to run with ``run_pending_plan``, on another
@@ -107,7 +110,8 @@ class Learner:
         self._no_plan_pending()
         self.credit.advance_clock(participant_now)
         finished = self._learn(self.credit.finish_ready())
-        action = self._greedy_action(state) if forced is None else forced
+        chosen = self._greedy_action(state)
+        action = chosen if forced is None else forced
         step = self.steps_taken
         ends_episode = bool(self.task.terminal[self.task.env_next[state, action]])
         self.credit.add_step(step, state, action, ends_episode)

@@ -3,8 +3,8 @@
 The trainer sees exactly what a participant would: each step drawn a few milliseconds after
 it is due, then presses at simulated times. Events reach the engine in the order a live
 server would apply them: presses made before a step is due are delivered before that step.
-Steps follow the study's timing (``agent.timing``: a move into the water or the pit stays
-creditable 2.6 s). A 450-step session costs milliseconds; nothing sleeps.
+Steps follow the study's timing (``agent.timing``: a move into the water or the pit stays on
+screen 2.6 s). A 450-step session costs milliseconds; nothing sleeps.
 """
 
 from __future__ import annotations

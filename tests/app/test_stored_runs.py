@@ -66,8 +66,15 @@ def test_runs_stored_with_an_update_budget_replay_as_they_ran(tmp_path: Path) ->
             assert numbers(snapshot["weights"]) == pytest.approx(
                 numbers(run.final_snapshot["weights"]), rel=0, abs=1e-12
             )
-            assert numbers(snapshot["planner"]) == pytest.approx(
-                numbers(run.final_snapshot["planner"]), rel=0, abs=1e-12
+            stored, replayed_planner = run.final_snapshot["planner"], snapshot["planner"]
+            assert numbers({key: replayed_planner[key] for key in stored}) == pytest.approx(
+                numbers(stored), rel=0, abs=1e-12
+            )
+            # what the planner's snapshot says today and did not then: how it ran
+            added = {k: v for k, v in replayed_planner.items() if k not in stored}
+            assert added in (
+                {"at_gamma_one": "least-tried"},
+                {"sweep_interval_s": None, "order": "rows"},
             )
     db.dispose()
     assert algorithms.count("avi") == 2
