@@ -186,6 +186,7 @@ def test_the_big_maze_defeats_40_sweeps_a_step() -> None:
     import numpy as np
 
     from agent.planners.kernels import value_iteration_sweeps
+    from agent.planners.value_iteration import sweep_order
 
     task = make_task(TaskSpec(map_name="big_maze", episodic=True))
     assert (task.grid.width, task.grid.height, task.n_states) == (15, 15, 225)
@@ -201,11 +202,14 @@ def test_the_big_maze_defeats_40_sweeps_a_step() -> None:
             if best[s]
         )
 
-    V = np.zeros(task.n_states)
-    sweeps = 0
-    while not greedy_is_optimal(V):
-        value_iteration_sweeps(
-            V, H, task.model_next, task.absorbing, 0.99, 1, np.arange(task.n_states)
-        )
-        sweeps += 1
-    assert sweeps == 54
+    needed = {}
+    for order in ("columns", "rows"):  # the released code's sweep order, and row by row
+        V = np.zeros(task.n_states)
+        sweeps = 0
+        while not greedy_is_optimal(V):
+            value_iteration_sweeps(
+                V, H, task.model_next, task.absorbing, 0.99, 1, sweep_order(task, order)
+            )
+            sweeps += 1
+        needed[order] = sweeps
+    assert needed == {"columns": 54, "rows": 54}
