@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 from fastapi.testclient import TestClient
 
-from agent.config import LearnerConfig
+from agent.config import LEGACY_CHOICES, LearnerConfig
 from agent.engine import StopRule
 from agent.gridworld import TaskSpec
 from app.admin.condition_form import COLUMNS, LEARNER_COLUMNS, NOT_IN_FORM, read_condition
@@ -36,6 +36,32 @@ def test_a_row_left_at_its_defaults_is_the_default_condition() -> None:
     assert condition.run.stop == StopRule()
     assert condition.run.task == TaskSpec()
     assert target == 25
+
+
+def test_the_released_codes_choices_default_and_the_papers_are_selectable() -> None:
+    shown = {c.name: c.default for c in LEARNER_COLUMNS}
+    assert (shown["rbf_exp"], shown["vi_sweep_interval_s"], shown["vi_sweep_order"]) == (
+        "fast",
+        "0.02",
+        "columns",
+    )
+    assert (shown["episode_end_credit"], shown["avi_plan_from"]) == ("as-run", "acted-in")
+    form = {
+        **defaults_form(),
+        "rbf_exp_0": "exact",
+        "vi_sweep_interval_s_0": "",
+        "vi_sweep_order_0": "rows",
+        "episode_end_credit_0": "full",
+        "avi_plan_from_0": "next",
+        "ucb_at_gamma_1_0": "least-tried",
+        "tie_tolerance_0": "1e-9",
+    }
+    read = read_condition(form, 0)
+    assert read is not None
+    # the papers' reading, which runs stored before these choices ran with
+    assert read[0].run.learner == dataclasses.replace(
+        LearnerConfig(), **LEGACY_CHOICES, tie_tolerance=1e-9
+    )
 
 
 def test_values_are_read_by_their_types() -> None:
