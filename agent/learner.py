@@ -3,9 +3,10 @@
 Events carry their own participant times; the learner reads no clock, does no I/O and draws
 randomness only from its own seeded generator. The order of work at a step boundary follows
 the authors' loop: finish credit → update Ĥ → tabulate Ĥ → choose the action; then the
-planning that, live, runs during the step (VI sweeps, UCT trajectories) is done at once
-from the state the agent will act in next, so it is part of the same event (a driver may
-instead leave it pending and run it on another thread: ``act(plan=False)``).
+planning that, live, runs during the step (VI sweeps, as many as the step's scheduled time
+holds; UCT trajectories from the state just acted in, as the released code, or from the next
+one) is done at once, so it is part of the same event (a driver may instead leave it pending
+and run it on another thread: ``act(plan=False)``).
 
 Same configuration + seed + event sequence ⇒ bit-identical actions, weights, values and
 update counts. ``snapshot()`` returns plain JSON-serialisable data; ``Learner.restore``

@@ -200,14 +200,14 @@ class CrowdPopulation:
         "delays of 002; positive bias, adaptation and a share who only punish fitted to "
         "001's reward ratios and positive circuits; a few barely compliant."
     )
-    bias_mean: float = 0.3
+    bias_mean: float = 0.5
     """Mean of the Beta distribution of ``positive_bias`` over trainers (fitted)."""
-    bias_concentration: float = 10.0
+    bias_concentration: float = 2.0
     """Its concentration α + β (fitted): low means trainers differ a lot."""
     reward_mean: float = 1.0
     """Mean of the Beta distribution (same concentration) of ``reward_optimal`` over
     trainers, the chance of rewarding a shortest-path move when responding (fitted)."""
-    adaptation: float = 0.5
+    adaptation: float = 0.9
     """Every trainer's ``adaptation`` (fitted)."""
     punisher_share: float = 0.1
     """Trainers who only punish: never reward, never celebrate (fitted; 000 names "giving
