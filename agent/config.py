@@ -106,8 +106,8 @@ class LearnerConfig:
     avi_depth: int = 40
     """aVI-TAMER: length of each planning trajectory (the code's PLANNING_DEPTH in the study)."""
     ucb_constant: UcbConstant = "code"
-    """aVI-TAMER: ``code`` (default: the authors' code, 2·10/(1−γ), 2,000 at γ = 0.99, the limit
-    c → ∞ at γ = 1, see ``agent.planners.uct``), ``paper`` (1, as the paper states) or a number."""
+    """aVI-TAMER: ``code`` (default: the authors' code, 2·10/(1−γ), 2,000 at γ = 0.99, infinite
+    at γ = 1: ``ucb_at_gamma_1``), ``paper`` (1, as the paper states) or a number."""
     ucb_at_gamma_1: UcbAtGammaOne = "uniform"
     """aVI-TAMER at γ = 1, where the code's constant is infinite: ``uniform`` (default: every
     bonus infinite, a uniform pick at every visit of a node, as Java's doubles made the code,
