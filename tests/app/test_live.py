@@ -329,11 +329,7 @@ def test_after_the_water_the_robot_rests_then_restarts_as_in_the_study(database_
             trainer.through_practice()
             trainer.train(judge=shortest_path_judge(make_task(small)))
     training = [m for m in trainer.steps if m["phase"] == "training"]
-    after_water = [
-        (later["server_time"] - m["server_time"]) * 1000
-        for m, later in itertools.pairwise(training)
-        if m["goal"]
-    ]
+    after_water = [m for m in training[:-1] if m["goal"]]
     others = [
         (later["server_time"] - m["server_time"]) * 1000
         for m, later in itertools.pairwise(training)
@@ -342,8 +338,14 @@ def test_after_the_water_the_robot_rests_then_restarts_as_in_the_study(database_
     assert after_water, "the agent never reached the water"
     assert all(m["start_drawn_after_ms"] == 120 for m in training if m["goal"])
     assert all(m["start_drawn_after_ms"] is None for m in training if not m["goal"])
-    assert abs(float(np.median(after_water)) - 140.0) < 3.0
     assert abs(float(np.median(others)) - 20.0) < 1.0
+    # After the water the next move is due 140 ms on. The schedule is drift-free, so each
+    # send is its due time plus a small delay, and a late send (a slow commit on a loaded
+    # machine) moves no later one: compare every send with its due time, not one interval.
+    sent = np.array([m["server_time"] for m in training]) * 1000
+    intervals = [140.0 if m["goal"] else 20.0 for m in training[:-1]]
+    lateness = (sent - sent[0]) - np.concatenate([[0.0], np.cumsum(intervals)])
+    assert np.percentile(np.abs(lateness - np.median(lateness)), 75) < 3.0
 
 
 async def new_future() -> asyncio.Future[None]:
