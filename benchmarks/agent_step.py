@@ -23,7 +23,7 @@ from agent.presets import BIG_MAZE_RBF_WIDTH
 BIG_MAZE_VI = LearnerConfig(algorithm="vi", rbf_width=BIG_MAZE_RBF_WIDTH)
 BIG_MAZE_AVI = LearnerConfig(algorithm="avi", rbf_width=BIG_MAZE_RBF_WIDTH)
 CASES: list[tuple[str, LearnerConfig, TaskSpec]] = [
-    ("VI-TAMER (40 sweeps = 4,800 backups)", LearnerConfig(algorithm="vi", gamma=0.99), TaskSpec()),
+    ("VI-TAMER (40 sweeps = 4,640 backups)", LearnerConfig(algorithm="vi", gamma=0.99), TaskSpec()),
     ("TAMER (VI, gamma 0)", LearnerConfig(algorithm="vi", gamma=0.0), TaskSpec()),
     ("RVI-TAMER (40 sweeps)", LearnerConfig(algorithm="rvi"), TaskSpec()),
     (
@@ -35,7 +35,7 @@ CASES: list[tuple[str, LearnerConfig, TaskSpec]] = [
     ("aVI-TAMER episodic (1,000 traj.)", LearnerConfig(algorithm="avi"), TaskSpec(episodic=True)),
     ("TAMER on the k-NN Ĥ (gamma 0)", LearnerConfig(gamma=0.0, reward_model="knn"), TaskSpec()),
     ("VI-TAMER on the k-NN Ĥ", LearnerConfig(reward_model="knn"), TaskSpec()),
-    ("VI-TAMER, big maze (36,000 backups)", BIG_MAZE_VI, TaskSpec(map_name="big_maze")),
+    ("VI-TAMER, big maze (35,840 backups)", BIG_MAZE_VI, TaskSpec(map_name="big_maze")),
     ("aVI-TAMER, big maze (1,000 traj.)", BIG_MAZE_AVI, TaskSpec(map_name="big_maze")),
 ]
 
