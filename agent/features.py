@@ -30,7 +30,7 @@ And two exponentials (``RbfExp``):
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 import numpy.typing as npt
@@ -39,7 +39,7 @@ from agent.gridworld import Cell, Task
 
 RbfWidth = Literal["code", "paper"]
 RbfExp = Literal["fast", "exact"]
-RBF_EXPS: tuple[str, ...] = ("fast", "exact")
+RBF_EXPS: tuple[str, ...] = get_args(RbfExp)
 FloatArray = npt.NDArray[np.float64]
 
 RBF_WIDTHS: dict[str, float] = {"code": 0.01, "paper": 0.002}
@@ -69,7 +69,8 @@ def schraudolph_exp(x: FloatArray) -> FloatArray:
     """The released code's ``FeatGen_RBFs.exp``, element by element: 0 below −709, the
     largest double above 709, else the double whose high 32 bits are
     ``trunc(1512775·x + 1072632447)`` and whose low 32 bits are 0."""
-    high = np.trunc(1512775.0 * x + 1072632447.0).astype(np.int64)
+    inside = np.clip(x, -709.0, 709.0)  # outside, the result is one of the two constants
+    high = np.trunc(1512775.0 * inside + 1072632447.0).astype(np.int64)
     approx: FloatArray = (high << 32).view(np.float64)
     return np.where(x < -709.0, 0.0, np.where(x > 709.0, np.finfo(np.float64).max, approx))
 

@@ -1,7 +1,10 @@
 from __future__ import annotations
 
 import math
+import struct
+import sys
 
+import numpy as np
 import pytest
 
 from agent.features import BIAS_FEATURE, rbf_centres, state_features
@@ -43,3 +46,13 @@ def test_bad_width_is_refused(loop_maze: Task) -> None:
         state_features(loop_maze, "wide")  # type: ignore[arg-type]
     with pytest.raises(ValueError):
         state_features(loop_maze, -1.0)
+
+
+def test_the_fast_exponential_by_hand() -> None:
+    """exp(0): the high word 1072632447 = 0x3FEF127F, i.e. 0.97100782...; beyond ±709 the
+    code's two constants, with no overflow on the way."""
+    from agent.features import schraudolph_exp
+
+    values = schraudolph_exp(np.array([0.0, -800.0, -1e300, 800.0]))
+    assert values[0] == struct.unpack(">d", bytes.fromhex("3fef127f00000000"))[0]
+    assert values.tolist()[1:] == [0.0, 0.0, sys.float_info.max]
