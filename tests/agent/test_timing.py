@@ -18,7 +18,7 @@ from agent.timing import STEP_S, seconds_to_next_step, seconds_to_start_drawn
 from agent.trainers import get_population
 
 
-def test_the_move_into_the_water_stays_creditable_2_6_s_and_the_start_shows_at_1_8_s() -> None:
+def test_the_move_into_the_water_stays_on_screen_2_6_s_and_the_start_shows_at_1_8_s() -> None:
     assert STEP_S == 0.8
     assert seconds_to_next_step(False) == 0.8
     assert seconds_to_next_step(True) == pytest.approx(0.8 + 0.8 + 1.0)
@@ -26,8 +26,11 @@ def test_the_move_into_the_water_stays_creditable_2_6_s_and_the_start_shows_at_1
     assert seconds_to_next_step(True, 0.1, 0.0) == pytest.approx(0.2)
 
 
-def goal_moves_of(credit: str) -> tuple[list[FinishedStep], list[KeyPress]]:
-    """A simulated continuing session's moves into the water, finished, and its presses."""
+def goal_moves_of(
+    credit: str,
+) -> tuple[list[FinishedStep], list[KeyPress], list[FinishedStep]]:
+    """A simulated continuing session's moves into the water, finished, its presses, and
+    every step it finished."""
     spec = get_preset("local-bias").conditions[0].run
     spec = replace(spec, learner=replace(spec.learner, episode_end_credit=credit))  # type: ignore[arg-type]
     rng = np.random.default_rng(4)  # a trainer who gets there
@@ -45,11 +48,12 @@ def goal_moves_of(credit: str) -> tuple[list[FinishedStep], list[KeyPress]]:
     for goal in goals:
         assert goal.start is not None and goal.end is not None
         assert goal.end - goal.start == pytest.approx(2.6, abs=0.03)  # display latency
-    return goals, [e for e in session.events if isinstance(e, KeyPress)]
+    presses = [e for e in session.events if isinstance(e, KeyPress)]
+    return goals, presses, list(finished.values())
 
 
 def test_with_full_credit_the_move_into_the_water_is_creditable_throughout() -> None:
-    goals, presses = goal_moves_of("full")
+    goals, presses, _ = goal_moves_of("full")
     fully_inside = 0
     for goal in goals:
         assert goal.start is not None and goal.end is not None
@@ -63,10 +67,11 @@ def test_with_full_credit_the_move_into_the_water_is_creditable_throughout() -> 
 
 def test_as_run_continuing_credit_loses_the_presses_before_the_episode_end_tick() -> None:
     """DPForceContAgent: presses made while the move into the water is on screen, before
-    the agent_end tick one period later, credit nothing; those after it credit the move."""
-    goals, presses = goal_moves_of("as-run")
+    the agent_end tick one period later, credit no step at all; those after it credit the
+    move."""
+    goals, presses, every_step = goal_moves_of("as-run")
     credited: dict[int, float] = {}
-    for finished in goals:
+    for finished in every_step:
         for seq, share in finished.credits:
             credited[seq] = credited.get(seq, 0.0) + share
     lost = kept = 0
