@@ -58,6 +58,14 @@ def samples_of(name: str) -> list[tuple[Cell, int, float]]:
     ]
 
 
+def code_feature_order() -> list[int]:
+    """Our feature columns in the order of an action block of the code's: its 36 RBF
+    centres (x outer), then the bias."""
+    column = {c: i for i, c in enumerate(rbf_centres(6, 6))}
+    centres = [(round(double(x)), round(double(y))) for x, y in released()["rbf_means"]]
+    return [column[c] for c in centres] + [len(column)]
+
+
 def loop_maze(episodic: bool = False, pit: bool = False) -> Task:
     return make_task(TaskSpec(episodic=episodic, pit=pit))
 
@@ -70,14 +78,13 @@ def test_every_feature_is_the_released_codes(recorded: str, exp: str) -> None:
     """Fast: Schraudolph's exponential, bit for bit; exact: the code's Math.exp path."""
     task = loop_maze()
     ours = state_features(task, exp=exp)  # type: ignore[arg-type]
-    centre_column = {c: i for i, c in enumerate(rbf_centres(6, 6))}
-    means = [(round(double(x)), round(double(y))) for x, y in released()["rbf_means"]]
+    in_code_order = code_feature_order()
     for pair, blocks in zip(released()["states"], released()[recorded], strict=True):
         row = ours[task.state_of(cell(pair))]
         for code_action, block in enumerate(blocks):
             assert block["offset"] == 37 * code_action and block["rest_zero"]
             theirs = np.array([double(b) for b in block["block"]])
-            mine = np.array([row[centre_column[m]] for m in means] + [row[-1]])
+            mine = row[in_code_order]
             if exp == "fast":
                 assert mine.tolist() == theirs.tolist()
             else:
@@ -110,13 +117,12 @@ def test_the_reward_model_learns_what_the_released_code_learned_from_the_same_sa
     model = LinearRewardModel(state_features(task))
     for c, action, label in samples_of("random200"):
         model.update(task.state_of(c), action, label)
-    centre_column = {c: i for i, c in enumerate(rbf_centres(6, 6))}
-    means = [(round(double(x)), round(double(y))) for x, y in released()["rbf_means"]]
+    in_code_order = code_feature_order()
     weights = [double(w) for w in released()["random200"]["weights"]]
     for code_action in range(4):
         block = weights[37 * code_action : 37 * (code_action + 1)]
         ours = model.weights[CODE_TO_OURS[code_action]]
-        mine = [ours[centre_column[m]] for m in means] + [ours[-1]]
+        mine = ours[in_code_order]
         np.testing.assert_allclose(mine, block, atol=1e-9)
 
 
