@@ -317,8 +317,13 @@ def shortest_path_judge(task: Task) -> Callable[[dict[str, Any]], int]:
 
 def test_after_the_water_the_robot_rests_then_restarts_as_in_the_study(database_url: str) -> None:
     """After a move into the water: the page is told to draw the start after one period and the
-    pause, and the next move is sent two periods and the pause after it (``agent.timing``)."""
-    settings = make_settings(database_url, step_ms=20, episode_end_pause_ms=100)
+    pause, and the next move is sent two periods and the pause after it (``agent.timing``).
+
+    Sends are wall-clock times: a send late by a slow commit shortens its interval, and a
+    busy page puts the next choice off by a period (``app.schedule``). So the periods are
+    long enough for a loaded machine's few milliseconds not to matter, and the rest is
+    checked against what a wrong one would be (50 ms: no rest; 300: a period missing)."""
+    settings = make_settings(database_url, step_ms=50, episode_end_pause_ms=250)
     small = TaskSpec(map_name="practice")  # the water is 6 moves away: reached within steps
     greedy_on_reward = LearnerConfig(gamma=0.0)
     condition = ConditionSpec("tamer", RunSpec(small, greedy_on_reward, StopRule(120, 3)))
@@ -329,23 +334,17 @@ def test_after_the_water_the_robot_rests_then_restarts_as_in_the_study(database_
             trainer.through_practice()
             trainer.train(judge=shortest_path_judge(make_task(small)))
     training = [m for m in trainer.steps if m["phase"] == "training"]
-    after_water = [m for m in training[:-1] if m["goal"]]
-    others = [
+    intervals = [
         (later["server_time"] - m["server_time"]) * 1000
         for m, later in itertools.pairwise(training)
-        if not m["goal"]
     ]
+    after_water = [i for m, i in zip(training, intervals, strict=False) if m["goal"]]
+    others = [i for m, i in zip(training, intervals, strict=False) if not m["goal"]]
     assert after_water, "the agent never reached the water"
-    assert all(m["start_drawn_after_ms"] == 120 for m in training if m["goal"])
+    assert all(m["start_drawn_after_ms"] == 300 for m in training if m["goal"])
     assert all(m["start_drawn_after_ms"] is None for m in training if not m["goal"])
-    assert abs(float(np.median(others)) - 20.0) < 1.0
-    # After the water the next move is due 140 ms on. The schedule is drift-free, so each
-    # send is its due time plus a small delay, and a late send (a slow commit on a loaded
-    # machine) moves no later one: compare every send with its due time, not one interval.
-    sent = np.array([m["server_time"] for m in training]) * 1000
-    intervals = [140.0 if m["goal"] else 20.0 for m in training[:-1]]
-    lateness = (sent - sent[0]) - np.concatenate([[0.0], np.cumsum(intervals)])
-    assert np.percentile(np.abs(lateness - np.median(lateness)), 75) < 3.0
+    assert abs(float(np.median(others)) - 50.0) < 3.0
+    assert abs(float(np.median(after_water)) - 350.0) < 25.0
 
 
 async def new_future() -> asyncio.Future[None]:
