@@ -25,7 +25,6 @@ from agent.events import KeyPress
 from agent.posttraining import has_positive_circuit
 from agent.presets import AnalysisWindow
 from agent.simulation import simulate_session
-from agent.timing import timing_of
 from agent.trainers import Population, TrainerProfile
 from analysis.logs import RunLog
 from analysis.metrics import ParticipantMetrics, exclusion, measure
@@ -88,10 +87,7 @@ def run_job(job: SessionJob) -> SessionOutcome:
     rng = np.random.default_rng(job.seed)
     profile = job.population.draw(rng)
     engine_seed = int(rng.integers(2**31))
-    step_s, pause_s = timing_of(job.run_spec)
-    result = simulate_session(
-        RunSpec.from_dict(job.run_spec), engine_seed, profile, rng, step_s=step_s, pause_s=pause_s
-    )
+    result = simulate_session(RunSpec.from_dict(job.run_spec), engine_seed, profile, rng)
     engine = result.engine
     finished = result.finished
     assert finished is not None

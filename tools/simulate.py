@@ -32,7 +32,7 @@ from agent.engine import RunSpec
 from agent.events import KeyPress, RunEnded, Shown, StepDue
 from agent.presets import AnalysisWindow, get_preset
 from agent.simulation import SimulatedSession, simulate_session
-from agent.timing import timing_of, timing_record
+from agent.timing import timing_record
 from agent.trainers import Population
 from app.db.models import (
     Assignment,
@@ -198,15 +198,8 @@ def simulate_participant(job: ParticipantJob) -> tuple[SimulatedSession, dict[st
     rng = generator_at(job.rng_state)
     profile = job.population.draw(rng)
     engine_seed = int(rng.integers(2**31))
-    step_s, pause_s = timing_of(job.run_spec)
     result = simulate_session(
-        RunSpec.from_dict(job.run_spec),
-        engine_seed,
-        profile,
-        rng,
-        step_s=step_s,
-        pause_s=pause_s,
-        start_time=job.start,
+        RunSpec.from_dict(job.run_spec), engine_seed, profile, rng, start_time=job.start
     )
     return result, dict(rng.bit_generator.state)
 
