@@ -14,10 +14,11 @@ COPY pyproject.toml constraints.txt README.md alembic.ini ./
 COPY agent ./agent
 COPY app ./app
 COPY analysis ./analysis
-COPY tools ./tools
+COPY kermitbot ./kermitbot
 COPY migrations ./migrations
 COPY templates ./templates
 COPY static ./static
+COPY locale ./locale
 RUN pip install --no-cache-dir -c constraints.txt -e . && mkdir -p /data && useradd --system kermitbot && chown kermitbot /data
 USER kermitbot
 VOLUME ["/data"]

@@ -1,4 +1,4 @@
-"""The session engine: one participant's run as a pure object that turns events into events.
+"""The run engine: one participant's run as a pure object that turns events into events.
 
 It holds the task, the learner, the stop rule and the step counter. It reads no clock and
 touches no socket or database: the live driver (wall clock + websocket), the simulation
@@ -182,7 +182,7 @@ class Engine(Protocol):
     def snapshot(self) -> dict[str, Any] | None: ...
 
 
-class SessionEngine:
+class LearnerEngine:
     """A learner acting in a task under a stop rule, driven by explicit events."""
 
     learns = True

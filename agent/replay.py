@@ -1,5 +1,5 @@
 """The replay driver: a run's logged events fed back to a fresh engine reproduce the run
-exactly. It is how a crashed or moved session resumes (``app.runs.rebuild``), how analysis
+exactly. It is how a crashed or moved session resumes (``app.live.runs.rebuild``), how analysis
 re-runs agents (heat maps) and how a run is audited; the translation from logged rows to
 events lives here once.
 """
@@ -12,7 +12,7 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from agent.credit import FinishedStep
-from agent.engine import RunFinished, RunSpec, SessionEngine, StepTaken
+from agent.engine import LearnerEngine, RunFinished, RunSpec, StepTaken
 from agent.events import EngineEvent, KeyPress, Paused, Resumed, Shown, StepDue
 
 if TYPE_CHECKING:
@@ -105,9 +105,9 @@ def _steps_before_pauses(events: list[EngineEvent]) -> list[EngineEvent]:
 
 def replay_run(
     spec: RunSpec, seed: int, events: Iterable[EngineEvent]
-) -> tuple[SessionEngine, list[StepTaken | RunFinished]]:
+) -> tuple[LearnerEngine, list[StepTaken | RunFinished]]:
     """Feed a run's events back to a fresh engine, in order; return it and its outputs."""
-    engine = SessionEngine(spec, seed)
+    engine = LearnerEngine(spec, seed)
     outputs = [out for event in events if (out := engine.apply(event)) is not None]
     return engine, outputs
 
@@ -119,7 +119,7 @@ def replay_log(
     presses: Sequence[Mapping[str, Any]],
     end_time: float | None,
     pauses: Sequence[Mapping[str, Any]] = (),
-) -> tuple[SessionEngine, list[StepTaken | RunFinished]]:
+) -> tuple[LearnerEngine, list[StepTaken | RunFinished]]:
     """A finished run replayed from its logged rows, ended as it ended (the outputs end with
     the ``RunFinished``)."""
     engine, outputs = replay_run(

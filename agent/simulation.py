@@ -1,4 +1,4 @@
-"""The simulation driver: the session engine on a virtual clock with a simulated trainer.
+"""The simulation driver: the run's engine on a virtual clock with a simulated trainer.
 
 The trainer sees exactly what a participant would: each step drawn a few milliseconds after
 it is due, then presses at simulated times. Events reach the engine in the order a live
@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from agent.engine import RunFinished, RunSpec, SessionEngine, StepTaken
+from agent.engine import LearnerEngine, RunFinished, RunSpec, StepTaken
 from agent.events import EngineEvent, KeyPress, Paused, Resumed, RunEnded, Shown, StepDue
 from agent.timing import EPISODE_END_PAUSE_S, STEP_S, StudyClock, seconds_to_next_step
 from agent.trainers import SeenStep, SimulatedTrainer, TrainerProfile
@@ -40,7 +40,7 @@ class Leave:
 class SimulatedSession:
     """A finished simulated run: the engine, its events in applied order, its outputs."""
 
-    engine: SessionEngine
+    engine: LearnerEngine
     profile: TrainerProfile
     events: list[EngineEvent] = field(default_factory=list)
     steps: list[StepTaken] = field(default_factory=list)
@@ -71,7 +71,7 @@ def simulate_session(
     )
     spec = replace(spec, timing=clock)
     step_s, pause_s = clock.step_s, clock.episode_end_pause_s
-    engine = SessionEngine(spec, engine_seed)
+    engine = LearnerEngine(spec, engine_seed)
     leave_after = {leave.step: leave for leave in leaves}
     trainer = SimulatedTrainer(engine.task, profile, trainer_rng)
     session = SimulatedSession(

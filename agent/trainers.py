@@ -4,7 +4,7 @@ Pure and seeded: every random draw comes from the generator passed in. A trainer
 ``TrainerProfile`` (one person's habits); a population draws profiles. The built-in
 ``crowd`` population is calibrated on what the papers measured about how people *trained*
 (never on how well their agents did): every parameter, its value and its source are in
-``docs/calibration.md``, written by ``kermitbot calibrate`` (``tools/calibrate.py``), which
+``docs/calibration.md``, written by ``kermitbot calibrate`` (``analysis/calibration.py``), which
 also fits the free ones. The habits:
 
 * **Reaction delay** from the move shown to the press: 002's Gamma(2.0, 0.28) s, fitted by

@@ -35,7 +35,7 @@ from analysis.metrics import (
 )
 from analysis.stats import TestResult, fisher_exact, holm, mann_whitney, spearman
 from analysis.survival import SurvivalCurve, kaplan_meier, logrank
-from tools.batch import parallel_imap
+from kermitbot.simulation.batch import parallel_imap
 
 T = TypeVar("T")
 FAMILIES = (

@@ -35,7 +35,7 @@ from sqlalchemy import (
 )
 
 from analysis.logs import IntArray, RunLog, RunLogs, histogram_median, int_array
-from app.db.models import (
+from kermitbot.study.models import (
     Assignment,
     Base,
     Condition,

@@ -43,6 +43,7 @@ from agent.gridworld import TaskSpec, make_task, shortest_path_lengths
 from agent.presets import PRESETS, AnalysisWindow
 from analysis.data import Row, Tables
 from analysis.logs import RunLog
+from kermitbot.simulation.batch import SessionOutcome
 
 SUCCESS_LEVELS = ("none", "partial", "full")
 
@@ -219,3 +220,25 @@ def exclusion(
     if m.feedback_per_100_steps < 2.0:
         return "non-compliant (< 2 presses per 100 steps)"
     return None
+
+
+def outcome_metrics(
+    outcome: SessionOutcome, window: AnalysisWindow, index: int = 0
+) -> ParticipantMetrics:
+    """A simulated session's measures and exclusion, as a stored participant's are measured."""
+    spec = RunSpec.from_dict(outcome.run_spec)
+    m = ParticipantMetrics(
+        participant_id=index,
+        condition=outcome.condition,
+        algorithm=spec.learner.algorithm,
+        gamma=spec.learner.gamma,
+        episodic=spec.task.episodic,
+        simulated=True,
+        run_id=index,
+    )
+    run = {"run_spec": outcome.run_spec, "end_reason": outcome.end_reason}
+    log = RunLog.of(outcome.goals, outcome.pits, outcome.td_updates, outcome.presses)
+    measure(m, run, log, window)
+    m.excluded = exclusion({"simulated": True}, run, m, include_simulated=True)
+    m.extra["positive_circuit"] = outcome.positive_circuit
+    return m

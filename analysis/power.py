@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from analysis.metrics import ParticipantMetrics
+from analysis.metrics import ParticipantMetrics, outcome_metrics
 from analysis.stats import fisher_exact, mann_whitney
 
 
@@ -218,7 +218,7 @@ def simulated_pools(
     """``pool`` simulated trainers of ``population`` in each of the two conditions, measured
     and excluded as the analysis does; the analysed ones."""
     from agent.presets import get_preset
-    from tools.batch import SessionJob, run_jobs
+    from kermitbot.simulation.batch import SessionJob, run_jobs
 
     found = {c.name: c for c in get_preset(preset).conditions}
     for name in groups:
@@ -237,7 +237,7 @@ def simulated_pools(
             )
     outcomes = run_jobs(jobs, workers, desc="simulating pools" if progress else None)
     window = get_preset(preset).analysis
-    metrics = [o.metrics(window, i) for i, o in enumerate(outcomes)]
+    metrics = [outcome_metrics(o, window, i) for i, o in enumerate(outcomes)]
     return (
         [m for m in metrics[:pool] if m.excluded is None],
         [m for m in metrics[pool:] if m.excluded is None],

@@ -12,7 +12,7 @@ from typing import Any
 from markdown_it import MarkdownIt
 from markupsafe import Markup
 
-from app.i18n import N_
+from kermitbot.study.i18n import N_
 
 
 @dataclass(frozen=True)

@@ -12,14 +12,17 @@ import json
 import random
 import secrets
 import time
-from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol, TypeVar
+from typing import Any
 
 from sqlalchemy import func, insert, select
 from sqlalchemy.orm import Session
 
-from app.db.models import (
+from app.attempt_limits import allow, throttle_key
+from app.live.recorder import Rows
+from app.server_keys import server_key
+from kermitbot.study.assignment import balanced_choice
+from kermitbot.study.models import (
     Assignment,
     Condition,
     Experiment,
@@ -28,9 +31,6 @@ from app.db.models import (
     SessionEvent,
     utcnow,
 )
-from app.keys import server_key
-from app.recorder import Rows
-from app.throttle import allow, throttle_key
 
 STAGES = ("consent", "instructions", "control", "practice", "training", "survey", "complete")
 """A participant's way through a study, in order (``advance``: one stage at a time);
@@ -288,24 +288,6 @@ def advance(session: Session, participant: Participant, to: str) -> None:
     if to == "complete":
         participant.completed_at = utcnow()
     record_event(session, participant, "stage", detail={"stage": to})
-
-
-class Named(Protocol):
-    @property
-    def name(self) -> str: ...
-
-
-NamedT = TypeVar("NamedT", bound=Named)
-
-
-def balanced_choice(
-    conditions: Sequence[NamedT], counts: Mapping[str, int], draw: Callable[[int], int]
-) -> tuple[NamedT, list[NamedT]]:
-    """The balanced assignment rule: among the conditions with the fewest participants
-    (``counts`` by name), the one at index ``draw(len(candidates))``; and the candidates."""
-    fewest = min(counts[c.name] for c in conditions)
-    candidates = [c for c in conditions if counts[c.name] == fewest]
-    return candidates[draw(len(candidates))], candidates
 
 
 def assign_condition(session: Session, participant: Participant) -> Condition:

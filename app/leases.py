@@ -22,7 +22,7 @@ from sqlalchemy import case, delete, or_, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from app.db.models import SessionLease
+from kermitbot.study.models import SessionLease
 
 
 def new_owner_id(seat: str | None = None) -> str:

@@ -20,15 +20,17 @@ from app.admin import routes as admin_routes
 from app.admin.auth import NotLoggedInError, ensure_first_admin
 from app.admin.jobs import ReportJobs
 from app.collector import CollectorPolicy
-from app.db.session import Database, upgrade_schema
-from app.experiments import ensure_demo_study
-from app.keys import ensure_server_keys
-from app.manager import SessionManager
-from app.recorder import Recorder
-from app.routes import pages, ws
+from app.live import socket
+from app.live.manager import SessionManager
+from app.live.recorder import Recorder
+from app.routes import pages
 from app.security import BodyLimit, SecurityHeaders
+from app.server_keys import ensure_server_keys
 from app.services import Services
-from app.settings import ROOT, Settings, get_settings
+from app.settings import Settings, get_settings
+from kermitbot.study.database import Database, upgrade_schema
+from kermitbot.study.experiments import ensure_demo_study
+from kermitbot.study.files import ROOT
 
 log = logging.getLogger(__name__)
 
@@ -100,7 +102,7 @@ def create_app(
     app.add_middleware(SecurityHeaders)
     app.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
     app.include_router(pages.router)
-    app.include_router(ws.router)
+    app.include_router(socket.router)
     app.include_router(admin_routes.router)
 
     @app.exception_handler(NotLoggedInError)

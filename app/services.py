@@ -9,10 +9,10 @@ from typing import Annotated
 from fastapi import Depends, Path, Request
 from sqlalchemy.orm import Session
 
-from app.db.session import Database
-from app.manager import SessionManager
-from app.recorder import Recorder
+from app.live.manager import SessionManager
+from app.live.recorder import Recorder
 from app.settings import Settings
+from kermitbot.study.database import Database
 
 
 @dataclass

@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import os
 from functools import lru_cache
-from pathlib import Path
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from agent.timing import EPISODE_END_PAUSE_S, STEP_S
-
-ROOT = Path(__file__).resolve().parent.parent
 
 
 class Settings(BaseSettings):

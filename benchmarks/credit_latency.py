@@ -4,9 +4,9 @@ loses credit.
 The server finishes a step (learns from it) only once the page has reported a participant
 time past the step's credit window (``docs/protocol.md``, Timing), so network latency can
 only delay learning, never cost credit. For each one-way latency (through a proxy that delays
-every packet, ± ``--jitter``), a scripted participant (``tests/latency_client.py``) trains one
-run of ``--steps`` steps on one server; its log is replayed to find, for every step k, the
-step j whose choice first used k's sample. Printed per latency: the mean of j − (k + 1)
+every packet, ± ``--jitter``), a scripted participant (``kermitbot/harness/latency_client.py``)
+trains one run of ``--steps`` steps on one server; its log is replayed to find, for every
+step k, the step j whose choice first used k's sample. Printed per latency: the mean of j − (k + 1)
 (steps from k's successor to the first step chosen knowing k), how much later than at 0 ms
 that is in milliseconds, and how many presses' stored credits equal the rule computed from
 the client's own times.
@@ -33,14 +33,14 @@ from agent.engine import RunSpec, StepTaken, StopRule
 from agent.gridworld import TaskSpec
 from agent.presets import ConditionSpec
 from agent.replay import events_from_log, replay_run
-from app.db.models import Credit, Feedback, Participant, Run, Step
-from app.experiments import create_experiment
+from app.live.runs import as_row
 from app.main import prepare_database
-from app.runs import as_row
 from app.settings import Settings
-from tests.latency_client import ScriptedParticipant, credits_by_the_rule
-from tests.live_server import live_server
-from tests.tcp_proxy import TcpProxy
+from kermitbot.harness.latency_client import ScriptedParticipant, credits_by_the_rule
+from kermitbot.harness.live_server import live_server
+from kermitbot.harness.tcp_proxy import TcpProxy
+from kermitbot.study.experiments import create_experiment
+from kermitbot.study.models import Credit, Feedback, Participant, Run, Step
 
 SHARE_TOLERANCE = 1e-5  # float64 epoch seconds: see tests/app/test_latency.py
 

@@ -1,7 +1,7 @@
 """Acknowledged against stored under faults: bots train on a real server while the database
 fails under them, and every press and "shown" report the server acknowledged is looked up.
 
-Faults, each on a fresh database with ``--bots`` bots (`tools/bots.py`) training runs of
+Faults, each on a fresh database with ``--bots`` bots (`kermitbot/clients/bots.py`) training runs of
 ``--steps`` steps at 100 ms:
 
 * ``feedback-fails``: every insert into ``feedback`` fails for ``--fail-s`` seconds (a trigger
@@ -39,12 +39,18 @@ from agent.config import LearnerConfig
 from agent.engine import RunSpec, StopRule
 from agent.gridworld import TaskSpec
 from agent.presets import ConditionSpec
-from app.db.models import Feedback, Participant, Run, Step
-from app.experiments import create_experiment
 from app.main import prepare_database
 from app.settings import Settings
-from tests.live_server import free_port, output_of, start_server, stop_server, wait_for_port
-from tools.bots import BotResult, run_bots
+from kermitbot.clients.bots import BotResult, run_bots
+from kermitbot.harness.live_server import (
+    free_port,
+    output_of,
+    start_server,
+    stop_server,
+    wait_for_port,
+)
+from kermitbot.study.experiments import create_experiment
+from kermitbot.study.models import Feedback, Participant, Run, Step
 
 FAULTS = ("feedback-fails", "steps-fail", "long-lock", "sigkill")
 SERVER = "postgresql+psycopg://postgres@127.0.0.1:5432"

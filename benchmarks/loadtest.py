@@ -33,15 +33,15 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-# for tests.live_server and tests.conftest
+# for kermitbot.harness.live_server and tests.conftest
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from agent.presets import get_preset
-from app.experiments import create_experiment
 from app.main import prepare_database
 from app.settings import Settings
-from tests.conftest import fresh_postgres_url
-from tests.live_server import free_port, start_server, stop_server, wait_for_port
+from kermitbot.harness.databases import fresh_postgres_url
+from kermitbot.harness.live_server import free_port, start_server, stop_server, wait_for_port
+from kermitbot.study.experiments import create_experiment
 
 TARGET_P99_MS = 20.0
 CONDITIONS = {
@@ -85,7 +85,7 @@ def one_run(n: int, args: argparse.Namespace) -> dict[str, Any]:
         try:
             for server, port in zip(servers, ports, strict=True):
                 wait_for_port(server, port, timeout=60)
-            command = [sys.executable, "-m", "app", "loadtest", "--experiment", slug]
+            command = [sys.executable, "-m", "kermitbot", "loadtest", "--experiment", slug]
             command += ["--url", *(f"http://127.0.0.1:{port}" for port in ports)]
             command += ["--participants", str(n), "--duration", str(args.duration)]
             command += ["--server-pid", *(str(s.pid) for s in servers), "--json"]

@@ -24,7 +24,9 @@ from typing import Any
 
 from sqlalchemy import Engine, Table, create_engine, func, insert, literal, select, text
 
-from app.db.models import (
+from kermitbot.simulation.study import simulate_experiment
+from kermitbot.study.database import Database, upgrade_schema
+from kermitbot.study.models import (
     Assignment,
     Condition,
     Credit,
@@ -36,8 +38,6 @@ from app.db.models import (
     Step,
     SurveyAnswer,
 )
-from app.db.session import Database, upgrade_schema
-from tools.simulate import simulate_experiment
 
 PRESET = "continuing-task"
 MEASURE = """

@@ -2,9 +2,9 @@
 of simulating a whole experiment into a fresh SQLite database.
 
 Run: ``python benchmarks/simulate.py [--preset continuing-task] [--per-condition 25]``.
-Prints sessions per second of ``tools.batch`` (what calibration, replication and power
-planning run) on 1 process and on ``--workers`` processes, the time for the agent and
-trainer work alone, and for ``kermitbot simulate`` with every row written.
+Prints sessions per second of ``kermitbot.simulation.batch`` (what calibration,
+replication and power planning run) on 1 process and on ``--workers`` processes, the time
+for the agent and trainer work alone, and for ``kermitbot simulate`` with every row written.
 """
 
 from __future__ import annotations
@@ -19,9 +19,9 @@ import numpy as np
 from agent.presets import get_preset
 from agent.simulation import simulate_session
 from agent.trainers import get_population
-from app.db.session import Database, upgrade_schema
-from tools.batch import SessionJob, default_workers, run_jobs
-from tools.simulate import simulate_experiment
+from kermitbot.simulation.batch import SessionJob, default_workers, run_jobs
+from kermitbot.simulation.study import simulate_experiment
+from kermitbot.study.database import Database, upgrade_schema
 
 
 def main() -> None:
@@ -59,7 +59,10 @@ def main() -> None:
         began = time.perf_counter()
         run_jobs(jobs, workers)
         elapsed = time.perf_counter() - began
-        print(f"  tools.batch, {workers} process(es): {sessions / elapsed:7.1f} sessions/s")
+        print(
+            f"  kermitbot.simulation.batch, {workers} process(es):"
+            f" {sessions / elapsed:7.1f} sessions/s"
+        )
 
     with tempfile.TemporaryDirectory() as folder:
         url = f"sqlite:///{Path(folder) / 'bench.db'}"

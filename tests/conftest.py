@@ -2,30 +2,19 @@
 
 from __future__ import annotations
 
-import secrets
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-POSTGRES_ADMIN = "postgresql://postgres@127.0.0.1:5432/test"
+from kermitbot.harness import databases
 
 
 def fresh_postgres_url() -> Iterator[str]:
-    import psycopg
-
-    name = f"kermitbot_test_{secrets.token_hex(4)}"
     try:
-        admin = psycopg.connect(POSTGRES_ADMIN, autocommit=True, connect_timeout=5)
-    except psycopg.OperationalError as error:
-        pytest.fail(f"PostgreSQL at 127.0.0.1:5432 is required for postgres tests: {error}")
-    with admin:
-        admin.execute(f'CREATE DATABASE "{name}"')
-    try:
-        yield f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
-    finally:
-        with psycopg.connect(POSTGRES_ADMIN, autocommit=True) as admin:
-            admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+        yield from databases.fresh_postgres_url()
+    except databases.PostgresUnavailableError as error:
+        pytest.fail(f"{error} (for the postgres tests)")
 
 
 @pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])

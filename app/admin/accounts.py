@@ -8,7 +8,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.admin.auth import hash_password
-from app.db.models import AdminSession, AdminUser, AuditEntry, utcnow
+from kermitbot.study.models import AdminSession, AdminUser, AuditEntry, utcnow
 
 MIN_PASSWORD_LENGTH = 10
 MAX_USERNAME_LENGTH = 64

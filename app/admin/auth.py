@@ -17,9 +17,9 @@ from fastapi import Depends, HTTPException, Request
 from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
-from app.db.models import AdminSession, AdminUser, AuditEntry, Throttle, utcnow
+from app.attempt_limits import allow, throttle_key
 from app.services import SessionDep
-from app.throttle import allow, throttle_key
+from kermitbot.study.models import AdminSession, AdminUser, AuditEntry, Throttle, utcnow
 
 COOKIE = "kb_admin"
 CSRF_HEADER = "x-csrf-token"

@@ -7,7 +7,7 @@ from fastapi.responses import RedirectResponse, Response
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app.db.models import Experiment
+from kermitbot.study.models import Experiment
 
 
 def client_ip(request: Request) -> str:

@@ -19,10 +19,10 @@ from app import leases
 from app.admin.auth import CurrentAdmin, audit
 from app.admin.common import back, client_ip, download, experiment_or_404
 from app.admin.jobs import ReportJobs
-from app.db.models import AdminUser, AuditEntry, Base, Experiment, Participant, Run
 from app.flow import hash_key, worker_hash
 from app.routes.pages import templates
 from app.services import RowId, ServicesDep, SessionDep, Slug
+from kermitbot.study.models import AdminUser, AuditEntry, Base, Experiment, Participant, Run
 
 router = APIRouter(prefix="/admin")
 TABLES = Base.metadata.tables

@@ -22,15 +22,15 @@ from app.admin.common import back, client_ip, experiment_or_404
 from app.admin.condition_form import COLUMNS, read_condition
 from app.admin.monitor import monitor
 from app.consent import FIELDS, consent_of, edited
-from app.db.models import Experiment
-from app.experiments import create_experiment, create_from_preset
-from app.feedback_keys import US_LABELS, FeedbackKeys, keys_of
-from app.i18n import LANGUAGES, language_of
 from app.links import UnsafeLinkError, checked_link
+from app.live.protocol import grid_description
 from app.maps import MAX_MAP_CHARACTERS, MapRefusedError, check_behaviour, check_map
-from app.protocol import grid_description
 from app.routes.pages import DEVICE, consent_shown, journey, templates
 from app.services import Services, ServicesDep, SessionDep, Slug
+from kermitbot.study.experiments import create_experiment, create_from_preset
+from kermitbot.study.i18n import LANGUAGES, language_of
+from kermitbot.study.models import Experiment
+from kermitbot.study.press_keys import US_LABELS, FeedbackKeys, keys_of
 
 router = APIRouter(prefix="/admin")
 STATUSES = ("open", "paused", "closed")

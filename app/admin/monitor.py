@@ -10,10 +10,10 @@ from typing import Any
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from app.db.models import Condition, Experiment, Participant, Refusal, SessionEvent
 from app.flow import DONE_STAGES
-from app.live import DISCONNECTED, HIDDEN, NOT_STARTED
-from app.manager import SessionManager
+from app.live.manager import SessionManager
+from app.live.participant import DISCONNECTED, HIDDEN, NOT_STARTED
+from kermitbot.study.models import Condition, Experiment, Participant, Refusal, SessionEvent
 
 
 def condition_counts(db: Session, experiment: Experiment) -> list[dict[str, Any]]:

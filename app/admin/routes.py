@@ -23,9 +23,9 @@ from app.admin.auth import (
     verify_login,
 )
 from app.admin.common import back, client_ip
-from app.db.models import AdminSession, AdminUser, utcnow
 from app.routes.pages import templates
 from app.services import ServicesDep, SessionDep
+from kermitbot.study.models import AdminSession, AdminUser, utcnow
 
 session_routes = APIRouter(prefix="/admin")
 SessionName = Annotated[str, Path(pattern="^[0-9a-f]{64}$")]

@@ -13,12 +13,12 @@ from sqlalchemy.orm import Session
 from agent.engine import RunSpec
 from agent.gridworld import make_task
 from app.admin.auth import COOKIE, CurrentAdmin, live_session
-from app.db.models import Participant, Run, Step
 from app.flow import DONE_STAGES
+from app.live.protocol import CloseCode, grid_description
 from app.origins import origin_allowed
-from app.protocol import CloseCode, grid_description
 from app.routes.pages import templates
 from app.services import RowId, Services, SessionDep
+from kermitbot.study.models import Participant, Run, Step
 
 router = APIRouter(prefix="/admin")
 NOT_YET = object()

@@ -17,16 +17,17 @@ from sqlalchemy.orm import Session
 from agent.behaviours import TargetBehaviour
 from agent.gridworld import TaskSpec
 from app.consent import consent_of, digest
-from app.db.models import Experiment, Participant, Refusal, SurveyAnswer, utcnow
-from app.feedback_keys import keys_of
 from app.flow import LIVE_STAGES, NewcomerLimit, advance, enter_study, record_event, refuse
-from app.i18n import N_, gettext, install, language_of, use_language
-from app.journey import Progress, progress
 from app.links import MTURK_HOSTS, safe_link
-from app.protocol import grid_description, page_constants
+from app.live.protocol import grid_description, page_constants
+from app.progress import Progress, progress
 from app.services import ServicesDep, SessionDep, Slug, Token
-from app.settings import ROOT, Settings
-from app.survey import MAX_ANSWER, questions_of, read_answers
+from app.settings import Settings
+from kermitbot.study.files import ROOT
+from kermitbot.study.i18n import N_, gettext, install, language_of, use_language
+from kermitbot.study.models import Experiment, Participant, Refusal, SurveyAnswer, utcnow
+from kermitbot.study.press_keys import keys_of
+from kermitbot.study.survey import MAX_ANSWER, questions_of, read_answers
 
 router = APIRouter()
 templates = Jinja2Templates(directory=str(ROOT / "templates"))

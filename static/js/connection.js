@@ -3,7 +3,7 @@
 // acknowledge (feedback by seq, "shown" by step). What is not acknowledged is sent again
 // after every reconnect and whenever it has waited resend_after_ms, paced at resend_per_s so
 // that a long outage's backlog never meets the server's rate limit all at once.
-// The protocol's constants, as the server renders them into the page (app/protocol.py).
+// The protocol's constants, as the server renders them into the page (app/live/protocol.py).
 const PROTOCOL = JSON.parse(document.getElementById("protocol").textContent);
 
 export class Connection {

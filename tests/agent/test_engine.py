@@ -5,9 +5,9 @@ import numpy as np
 from agent.config import LearnerConfig
 from agent.engine import (
     ControlEngine,
+    LearnerEngine,
     RunFinished,
     RunSpec,
-    SessionEngine,
     StepTaken,
     StopRule,
 )
@@ -38,7 +38,7 @@ def test_control_period_ends_after_two_goals_and_restarts_at_start() -> None:
     assert steps[-1].episode == 1
 
 
-def scripted_events(engine: SessionEngine, n: int, seed: int) -> list[EngineEvent]:
+def scripted_events(engine: LearnerEngine, n: int, seed: int) -> list[EngineEvent]:
     """Drive ``engine`` with a trainer that rewards shortest-path moves; return its log."""
     rng = np.random.default_rng(seed)
     log: list[EngineEvent] = []
@@ -93,7 +93,7 @@ def scripted_events(engine: SessionEngine, n: int, seed: int) -> list[EngineEven
 
 def test_run_stops_at_max_goals_or_steps_and_counts_episodes() -> None:
     spec = RunSpec(TaskSpec(), LearnerConfig(gamma=0.99), StopRule(max_steps=300, max_goals=2))
-    engine = SessionEngine(spec, seed=1)
+    engine = LearnerEngine(spec, seed=1)
     scripted_events(engine, 300, seed=2)
     assert engine.end_reason in {"goals", "steps"}
     assert engine.steps <= 300
@@ -103,7 +103,7 @@ def test_run_stops_at_max_goals_or_steps_and_counts_episodes() -> None:
 
 def test_replay_reproduces_a_logged_run() -> None:
     spec = RunSpec(TaskSpec(episodic=True, pit=True), LearnerConfig(gamma=0.7), StopRule(120, 3))
-    live = SessionEngine(spec, seed=4)
+    live = LearnerEngine(spec, seed=4)
     log = scripted_events(live, 120, seed=4)
     replayed, outputs = replay_run(spec, 4, log)
     assert replayed.steps == live.steps and replayed.goals == live.goals

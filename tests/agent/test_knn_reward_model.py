@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from agent.config import LearnerConfig
-from agent.engine import RunSpec, SessionEngine, StopRule
+from agent.engine import LearnerEngine, RunSpec, StopRule
 from agent.gridworld import Cell, TaskSpec
 from agent.learner import Learner
 from agent.reward_model import NearestNeighbourModel
@@ -89,7 +89,7 @@ def knn_tamer(max_steps: int) -> RunSpec:
 
 def test_learns_only_from_credited_steps_and_restores_exactly() -> None:
     spec = knn_tamer(40)
-    engine = SessionEngine(spec, seed=5)
+    engine = LearnerEngine(spec, seed=5)
     now = 0.0
     for k in range(30):
         step = engine.step_due(now)
@@ -101,7 +101,7 @@ def test_learns_only_from_credited_steps_and_restores_exactly() -> None:
     # 28 steps are finished by the last one's time (the linear model learns 28 samples);
     # k-NN learns the 10 that a press credited
     assert learner.model.updates == 10
-    linear = SessionEngine(replace(spec, learner=replace(spec.learner, reward_model="linear")), 5)
+    linear = LearnerEngine(replace(spec, learner=replace(spec.learner, reward_model="linear")), 5)
     now = 0.0
     for k in range(30):
         step = linear.step_due(now)

@@ -97,10 +97,10 @@ def test_a_participant_who_leaves_pauses_the_run() -> None:
 def test_no_step_is_taken_while_the_run_is_paused() -> None:
     import pytest
 
-    from agent.engine import SessionEngine
+    from agent.engine import LearnerEngine
     from agent.events import Paused, Resumed
 
-    engine = SessionEngine(get_preset("continuing-task").conditions[3].run, 1)
+    engine = LearnerEngine(get_preset("continuing-task").conditions[3].run, 1)
     engine.apply(StepDue(0.0))
     engine.apply(Paused(0.5))
     with pytest.raises(RuntimeError, match="paused"):

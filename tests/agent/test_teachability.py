@@ -10,7 +10,7 @@ from dataclasses import replace
 
 import pytest
 
-from agent.engine import RunSpec, SessionEngine
+from agent.engine import LearnerEngine, RunSpec
 from agent.gridworld import ACTIONS, optimal_actions
 from agent.presets import get_preset
 from agent.timing import STEP_S, seconds_to_next_step
@@ -22,7 +22,7 @@ SEEDS = (1, 2, 3, 4)
 
 
 def goals_with_an_ideal_trainer(spec: RunSpec, seed: int) -> int:
-    engine = SessionEngine(spec, seed)
+    engine = LearnerEngine(spec, seed)
     best = optimal_actions(engine.task)
     now, seq = 0.0, 0
     while engine.end_reason is None:
@@ -72,7 +72,7 @@ def test_as_run_credit_loses_the_ideal_trainers_punishment_of_the_pit() -> None:
     move's label is 0); with full credit it is −1."""
     labels = {}
     for credit in ("as-run", "full"):
-        learner = SessionEngine(avi_cont("failure-state", credit), 1).learner
+        learner = LearnerEngine(avi_cont("failure-state", credit), 1).learner
         task = learner.task
         above_pit, down = task.state_of((3, 3)), ACTIONS.index("down")
         assert task.env_next[above_pit, down] == task.pit

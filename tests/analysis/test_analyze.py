@@ -8,7 +8,7 @@ from scipy import stats
 from agent.presets import get_preset
 from analysis.analyze import named_tests, time_to_goal_summary
 from analysis.metrics import ParticipantMetrics
-from tools.replicate import condition_rows
+from analysis.replication import condition_rows
 
 # (γ, success, ratio): the partial successes reached the goal without finishing 5 episodes
 TRAINERS = [

@@ -17,8 +17,8 @@ from agent.learner import Learner
 from analysis.analyze import analyze
 from analysis.data import load_from_db
 from analysis.report import write_report
-from app.db.session import Database, upgrade_schema
-from tools.simulate import simulate_experiment
+from kermitbot.simulation.study import simulate_experiment
+from kermitbot.study.database import Database, upgrade_schema
 
 
 def down_the_left_side() -> str:

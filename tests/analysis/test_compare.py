@@ -14,8 +14,8 @@ from analysis.compare import compare
 from analysis.data import Tables
 from analysis.metrics import ParticipantMetrics
 from analysis.papers import CROSS_EXPERIMENT_TESTS
+from analysis.replication import condition_rows
 from tests.analysis.test_metrics import steps_for
-from tools.replicate import condition_rows
 
 EPISODE = 20
 

@@ -7,8 +7,8 @@ import pytest
 
 from analysis.data import load_from_db
 from analysis.logs import RunLog, RunLogs, histogram_median
-from app.db.session import Database, upgrade_schema
-from tools.simulate import simulate_experiment
+from kermitbot.simulation.study import simulate_experiment
+from kermitbot.study.database import Database, upgrade_schema
 
 
 def test_histogram_median_is_numpys_median() -> None:

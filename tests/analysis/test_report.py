@@ -9,9 +9,9 @@ from typing import Any
 
 import pytest
 
-from analysis.cli import main as analysis_main
-from app.db.session import Database, upgrade_schema
-from tools.simulate import simulate_experiment
+from kermitbot.cli.analysis import main as analysis_main
+from kermitbot.simulation.study import simulate_experiment
+from kermitbot.study.database import Database, upgrade_schema
 
 
 def simulated(url: str, preset: str, per_condition: int = 3, seed: int = 5) -> str:

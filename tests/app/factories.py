@@ -10,9 +10,9 @@ from agent.config import LearnerConfig
 from agent.engine import RunSpec, StopRule
 from agent.gridworld import TaskSpec
 from agent.presets import ConditionSpec
-from app.db.models import Experiment, Participant
-from app.experiments import create_experiment
 from app.services import Services
+from kermitbot.study.experiments import create_experiment
+from kermitbot.study.models import Experiment, Participant
 
 
 def short_conditions(max_steps: int = 12, pit: bool = False) -> list[ConditionSpec]:

@@ -6,11 +6,11 @@ from __future__ import annotations
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from agent.engine import RunFinished, SessionEngine, StepTaken
+from agent.engine import LearnerEngine, RunFinished, StepTaken
 from agent.replay import credits_of, replay_log
-from app.db.models import Credit, Feedback, Participant, Run, SessionEvent, Step
-from app.runs import as_row, rebuild
-from tools.bots import BotResult
+from app.live.runs import as_row, rebuild
+from kermitbot.clients.bots import BotResult
+from kermitbot.study.models import Credit, Feedback, Participant, Run, SessionEvent, Step
 
 
 def stored_credits(session: Session, run: Run) -> dict[tuple[int, int], float]:
@@ -21,7 +21,7 @@ def stored_credits(session: Session, run: Run) -> dict[tuple[int, int], float]:
 
 def replay_stored(
     session: Session, run: Run
-) -> tuple[SessionEngine, list[StepTaken | RunFinished]]:
+) -> tuple[LearnerEngine, list[StepTaken | RunFinished]]:
     """A fresh replay of a finished run from its logged rows, its pauses included
     (``agent.replay.replay_log``)."""
     steps = session.scalars(select(Step).where(Step.run_id == run.id).order_by(Step.index))
@@ -74,7 +74,7 @@ def assert_nothing_lost(session: Session, result: BotResult, training_steps: int
     ).all()
     assert list(indexes) == list(range(training_steps)) and training.end_reason == "steps"
     opened = rebuild(session, training)
-    assert isinstance(opened.engine, SessionEngine)
+    assert isinstance(opened.engine, LearnerEngine)
     opened.engine.end(training.end_participant_time)
     assert training.final_snapshot is not None
     assert opened.engine.learner.snapshot()["weights"] == training.final_snapshot["weights"]

@@ -10,9 +10,9 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
-from app.cli import main as kermitbot
-from app.db.models import AuditEntry
 from app.settings import Settings
+from kermitbot.cli.main import main as kermitbot
+from kermitbot.study.models import AuditEntry
 from tests.app.factories import ADMIN_PASSWORD, log_in, services
 
 NEW_PASSWORD = "a new long password"

@@ -17,7 +17,15 @@ from sqlalchemy import func, select
 from starlette.websockets import WebSocketDisconnect
 
 from agent.presets import get_preset
-from app.db.models import AuditEntry, Condition, Experiment, Feedback, Participant, Run, Step
+from kermitbot.study.models import (
+    AuditEntry,
+    Condition,
+    Experiment,
+    Feedback,
+    Participant,
+    Run,
+    Step,
+)
 
 from .factories import create_short_experiment, enter, log_in, participant, services, to_control
 from .ws_driver import Trainer
@@ -387,9 +395,9 @@ def test_watching_a_finished_participant_shows_their_last_step(client: TestClien
     """Not live: the last step of their latest run and "finished", not a blank grid."""
     from sqlalchemy import select
 
-    from app.db.models import Participant as Row
-    from app.db.models import Run, Step
-    from tools.simulate import simulate_experiment
+    from kermitbot.simulation.study import simulate_experiment
+    from kermitbot.study.models import Participant as Row
+    from kermitbot.study.models import Run, Step
 
     log_in(client)
     db = services(client).db

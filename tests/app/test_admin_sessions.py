@@ -11,9 +11,9 @@ from sqlalchemy import select, update
 
 from app.admin import auth
 from app.admin.auth import COOKIE
-from app.db.models import AdminSession
 from app.main import create_app
 from app.settings import Settings
+from kermitbot.study.models import AdminSession
 
 from .factories import log_in, services
 

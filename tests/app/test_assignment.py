@@ -7,8 +7,8 @@ from collections import Counter
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
-from app.db.models import Assignment, Condition
 from app.flow import assign_condition, release_assignment
+from kermitbot.study.models import Assignment, Condition
 
 from .factories import create_short_experiment, enter, participant, services
 
@@ -56,7 +56,7 @@ def test_assignment_is_stable_for_a_participant(client: TestClient) -> None:
 def test_the_balanced_rule_draws_among_the_fewest() -> None:
     from dataclasses import dataclass
 
-    from app.flow import balanced_choice
+    from kermitbot.study.assignment import balanced_choice
 
     @dataclass
     class C:

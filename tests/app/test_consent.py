@@ -11,7 +11,7 @@ from fastapi.testclient import TestClient
 from sqlalchemy import select
 
 from app.consent import FIELDS, Consent, edited, markdown
-from app.db.models import AuditEntry
+from kermitbot.study.models import AuditEntry
 
 from .factories import create_short_experiment, enter, log_in, participant, services
 

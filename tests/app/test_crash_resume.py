@@ -15,11 +15,11 @@ import time
 
 import pytest
 
-from app.experiments import create_experiment
 from app.main import prepare_database
 from app.settings import Settings
-from tests.live_server import free_port, start_server, stop_server, wait_for_port
-from tools.bots import BotResult, run_bots
+from kermitbot.clients.bots import BotResult, run_bots
+from kermitbot.harness.live_server import free_port, start_server, stop_server, wait_for_port
+from kermitbot.study.experiments import create_experiment
 
 from .factories import short_conditions
 from .log_checks import assert_nothing_lost

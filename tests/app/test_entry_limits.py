@@ -8,10 +8,10 @@ from collections.abc import Iterator
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
-from app.db.models import AuditEntry, Participant, Refusal
 from app.main import create_app
+from kermitbot.study.models import AuditEntry, Participant, Refusal
+from tests.app.settings_for_tests import make_settings
 
-from .conftest import make_settings
 from .factories import create_short_experiment, enter, participant, services, to_control
 
 FIRST = {"PROLIFIC_PID": "pid-7", "STUDY_ID": "st", "SESSION_ID": "session-first"}
@@ -80,7 +80,7 @@ def test_an_address_may_start_only_so_many_newcomers(sqlite_url: str) -> None:
 def test_the_newcomer_limit_is_counted_in_the_database(client: TestClient) -> None:
     """Counted in the database, so every server process on it counts together (here: two
     apps on one database, as two processes would be)."""
-    from app.throttle import allow, throttle_key
+    from app.attempt_limits import allow, throttle_key
 
     key = throttle_key("enter", "1", "203.0.113.9")
     with services(client).db.transaction() as db:

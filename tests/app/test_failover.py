@@ -16,13 +16,13 @@ import time
 import pytest
 from sqlalchemy import select
 
-from app.db.models import Participant, SessionEvent, SessionLease
-from app.experiments import create_experiment
 from app.main import prepare_database
 from app.settings import Settings
-from tests.live_server import free_port, start_server, stop_server, wait_for_port
-from tests.tcp_proxy import tcp_proxy
-from tools.bots import BotResult, run_bots
+from kermitbot.clients.bots import BotResult, run_bots
+from kermitbot.harness.live_server import free_port, start_server, stop_server, wait_for_port
+from kermitbot.harness.tcp_proxy import tcp_proxy
+from kermitbot.study.experiments import create_experiment
+from kermitbot.study.models import Participant, SessionEvent, SessionLease
 
 from .factories import short_conditions
 from .log_checks import assert_nothing_lost

@@ -7,8 +7,8 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
-from app.db.models import Experiment, Feedback
-from app.feedback_keys import FeedbackKeys, keys_of
+from kermitbot.study.models import Experiment, Feedback
+from kermitbot.study.press_keys import FeedbackKeys, keys_of
 
 from .factories import create_short_experiment, enter, log_in, services, to_control
 from .ws_driver import Trainer

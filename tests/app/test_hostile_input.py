@@ -13,10 +13,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from sqlalchemy import func, select
 
-from app.db.models import Feedback, Run, SessionEvent, Step
 from app.main import create_app
+from kermitbot.study.models import Feedback, Run, SessionEvent, Step
+from tests.app.settings_for_tests import make_settings
 
-from .conftest import make_settings
 from .factories import create_short_experiment, enter, participant, services, to_control
 from .test_live import wait_for_event
 from .ws_driver import Trainer

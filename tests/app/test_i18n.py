@@ -16,9 +16,9 @@ from babel.messages.pofile import read_po
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
-from app.db.models import Experiment
-from app.i18n import LANGUAGES, LOCALE_DIR, SOURCE_LANGUAGE
-from app.settings import ROOT
+from kermitbot.study.files import ROOT
+from kermitbot.study.i18n import LANGUAGES, LOCALE_DIR, SOURCE_LANGUAGE
+from kermitbot.study.models import Experiment
 
 from .factories import create_short_experiment, enter, log_in, participant, services, to_control
 from .test_consent import shown_consent

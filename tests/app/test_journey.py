@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi.testclient import TestClient
 
-from app.journey import progress
+from app.progress import progress
 
 from .factories import create_short_experiment, enter, services
 

@@ -14,14 +14,14 @@ from agent.config import LearnerConfig
 from agent.engine import RunSpec, StopRule
 from agent.gridworld import TaskSpec
 from agent.presets import ConditionSpec
-from app.db.models import Feedback, Participant, Run, SessionEvent, Step
-from app.experiments import create_experiment
 from app.main import prepare_database
 from app.settings import Settings
+from kermitbot.harness.latency_client import ClientLog, ScriptedParticipant, credits_by_the_rule
+from kermitbot.harness.live_server import live_server
+from kermitbot.harness.tcp_proxy import tcp_proxy
+from kermitbot.study.experiments import create_experiment
+from kermitbot.study.models import Feedback, Participant, Run, SessionEvent, Step
 from tests.app.log_checks import replayed_credits, stored_credits
-from tests.latency_client import ClientLog, ScriptedParticipant, credits_by_the_rule
-from tests.live_server import live_server
-from tests.tcp_proxy import tcp_proxy
 
 LATENCY_S, JITTER_S = 0.15, 0.06
 SHARE_TOLERANCE = 1e-5

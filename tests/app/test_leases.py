@@ -10,12 +10,12 @@ from sqlalchemy import select
 from starlette.websockets import WebSocketDisconnect
 
 from app import leases
-from app.db.models import SessionLease, Step
-from app.db.session import Database
+from app.live.protocol import CloseCode
 from app.main import create_app
-from app.protocol import CloseCode
+from kermitbot.study.database import Database
+from kermitbot.study.models import SessionLease, Step
+from tests.app.settings_for_tests import make_settings
 
-from .conftest import make_settings
 from .factories import create_short_experiment, enter, participant, services, to_control
 from .ws_driver import Trainer
 

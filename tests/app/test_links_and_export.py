@@ -12,8 +12,8 @@ from fastapi.testclient import TestClient
 from sqlalchemy import select
 
 from analysis.data import load_from_export
-from app.db.models import Experiment, SurveyAnswer
 from app.links import MTURK_HOSTS, UnsafeLinkError, checked_link, safe_link
+from kermitbot.study.models import Experiment, SurveyAnswer
 
 from .factories import create_short_experiment, enter, log_in, participant, services
 

@@ -15,15 +15,15 @@ from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
 from agent.config import LearnerConfig
-from agent.engine import RunSpec, SessionEngine, StopRule
+from agent.engine import LearnerEngine, RunSpec, StopRule
 from agent.gridworld import ACTIONS, Task, TaskSpec, make_task, optimal_actions
 from agent.presets import ConditionSpec
-from app.db.models import Assignment, Credit, Feedback, Run, SessionEvent, Step
+from app.live.runs import rebuild
 from app.main import create_app
-from app.runs import rebuild
 from app.settings import Settings
+from kermitbot.study.models import Assignment, Credit, Feedback, Run, SessionEvent, Step
+from tests.app.settings_for_tests import make_settings
 
-from .conftest import make_settings
 from .factories import (
     create_short_experiment,
     enter,
@@ -320,7 +320,7 @@ def test_after_the_water_the_robot_rests_then_restarts_as_in_the_study(database_
     pause, and the next move is sent two periods and the pause after it (``agent.timing``).
 
     Sends are wall-clock times: a send late by a slow commit shortens its interval, and a
-    busy page puts the next choice off by a period (``app.schedule``). So the periods are
+    busy page puts the next choice off by a period (``app.live.schedule``). So the periods are
     long enough for a loaded machine's few milliseconds not to matter, and the rest is
     checked against what a wrong one would be (50 ms: no rest; 300: a period missing)."""
     settings = make_settings(database_url, step_ms=50, episode_end_pause_ms=250)
@@ -360,7 +360,7 @@ def test_no_step_is_taken_while_the_page_is_not_taking_its_messages(client: Test
         session = next(iter(services(client).sessions.sessions.values()))
         assert client.portal is not None
         draining = client.portal.call(new_future)
-        # what a send the socket could not take leaves behind (see ParticipantSession.send)
+        # what a send the socket could not take leaves behind (see LiveParticipant.send)
         session.channel.backlog = (cast(Any, session.channel.ws), deque(), draining)
         time.sleep(0.05)
         count = training_steps_taken(client)
@@ -381,7 +381,7 @@ def test_a_restarted_server_rebuilds_the_run_from_the_log(settings: Settings) ->
             trainer.through_practice()
             trainer.train(max_steps=8)
         live = services(first).sessions.sessions[participant_id(first, token)].run
-        assert live is not None and isinstance(live.engine, SessionEngine)
+        assert live is not None and isinstance(live.engine, LearnerEngine)
         learned = live.engine.learner.model.to_dict()
         steps_done = live.engine.steps
     with TestClient(create_app(settings)) as second:
@@ -389,7 +389,7 @@ def test_a_restarted_server_rebuilds_the_run_from_the_log(settings: Settings) ->
             hello = Trainer(ws).until("hello")
             assert hello["phase"] == "training" and hello["last_step"]["step"] == steps_done - 1
         rebuilt = services(second).sessions.sessions[participant_id(second, token)].run
-        assert rebuilt is not None and isinstance(rebuilt.engine, SessionEngine)
+        assert rebuilt is not None and isinstance(rebuilt.engine, LearnerEngine)
         assert rebuilt.engine.learner.model.to_dict() == learned
         assert rebuilt.engine.steps == steps_done
 
@@ -422,7 +422,7 @@ def test_a_finished_run_replays_to_its_logged_snapshot(client: TestClient) -> No
         assert run is not None and run.final_snapshot is not None
         opened = rebuild(db, run)
         engine = opened.engine
-        assert isinstance(engine, SessionEngine)
+        assert isinstance(engine, LearnerEngine)
         engine.end(run.end_participant_time)
         snapshot = engine.learner.snapshot()
         assert snapshot["weights"] == run.final_snapshot["weights"]

@@ -10,9 +10,9 @@ from fastapi.testclient import TestClient
 from sqlalchemy import select
 
 from agent.gridworld import TaskSpec
-from app.cli import main
-from app.db.models import Experiment, Run
-from app.runs import control_task
+from app.live.runs import control_task
+from kermitbot.cli.main import main
+from kermitbot.study.models import Experiment, Run
 
 from .factories import enter, log_in, services, to_control
 from .ws_driver import Trainer

@@ -7,8 +7,8 @@ from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from sqlalchemy import create_engine, inspect
 
-from app.db.models import Base
-from app.db.session import upgrade_schema
+from kermitbot.study.database import upgrade_schema
+from kermitbot.study.models import Base
 
 
 def test_the_upgraded_schema_is_the_models_schema(database_url: str) -> None:

@@ -21,8 +21,8 @@ from hypothesis import HealthCheck, settings
 from sqlalchemy import text
 
 from app.main import create_app
+from tests.app.settings_for_tests import make_settings
 
-from .conftest import make_settings
 from .factories import create_short_experiment, enter, log_in, services, to_control
 
 

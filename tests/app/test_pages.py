@@ -8,9 +8,9 @@ import re
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
-from app.db.models import Experiment, Participant, Refusal, SessionEvent, SurveyAnswer
 from app.flow import worker_hash
-from app.protocol import CloseCode
+from app.live.protocol import CloseCode
+from kermitbot.study.models import Experiment, Participant, Refusal, SessionEvent, SurveyAnswer
 
 from .factories import create_short_experiment, enter, participant, services, to_control
 

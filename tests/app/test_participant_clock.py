@@ -14,10 +14,10 @@ from agent.config import LearnerConfig
 from agent.engine import RunSpec, StopRule
 from agent.gridworld import TaskSpec
 from agent.presets import ConditionSpec
-from app.db.models import Credit, Feedback, Run, SessionEvent, Step
 from app.main import create_app
+from kermitbot.study.models import Credit, Feedback, Run, SessionEvent, Step
+from tests.app.settings_for_tests import make_settings
 
-from .conftest import make_settings
 from .factories import participant, services, start_in_one_condition
 from .ws_driver import Trainer
 

@@ -12,15 +12,15 @@ from fastapi.testclient import TestClient
 from sqlalchemy import select
 
 from agent.config import LearnerConfig
-from agent.engine import RunSpec, SessionEngine, StopRule
+from agent.engine import LearnerEngine, RunSpec, StopRule
 from agent.gridworld import TaskSpec
 from agent.planners.uct import UctValueIteration
 from agent.presets import ConditionSpec
-from app.db.models import Run, Step
+from app.live.runs import rebuild
 from app.main import create_app
-from app.runs import rebuild
+from kermitbot.study.models import Run, Step
+from tests.app.settings_for_tests import make_settings
 
-from .conftest import make_settings
 from .factories import services, start_in_one_condition
 from .ws_driver import Trainer
 
@@ -71,7 +71,7 @@ def test_avi_steps_are_planned_off_the_loop_and_replay_exactly(
             assert len(stored) == 40
             assert {s.td_updates for s in stored} == {200 * 40}  # each step's planning, stored
             opened = rebuild(db, run)
-            assert isinstance(opened.engine, SessionEngine)
+            assert isinstance(opened.engine, LearnerEngine)
             opened.engine.end(run.end_participant_time)
             snapshot = opened.engine.learner.snapshot()
             assert snapshot["weights"] == run.final_snapshot["weights"]

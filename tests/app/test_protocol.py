@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.protocol import FeedbackMsg, ProtocolError, ShownMsg, parse_client_message
+from app.live.protocol import FeedbackMsg, ProtocolError, ShownMsg, parse_client_message
 
 
 def test_valid_messages_parse_and_integer_times_are_accepted() -> None:
@@ -38,6 +38,6 @@ def test_a_runs_phase_is_a_live_stage() -> None:
     from typing import get_args
 
     from app.flow import LIVE_STAGES
-    from app.protocol import Phase
+    from app.live.protocol import Phase
 
     assert get_args(Phase) == LIVE_STAGES

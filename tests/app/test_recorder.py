@@ -12,14 +12,14 @@ from sqlalchemy import bindparam, delete, func, select
 from sqlalchemy.orm import Session
 
 from agent.engine import StepTaken
-from app.db.models import Run, SessionEvent, Step
-from app.db.session import Database
 from app.flow import event_rows
+from app.live.recorder import Recorder, Rows
+from app.live.runs import shown_rows, step_rows
 from app.main import create_app
-from app.recorder import Recorder, Rows
-from app.runs import shown_rows, step_rows
+from kermitbot.study.database import Database
+from kermitbot.study.models import Run, SessionEvent, Step
+from tests.app.settings_for_tests import make_settings
 
-from .conftest import make_settings
 from .factories import create_short_experiment, enter, participant
 
 
@@ -175,7 +175,7 @@ def test_a_broken_connection_or_a_bad_row_loses_no_other_row(database_url: str) 
 
 @pytest.fixture(autouse=True)
 def _quiet_failures(caplog: pytest.LogCaptureFixture) -> None:
-    caplog.set_level("CRITICAL", logger="app.recorder")  # the failing op is logged, on purpose
+    caplog.set_level("CRITICAL", logger="app.live.recorder")  # the failing op is logged, on purpose
 
 
 def test_rows_reach_the_driver_with_every_value_as_given(database_url: str) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.schedule import Choice, Do, Moment, ScheduleState, StepSchedule
+from app.live.schedule import Choice, Do, Moment, ScheduleState, StepSchedule
 
 STEP, LEAD, WAIT = 0.8, 0.06, 5.0
 WATER = 2.6  # the interval after a move into the water (agent.timing, at 0.8 s steps)

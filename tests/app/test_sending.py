@@ -9,11 +9,10 @@ from typing import Any, cast
 import orjson
 from fastapi import WebSocket
 
-from app.live import ParticipantSession
-from app.manager import SessionManager
-from app.recorder import Recorder
-
-from .conftest import make_settings
+from app.live.manager import SessionManager
+from app.live.participant import LiveParticipant
+from app.live.recorder import Recorder
+from tests.app.settings_for_tests import make_settings
 
 
 class Page:
@@ -33,8 +32,8 @@ class Page:
         return [m["type"] for m in self.received]
 
 
-def session_on(manager: SessionManager, pid: int, page: Page) -> ParticipantSession:
-    session = ParticipantSession(manager, pid, f"token-{pid}")
+def session_on(manager: SessionManager, pid: int, page: Page) -> LiveParticipant:
+    session = LiveParticipant(manager, pid, f"token-{pid}")
     session.channel.ws = cast(WebSocket, page)
     return session
 

@@ -12,11 +12,11 @@ import httpx
 from sqlalchemy import select
 from websockets.sync.client import connect
 
-from app.db.models import Participant
-from app.db.session import Database
 from app.main import prepare_database
 from app.settings import Settings
-from tests.live_server import free_port, output_of, start_server, wait_for_port
+from kermitbot.harness.live_server import free_port, output_of, start_server, wait_for_port
+from kermitbot.study.database import Database
+from kermitbot.study.models import Participant
 
 PASSWORD = "shutdown test password"
 

@@ -11,12 +11,12 @@ import websockets
 from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
 
+from app.live.protocol import CloseCode
 from app.main import create_app, prepare_database
-from app.protocol import CloseCode
 from app.settings import Settings
-from tests.live_server import live_server
+from kermitbot.harness.live_server import live_server
+from tests.app.settings_for_tests import make_settings
 
-from .conftest import make_settings
 from .factories import create_short_experiment, enter, log_in, to_control
 
 

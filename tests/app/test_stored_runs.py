@@ -18,8 +18,8 @@ import pytest
 from sqlalchemy import select
 
 from agent.engine import StepTaken
-from app.db.models import Run, Step
-from app.db.session import Database, upgrade_schema
+from kermitbot.study.database import Database, upgrade_schema
+from kermitbot.study.models import Run, Step
 
 from .log_checks import replay_stored
 

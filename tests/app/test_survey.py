@@ -6,8 +6,8 @@ from __future__ import annotations
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
-from app.db.models import Experiment, SurveyAnswer
-from app.survey import MAX_ANSWER, SURVEY, Question
+from kermitbot.study.models import Experiment, SurveyAnswer
+from kermitbot.study.survey import MAX_ANSWER, SURVEY, Question
 
 from .factories import create_short_experiment, enter, participant, services
 

@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from app.ticker import Ticker, start_eagerly
+from app.live.ticker import Ticker, start_eagerly
 
 
 def run(coroutine: Coroutine[Any, Any, None]) -> None:

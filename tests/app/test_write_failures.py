@@ -11,10 +11,10 @@ import pytest
 from sqlalchemy import Connection, select
 from sqlalchemy.exc import OperationalError
 
-from agent.engine import SessionEngine
-from app.db.models import Credit, Feedback, Run, Step
-from app.recorder import DriverStatements, Rows
-from app.runs import FEEDBACK_INSERT, SHOWN_UPDATE, STEP_INSERT, rebuild
+from agent.engine import LearnerEngine
+from app.live.recorder import DriverStatements, Rows
+from app.live.runs import FEEDBACK_INSERT, SHOWN_UPDATE, STEP_INSERT, rebuild
+from kermitbot.study.models import Credit, Feedback, Run, Step
 
 from .factories import participant, services
 from .log_checks import replayed_credits, stored_credits
@@ -91,7 +91,7 @@ def test_a_failed_press_or_report_is_stored_once_when_sent_again(
             assert sum(c.share for c in credits) == pytest.approx(1.0)
             assert replayed_credits(session, run) == stored_credits(session, run)
             opened = rebuild(session, run)
-            assert isinstance(opened.engine, SessionEngine)
+            assert isinstance(opened.engine, LearnerEngine)
             opened.engine.end(run.end_participant_time)
             assert run.final_snapshot is not None
             assert opened.engine.snapshot()["weights"] == run.final_snapshot["weights"]
@@ -124,7 +124,7 @@ def test_a_step_whose_write_fails_is_written_again_and_the_run_goes_on(
             indexes = session.scalars(select(Step.index).where(Step.run_id == run.id))
             assert sorted(indexes) == list(range(6))
             opened = rebuild(session, run)
-            assert isinstance(opened.engine, SessionEngine)
+            assert isinstance(opened.engine, LearnerEngine)
             opened.engine.end(run.end_participant_time)
             assert run.final_snapshot is not None
             assert opened.engine.snapshot()["weights"] == run.final_snapshot["weights"]

@@ -8,8 +8,8 @@ from typing import Any
 from starlette.testclient import WebSocketTestSession
 
 from agent.gridworld import ACTIONS, optimal_actions
-from tools import client
-from tools.client import Inbox, task_shown
+from kermitbot.clients import protocol as client
+from kermitbot.clients.protocol import Inbox, task_shown
 
 
 class Trainer:

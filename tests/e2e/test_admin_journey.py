@@ -14,8 +14,8 @@ import pytest
 
 from app.main import prepare_database
 from app.settings import Settings
-from tests.live_server import live_server
-from tools.bots import BotResult, run_bots
+from kermitbot.clients.bots import BotResult, run_bots
+from kermitbot.harness.live_server import live_server
 
 pytestmark = pytest.mark.browser
 CHROMIUM = "/usr/bin/chromium"

@@ -11,12 +11,12 @@ from pathlib import Path
 import pytest
 from sqlalchemy import select
 
-from app.db.models import Participant, Run
-from app.db.session import Database
 from app.main import prepare_database
 from app.settings import Settings
-from tests.e2e.conftest import launch
-from tests.live_server import live_server
+from kermitbot.harness.browser import launch
+from kermitbot.harness.live_server import live_server
+from kermitbot.study.database import Database
+from kermitbot.study.models import Participant, Run
 
 pytestmark = pytest.mark.browser
 PASSWORD = "custom map admin password"

@@ -9,9 +9,10 @@ from typing import Any
 import pytest
 from sqlalchemy import select
 
-from app.db.models import Experiment, Feedback, Participant, Refusal, Run
-from app.db.session import Database
-from tests.e2e.conftest import StudyServer, drive_to_the_water_twice, launch
+from kermitbot.harness.browser import drive_to_the_water_twice, launch
+from kermitbot.study.database import Database
+from kermitbot.study.models import Experiment, Feedback, Participant, Refusal, Run
+from tests.e2e.study_server import StudyServer
 
 pytestmark = pytest.mark.browser
 

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
+from app.live.protocol import RESEND_AFTER_S, RESEND_PER_S, page_constants
 from app.main import prepare_database
-from app.protocol import RESEND_AFTER_S, RESEND_PER_S, page_constants
 from app.settings import Settings
-from tests.live_server import live_server
+from kermitbot.harness.live_server import live_server
 
 pytestmark = pytest.mark.browser
 

@@ -7,9 +7,18 @@ import time
 import pytest
 from sqlalchemy import func, select
 
-from app.db.models import Credit, Feedback, Participant, Run, SessionEvent, Step, SurveyAnswer
-from app.db.session import Database
-from tests.e2e.conftest import ARROWS, TRAINING_STEPS, StudyServer, launch
+from kermitbot.harness.browser import ARROWS, launch
+from kermitbot.study.database import Database
+from kermitbot.study.models import (
+    Credit,
+    Feedback,
+    Participant,
+    Run,
+    SessionEvent,
+    Step,
+    SurveyAnswer,
+)
+from tests.e2e.study_server import TRAINING_STEPS, StudyServer
 
 pytestmark = pytest.mark.browser
 

@@ -11,7 +11,8 @@ from typing import Any
 import pytest
 
 from agent.gridworld import load_map
-from tests.e2e.conftest import StudyServer, drive_to_the_water_twice, launch
+from kermitbot.harness.browser import drive_to_the_water_twice, launch
+from tests.e2e.study_server import StudyServer
 
 pytestmark = pytest.mark.browser
 

@@ -1,0 +1,271 @@
+"""The websocket protocol, version 1: JSON messages validated with pydantic.
+
+Documented in ``docs/protocol.md``. Client → server messages are parsed here; anything
+malformed, oversized or out of phase gets an ``error`` reply and is recorded, and never ends
+the run.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from enum import IntEnum
+from typing import Annotated, Any, Literal
+
+import orjson
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
+
+from agent.engine import Engine, StepTaken
+from agent.gridworld import ACTIONS, GridMap
+from agent.timing import seconds_to_start_drawn
+
+PROTOCOL_VERSION = 1
+
+CLOCK_GUARD_S = 0.02
+"""A page's clock report vouches for the time this long before it is sent: the browser
+dispatches a key press a few milliseconds after it went down, so a press just before a report
+may still be on its way into the page (``docs/protocol.md``, Timing). Sent in ``hello``."""
+
+
+RESEND_PER_S = 20.0
+"""A page sends reports again (its outbox) at most this many a second: a third of the server's
+default rate limit, so that a long outage's backlog drains beside live presses, never into
+the limit."""
+RESEND_AFTER_S = 3.0
+"""A report unacknowledged this long is sent again (a write that failed, a message dropped
+by the rate limit): the page never waits for a reconnection to retry."""
+
+
+class CloseCode(IntEnum):
+    """The server's websocket close codes. The page reconnects after any other close, and
+    after ``ELSEWHERE``; it stops after the others (``FINAL``)."""
+
+    REPLACED = 4000  # the participant opened the study in another tab or window
+    ABANDONED = 4001  # the page was away longer than the abandonment limit
+    ELSEWHERE = 4003  # another server process drives the session
+    NOT_LIVE = 4100  # the participant is not in a live stage: follow the redirect
+    FORBIDDEN_ORIGIN = 4403  # the page is not of this server
+    UNKNOWN_PARTICIPANT = 4404
+
+
+FINAL_CLOSE_CODES = (
+    CloseCode.REPLACED,
+    CloseCode.ABANDONED,
+    CloseCode.NOT_LIVE,
+    CloseCode.FORBIDDEN_ORIGIN,
+    CloseCode.UNKNOWN_PARTICIPANT,
+)
+
+
+def page_constants() -> dict[str, Any]:
+    """What the browser client takes from this module (rendered into the task page, so the
+    page and the server share one definition)."""
+    return {
+        "version": PROTOCOL_VERSION,
+        "close_codes": {code.name.lower(): int(code) for code in CloseCode},
+        "final_close_codes": [int(code) for code in FINAL_CLOSE_CODES],
+        "resend_per_s": RESEND_PER_S,
+        "resend_after_ms": 1000 * RESEND_AFTER_S,
+    }
+
+
+class _Message(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+def _finite(value: float) -> float:
+    if not math.isfinite(value):
+        raise ValueError("must be a finite number")
+    return value
+
+
+class Ready(_Message):
+    """The page is drawn and the participant pressed Start (or came back)."""
+
+    type: Literal["ready"]
+
+
+Phase = Literal["control", "practice", "training"]
+"""A run's phase: one of ``app.flow.LIVE_STAGES`` (a test holds them equal)."""
+
+
+class ShownMsg(_Message):
+    """The frame that drew step ``step`` was shown at participant time ``t`` (seconds)."""
+
+    type: Literal["shown"]
+    step: int = Field(ge=0)
+    t: float
+    phase: Phase | None = None
+    """The phase the step belongs to (a report can arrive after the next phase began)."""
+
+    _t = field_validator("t")(_finite)
+
+
+class FeedbackMsg(_Message):
+    """A key went down: ``value`` +1 (the reward key) or −1 (the punish key), at participant
+    time ``t``."""
+
+    type: Literal["feedback"]
+    seq: int = Field(ge=0, le=10_000_000)
+    value: Literal[1, -1]
+    key: str = Field(max_length=16, pattern=r"^[^\x00-\x1f\x7f]*$")
+    """The browser's ``event.key``: printable (a NUL could not even be stored in PostgreSQL)."""
+    code: str | None = Field(default=None, max_length=32, pattern=r"^[A-Za-z0-9]*$")
+    """The browser's ``event.code``, the physical key (``kermitbot.study.press_keys``)."""
+    t: float
+    step: int = Field(ge=-1)
+    repeat: bool = False
+    phase: Phase | None = None
+
+    _t = field_validator("t")(_finite)
+
+
+class ClockMsg(_Message):
+    """The page's word that it has sent every key press that went down before participant
+    time ``t``: the evidence on which a step's credit window is closed."""
+
+    type: Literal["clock"]
+    t: float
+    phase: Phase | None = None
+
+    _t = field_validator("t")(_finite)
+
+
+class StoppedMsg(_Message):
+    """Answer to ``stop``: the page stopped taking presses for ``phase`` and drew the run's end
+    at participant time ``t``; the run's last step was on screen until then."""
+
+    type: Literal["stopped"]
+    t: float
+    phase: Phase | None = None
+
+    _t = field_validator("t")(_finite)
+
+
+class MoveMsg(_Message):
+    """Control period: the participant pressed an arrow key."""
+
+    type: Literal["move"]
+    action: Literal["up", "down", "left", "right"]
+
+
+class PingMsg(_Message):
+    type: Literal["ping"]
+    id: int
+    t: float
+    rtt_ms: float | None = Field(default=None, ge=0, le=600_000)
+    """The round-trip time the client measured with the previous ping, for the monitor."""
+
+    _t = field_validator("t")(_finite)
+
+
+class VisibilityMsg(_Message):
+    type: Literal["visibility"]
+    hidden: bool
+    t: float
+
+    _t = field_validator("t")(_finite)
+
+
+ClientMessage = Annotated[
+    Ready | ShownMsg | FeedbackMsg | ClockMsg | StoppedMsg | MoveMsg | PingMsg | VisibilityMsg,
+    Field(discriminator="type"),
+]
+_client_adapter: TypeAdapter[ClientMessage] = TypeAdapter(ClientMessage)
+
+
+class ProtocolError(Exception):
+    def __init__(self, code: str, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message = message
+
+
+def parse_client_message(raw: str | bytes, max_bytes: int) -> ClientMessage:
+    if len(raw) > max_bytes:
+        raise ProtocolError("too-large", f"messages are limited to {max_bytes} bytes")
+    try:
+        data = orjson.loads(raw)
+    except (ValueError, UnicodeDecodeError) as error:
+        raise ProtocolError("bad-json", f"not JSON: {error}") from error
+    if not isinstance(data, dict):
+        raise ProtocolError("bad-message", "a message is a JSON object with a 'type'")
+    data.pop("v", None)
+    try:
+        return _client_adapter.validate_python(data)
+    except ValidationError as error:
+        details = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in error.errors()[:3]
+        )
+        raise ProtocolError("invalid", details) from error
+
+
+def server_message(kind: str, **fields: Any) -> dict[str, Any]:
+    return {"v": PROTOCOL_VERSION, "type": kind, **fields}
+
+
+def grid_description(grid: GridMap, pit: bool) -> dict[str, Any]:
+    return {
+        "name": grid.name,
+        "width": grid.width,
+        "height": grid.height,
+        "open": sorted([list(c) for c in grid.open_cells]),
+        "walls": sorted(sorted([list(a), list(b)]) for a, b in (tuple(w) for w in grid.walls)),
+        "start": list(grid.start),
+        "goal": list(grid.goal),
+        "pit": list(grid.pit) if pit and grid.pit else None,
+    }
+
+
+def step_message(step: StepTaken, phase: str, step_s: float, pause_s: float) -> dict[str, Any]:
+    """A move as the page draws it. After a move into the water or the pit the page draws the
+    robot at the start ``start_drawn_after_ms`` later, as the study's loop did
+    (``agent.timing``)."""
+    reached_end = step.goal or step.pit
+    return server_message(
+        "step",
+        phase=phase,
+        step=step.step,
+        prev=list(step.cell),
+        cell=list(step.next_cell),
+        action=ACTIONS[step.action],
+        episode=step.episode,
+        goal=step.goal,
+        pit=step.pit,
+        goals=step.goals,
+        steps_left=step.steps_left,
+        start_drawn_after_ms=(
+            round(1000 * seconds_to_start_drawn(step_s, pause_s)) if reached_end else None
+        ),
+        server_time=time.time(),
+    )
+
+
+def hello_message(
+    phase: str,
+    engine: Engine,
+    last_step: dict[str, Any] | None,
+    *,
+    step_ms: float,
+    episode_end_pause_ms: float,
+    started: bool,
+    next_seq: int,
+) -> dict[str, Any]:
+    """What a page is told when it connects to a run (``docs/protocol.md``)."""
+    window = engine.credit_window_s
+    return server_message(
+        "hello",
+        phase=phase,
+        map=grid_description(engine.task.grid, engine.task.pit is not None),
+        position=list(engine.task.cells[engine.position]),
+        last_step=last_step,
+        goals=engine.goals,
+        goals_needed=engine.goals_needed,
+        steps_left=engine.steps_left,
+        step_ms=step_ms,
+        episode_end_pause_ms=episode_end_pause_ms,
+        credit_window_ms=None if window is None else 1000 * window,
+        clock_guard_ms=1000 * CLOCK_GUARD_S,
+        started=started,
+        next_seq=next_seq,
+    )

@@ -1,0 +1,86 @@
+"""The participant's websocket: ``/ws/{token}``. An explicit state machine:
+connect (find or rebuild the live session) → receive (validate, dispatch; errors are
+replied to and recorded, never fatal) → disconnect (pause; always cleaned up)."""
+
+from __future__ import annotations
+
+import logging
+
+from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+from sqlalchemy import select
+
+from app.leases import LeaseHeldError
+from app.live.protocol import CloseCode, ProtocolError, parse_client_message, server_message
+from app.origins import origin_allowed
+from app.services import Services, Token
+from kermitbot.study.models import Participant
+
+log = logging.getLogger(__name__)
+router = APIRouter()
+
+
+@router.websocket("/ws/{token}")
+async def participant_socket(websocket: WebSocket, token: Token) -> None:
+    services: Services = websocket.app.state.services
+    if not origin_allowed(websocket, services.settings):
+        log.warning("websocket refused: origin %s", websocket.headers.get("origin"))
+        await websocket.close(code=CloseCode.FORBIDDEN_ORIGIN)
+        return
+    with services.db.session() as db:
+        participant = db.scalar(select(Participant).where(Participant.token == token))
+    await websocket.accept()
+    if participant is None:
+        await websocket.send_json(
+            server_message("error", code="unknown-participant", message="unknown link")
+        )
+        await websocket.close(code=CloseCode.UNKNOWN_PARTICIPANT)
+        return
+    try:
+        session = await services.sessions.session_for(participant.id, token)
+    except LeaseHeldError as held:
+        # Another server process drives this session (or did until it died, and its lease
+        # has yet to lapse): the page reconnects by itself and lands on one that may take it.
+        await websocket.send_json(
+            server_message(
+                "error",
+                code="elsewhere",
+                message="this session is on another server; reconnecting",
+                retry_after_s=round(held.expires_in, 1),
+            )
+        )
+        await websocket.close(code=CloseCode.ELSEWHERE)
+        return
+    if session is None:
+        await websocket.send_json(server_message("redirect", url=f"/p/{token}"))
+        await websocket.close(code=CloseCode.NOT_LIVE)
+        return
+    await session.attach(websocket)
+    limit = services.settings.max_message_bytes
+    bucket = session.inbound  # the participant's, whichever connection: reconnecting
+    try:
+        while True:
+            frame = await websocket.receive()
+            if frame["type"] == "websocket.disconnect":
+                break
+            raw: str | bytes = frame.get("text") or frame.get("bytes") or b""
+            if not bucket.take():
+                if bucket.should_report():
+                    dropped = f"too many messages: {bucket.dropped} dropped"
+                    await session.reject("rate-limited", dropped)
+                continue
+            try:
+                await session.handle(parse_client_message(raw, limit))
+            except ProtocolError as error:
+                text = raw if isinstance(raw, str) else raw[:300].decode(errors="replace")
+                await session.reject(error.code, error.message, text)
+            except Exception:  # not the message's fault: say so, keep the socket and the run
+                log.exception("message of participant %s failed", participant.id)
+                await session.channel.send(
+                    server_message("error", code="server", message="a server error occurred")
+                )
+    except WebSocketDisconnect:
+        pass
+    except Exception:
+        log.exception("websocket of participant %s failed", participant.id)
+    finally:
+        await session.detach(websocket)

@@ -1,0 +1,5 @@
+"""``python -m kermitbot`` is the ``kermitbot`` command."""
+
+from kermitbot.cli.main import main
+
+raise SystemExit(main())

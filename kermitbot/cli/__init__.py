@@ -1,0 +1,1 @@
+"""The command lines: ``kermitbot`` (``main``) and ``analysis`` (``analysis``)."""

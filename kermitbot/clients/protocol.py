@@ -1,0 +1,181 @@
+"""The participant's side of the websocket protocol (``docs/protocol.md``), in Python: the
+messages a page sends, and what a client must keep of what the server says. The bots, the
+load generator and the tests' clients speak through it, over whichever socket they hold; the
+close codes and the version are the server's own (``app.live.protocol``), as the browser's are.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+from agent.gridworld import GridMap, Task, TaskSpec, make_task
+from app.live.protocol import FINAL_CLOSE_CODES, PROTOCOL_VERSION, RESEND_PER_S, CloseCode
+from kermitbot.study.press_keys import FeedbackKeys
+
+__all__ = [
+    "FINAL_CLOSE_CODES",
+    "RESEND_PER_S",
+    "CloseCode",
+    "Inbox",
+    "Outbox",
+    "clock",
+    "feedback",
+    "move",
+    "ping",
+    "ready",
+    "reconnects_after",
+    "shown",
+    "stopped",
+    "visibility",
+]
+
+Message = dict[str, Any]
+
+
+def _message(kind: str, **fields: Any) -> Message:
+    return {"v": PROTOCOL_VERSION, "type": kind, **fields}
+
+
+def ready() -> Message:
+    return _message("ready")
+
+
+def move(action: str) -> Message:
+    return _message("move", action=action)
+
+
+def shown(step: int, t: float, phase: str) -> Message:
+    return _message("shown", step=step, t=t, phase=phase)
+
+
+def feedback(
+    seq: int, value: int, t: float, step: int, phase: str, *, repeat: bool = False
+) -> Message:
+    keys = FeedbackKeys()  # the study's, as a US keyboard types them
+    key, code = (keys.reward_label, keys.reward) if value > 0 else (keys.punish_label, keys.punish)
+    return _message(
+        "feedback",
+        seq=seq,
+        value=value,
+        key=key,
+        code=code,
+        t=t,
+        step=step,
+        phase=phase,
+        repeat=repeat,
+    )
+
+
+def clock(t: float, phase: str) -> Message:
+    return _message("clock", t=t, phase=phase)
+
+
+def stopped(t: float, phase: str) -> Message:
+    return _message("stopped", t=t, phase=phase)
+
+
+def ping(number: int, t: float, rtt_ms: float | None = None) -> Message:
+    return _message("ping", id=number, t=t, rtt_ms=rtt_ms)
+
+
+def visibility(hidden: bool, t: float) -> Message:
+    return _message("visibility", hidden=hidden, t=t)
+
+
+def reconnects_after(close_code: int | None) -> bool:
+    """Whether a page reconnects after the server closed with ``close_code``."""
+    return close_code not in FINAL_CLOSE_CODES
+
+
+@dataclass
+class Inbox:
+    """What the server has said that a client must keep: which presses and "shown" reports
+    are acknowledged (by an ``ack``, or riding on any message's ``acks``), the errors, and
+    the requests to stop."""
+
+    acked: set[int] = field(default_factory=set)
+    """Presses (``seq``) the server has committed."""
+    shown_acked: set[tuple[str, int]] = field(default_factory=set)
+    """(phase, step) of "shown" reports the server has committed."""
+    errors: list[Message] = field(default_factory=list)
+    stops: list[Message] = field(default_factory=list)
+
+    def take(self, message: Message) -> Message:
+        kind = message["type"]
+        if kind == "ack" and "seq" in message:  # an ack may carry only "shown" acks
+            self.acked.add(message["seq"])
+        for ack in message.get("acks", ()):
+            self.shown_acked.add((ack["phase"], ack["shown"]))
+        if kind == "error":
+            self.errors.append(message)
+        elif kind == "stop":
+            self.stops.append(message)
+        return message
+
+
+def outbox_key(message: Message) -> str:
+    """Which report a message is, as the page's outbox keys it: a report sent again (after
+    a reconnection) replaces its earlier copy."""
+    kind = message["type"]
+    if kind == "feedback":
+        return f"feedback:{message['seq']}"
+    if kind == "shown":
+        return f"shown:{message['phase']}:{message['step']}"
+    if kind == "stopped":
+        return f"stopped:{message['phase']}"
+    raise ValueError(f"{kind!r} messages are not kept until acknowledged")
+
+
+@dataclass
+class Outbox:
+    """The reports a page keeps until the server acknowledges them, and sends again after
+    reconnecting (``static/js/connection.js``): presses, "shown" reports, and the answer to
+    ``stop`` (kept until the run ends)."""
+
+    acknowledged: set[str] = field(default_factory=set)
+    """The keys of every report the server acknowledged."""
+    waiting: dict[str, Message] = field(default_factory=dict)
+
+    def put(self, message: Message) -> Message:
+        self.waiting[outbox_key(message)] = message
+        return message
+
+    def get(self, key: str) -> Message | None:
+        return self.waiting.get(key)
+
+    def take(self, message: Message) -> None:
+        """Drop what a server message acknowledges (its ``seq``, or the "shown" reports in
+        its ``acks``)."""
+        keys = [f"shown:{a.get('phase')}:{a.get('shown')}" for a in message.get("acks", ())]
+        if message["type"] == "ack" and "seq" in message:
+            keys.append(f"feedback:{message['seq']}")
+        for key in keys:
+            if self.waiting.pop(key, None) is not None:
+                self.acknowledged.add(key)
+
+    def run_ended(self, phase: str) -> None:
+        self.waiting.pop(f"stopped:{phase}", None)
+
+    def __iter__(self) -> Iterator[Message]:
+        return iter(list(self.waiting.values()))
+
+    def __len__(self) -> int:
+        return len(self.waiting)
+
+
+def task_shown(shown: dict[str, Any]) -> Task:
+    """The task of the map a hello shows (``app.live.protocol.grid_description``): a shipped map
+    or an experimenter's own, which a client knows only from what it is shown."""
+    grid = GridMap(
+        name=shown["name"],
+        width=shown["width"],
+        height=shown["height"],
+        open_cells=frozenset((x, y) for x, y in shown["open"]),
+        walls=frozenset(frozenset(((a[0], a[1]), (b[0], b[1]))) for a, b in shown["walls"]),
+        start=(shown["start"][0], shown["start"][1]),
+        goal=(shown["goal"][0], shown["goal"][1]),
+        pit=(shown["pit"][0], shown["pit"][1]) if shown["pit"] else None,
+    )
+    return make_task(TaskSpec(map_name=grid.name, pit=grid.pit is not None), grid)

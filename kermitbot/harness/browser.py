@@ -1,0 +1,24 @@
+"""Debian's Chromium driven by Playwright, as the browser tests and the screenshots drive it."""
+
+from __future__ import annotations
+
+from typing import Any
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"]
+# a lap of the driving practice's Loop-Maze, from the start to the water
+ARROWS = ["ArrowLeft"] * 4 + ["ArrowDown"] * 5 + ["ArrowRight"] * 5 + ["ArrowUp"] * 5
+
+
+def launch(playwright: Any) -> Any:
+    """Debian's Chromium, headless (no browser is downloaded at run time)."""
+    return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+
+
+def drive_to_the_water_twice(page: Any, wait_between_ms: int = 140) -> None:
+    """The driving practice, as a participant drives it (the page ignores moves closer than
+    120 ms)."""
+    for _ in range(2):
+        for key in ARROWS:
+            page.keyboard.press(key)
+            page.wait_for_timeout(wait_between_ms)

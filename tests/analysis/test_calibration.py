@@ -1,0 +1,83 @@
+"""Calibration of the crowd: its behaviour statistics by hand, its table, its command."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from scipy import stats
+
+from agent.trainers import CROWD, TrainerProfile
+from analysis.calibration import FITTED, Target, behaviour, measured_behaviour
+from kermitbot.cli.main import main
+from kermitbot.simulation.batch import SessionOutcome
+
+
+def outcome(gamma: float, plus: int, minus: int, circuit: bool, steps: int = 100) -> SessionOutcome:
+    presses = tuple([(1.0, 0)] * plus + [(-1.0, 0)] * minus)
+    return SessionOutcome(
+        condition=f"gamma-{gamma:g}",
+        gamma=gamma,
+        profile=TrainerProfile("t"),
+        run_spec={},
+        goals=(False,) * steps,
+        pits=(False,) * steps,
+        td_updates=(0,) * steps,
+        presses=presses,
+        end_reason="steps",
+        positive_circuit=circuit,
+    )
+
+
+def test_behaviour_statistics_of_hand_made_trainers() -> None:
+    outcomes = [
+        outcome(0.0, 30, 10, True),  # ratio 3
+        outcome(0.0, 10, 20, False),  # 0.5
+        outcome(0.9, 12, 12, True),  # 1: not predominantly positive
+        outcome(0.9, 5, 15, True),  # 0.333…
+        outcome(1.0, 40, 0, True),  # inf
+        outcome(1.0, 1, 0, False),  # 1 press in 100 steps: removed for feedback
+    ]
+    measured = behaviour(outcomes)
+    assert measured["removed_for_feedback"] == pytest.approx(1 / 6)
+    assert measured["predominantly_positive"] == pytest.approx(2 / 5)
+    assert measured["positive_circuit"] == pytest.approx(4 / 5)
+    assert measured["negative_with_circuit"] == pytest.approx(2 / 3)  # of 0.5, 1, 0.333
+    assert measured["max_ratio_without_circuit"] == 0.5
+    assert measured["min_presses_per_step"] == pytest.approx(0.2)
+    rho = stats.spearmanr([0, 0, 0.9, 0.9, 1], [3, 0.5, 1, 1 / 3, math.inf]).statistic
+    assert measured["spearman_gamma_ratio"] == pytest.approx(rho)
+
+
+def test_sampling_errors_are_those_of_a_proportion_and_of_rho() -> None:
+    share = Target("predominantly_positive", "", 28 / 42, 42, "")
+    assert share.standard_error == pytest.approx(math.sqrt((2 / 3) * (1 / 3) / 42))
+    rho = Target("spearman_gamma_ratio", "", -0.543, 42, "")
+    assert rho.standard_error == pytest.approx((1 - 0.543**2) / math.sqrt(39))
+    assert {t.key for t in FITTED} == {
+        "predominantly_positive",
+        "positive_circuit",
+        "spearman_gamma_ratio",
+    }
+
+
+def test_calibrate_command_writes_the_table(tmp_path: Path) -> None:
+    out = tmp_path / "calibration.md"
+    args = ["calibrate", "--per-condition", "2", "--workers", "1"]
+    assert main([*args, "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "| `bias_mean` |" in text and "| `adaptation` |" in text
+    for target in FITTED:
+        assert target.source in text
+    assert "Gamma(2.0, 0.28)" in text
+
+
+def test_the_built_in_crowd_behaves_as_001_measured_within_its_sampling_error() -> None:
+    """On seeds the fit never saw: the two shares within 2.5 sampling errors of 001's, the
+    γ–ratio correlation negative as 001's (docs/calibration.md: weaker than 001's)."""
+    measured = measured_behaviour(CROWD, per_condition=40, seed=11)
+    for target in FITTED[:2]:
+        assert abs(measured[target.key] - target.paper) < 2.5 * target.standard_error, target
+    assert measured["spearman_gamma_ratio"] < 0
+    assert measured["removed_for_feedback"] == pytest.approx(3 / 45, abs=0.05)
