@@ -14,7 +14,15 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal, get_args
 
-from agent.credit import DelayDistribution, GammaDelay, UniformDelay
+from agent.credit import (
+    GAMMA_DELAY_SCALE_S,
+    GAMMA_DELAY_SHAPE,
+    GAMMA_DELAY_TRUNCATE_S,
+    UNIFORM_DELAY_S,
+    DelayDistribution,
+    GammaDelay,
+    UniformDelay,
+)
 from agent.features import RBF_EXPS, RbfExp, RbfWidth, rbf_width_value
 from agent.planners.uct import UCB_AT_GAMMA_ONE, UcbAtGammaOne, UcbConstant, ucb_constant_value
 from agent.planners.value_iteration import SWEEP_ORDERS, SweepOrder
@@ -35,15 +43,15 @@ class DelayConfig:
 
     name: Literal["uniform", "gamma"] = "uniform"
     """``uniform`` (papers and code, default) or ``gamma`` (002's Gamma(2.0, 0.28))."""
-    low: float = 0.15
-    """Uniform: shortest delay, seconds (code: creditDelay 0.15)."""
-    high: float = 0.40
-    """Uniform: longest delay, seconds (code: creditDelay + windowSize 0.25)."""
-    shape: float = 2.0
+    low: float = UNIFORM_DELAY_S[0]
+    """Uniform: shortest delay, seconds (code: creditDelay)."""
+    high: float = UNIFORM_DELAY_S[1]
+    """Uniform: longest delay, seconds (code: creditDelay + windowSize)."""
+    shape: float = GAMMA_DELAY_SHAPE
     """Gamma: shape k."""
-    scale: float = 0.28
+    scale: float = GAMMA_DELAY_SCALE_S
     """Gamma: scale θ, seconds."""
-    truncate_at: float = 1.2
+    truncate_at: float = GAMMA_DELAY_TRUNCATE_S
     """Gamma: longest delay credited, seconds (the density is renormalised below it)."""
 
     def build(self) -> DelayDistribution:

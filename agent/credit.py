@@ -43,6 +43,14 @@ from typing import Literal, Protocol
 
 from scipy.special import gammainc
 
+UNIFORM_DELAY_S = (0.15, 0.40)
+"""The papers' and the authors' code's reaction delays, seconds (creditDelay 0.15, windowSize
+0.25): the default credit window."""
+GAMMA_DELAY_SHAPE = 2.0
+GAMMA_DELAY_SCALE_S = 0.28
+"""002's reaction-delay density, Gamma(2.0, 0.28) seconds (its Figure 2)."""
+GAMMA_DELAY_TRUNCATE_S = 1.2
+
 
 class DelayDistribution(Protocol):
     """Distribution of the delay between the event a trainer reacts to and the key press."""
@@ -62,8 +70,8 @@ class DelayDistribution(Protocol):
 class UniformDelay:
     """Uniform(low, high): the papers' and the authors' code's model (default 0.15–0.40 s)."""
 
-    low: float = 0.15
-    high: float = 0.40
+    low: float = UNIFORM_DELAY_S[0]
+    high: float = UNIFORM_DELAY_S[1]
     name: str = "uniform"
 
     def __post_init__(self) -> None:
@@ -89,9 +97,9 @@ class GammaDelay:
     after the next step is shown, keeping 96.6% of the untruncated mass).
     """
 
-    shape: float = 2.0
-    scale: float = 0.28
-    truncate_at: float = 1.2
+    shape: float = GAMMA_DELAY_SHAPE
+    scale: float = GAMMA_DELAY_SCALE_S
+    truncate_at: float = GAMMA_DELAY_TRUNCATE_S
     name: str = "gamma"
 
     def __post_init__(self) -> None:

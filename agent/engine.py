@@ -68,12 +68,45 @@ class RunSpec:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunSpec:
+        """Any stored shape: a learner stored before a choice existed gets what it ran with
+        (``LearnerConfig.from_dict``), a spec without a clock the study's (``StudyClock.of``)."""
         return cls(
             TaskSpec.from_dict(data["task"]),
             LearnerConfig.from_dict(data["learner"]),
             StopRule.from_dict(data["stop"]),
             StudyClock.of(data),
         )
+
+
+@dataclass(frozen=True)
+class ControlSpec:
+    """The control period's run: the participant drives on ``task`` until the robot has
+    reached the water ``goals_needed`` times (or ``max_steps`` moves)."""
+
+    task: TaskSpec
+    goals_needed: int
+    max_steps: int = 500
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "control": True,
+            "task": self.task.to_dict(),
+            "goals_needed": self.goals_needed,
+            "max_steps": self.max_steps,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ControlSpec:
+        return cls(
+            TaskSpec.from_dict(data["task"]),
+            int(data["goals_needed"]),
+            int(data.get("max_steps", 500)),  # stored before it was recorded: the fixed 500
+        )
+
+
+def load_run_spec(data: dict[str, Any]) -> RunSpec | ControlSpec:
+    """The one reader of a stored ``run_spec``, whatever it was stored as."""
+    return ControlSpec.from_dict(data) if data.get("control") else RunSpec.from_dict(data)
 
 
 @dataclass(frozen=True)
@@ -324,10 +357,10 @@ class ControlEngine:
     reported_clock = None
     plans_off_loop = False
 
-    def __init__(self, spec: TaskSpec, goals_needed: int = 2, max_steps: int = 500) -> None:
-        self.task = make_task(spec)
-        self.goals_needed = goals_needed
-        self.max_steps = max_steps
+    def __init__(self, spec: ControlSpec) -> None:
+        self.task = make_task(spec.task)
+        self.goals_needed = spec.goals_needed
+        self.max_steps = spec.max_steps
         self.position = self.task.start
         self.steps = 0
         self.episode = 0

@@ -34,12 +34,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy import special
 
+from agent.credit import GAMMA_DELAY_SCALE_S, GAMMA_DELAY_SHAPE
 from agent.engine import RunSpec
 from agent.events import KeyPress, Shown
 from agent.gridworld import Cell, Task, optimal_actions
 from agent.simulation import SimulatedSession
 from agent.timing import EPISODE_END_PAUSE_S, STEP_S
-from agent.trainers import DELAY_SCALE, DELAY_SHAPE, FittedPopulation, TrainerProfile
+from agent.trainers import FittedPopulation, TrainerProfile
 
 BURST_GAP_MAX = 0.3
 """Same-sign presses closer than this (seconds) are one response."""
@@ -191,7 +192,7 @@ class Fit:
 
 
 def expectation_maximisation(trainers: Sequence[Candidates], rounds: int = EM_ROUNDS) -> Fit:
-    shape, scale = DELAY_SHAPE, DELAY_SCALE
+    shape, scale = GAMMA_DELAY_SHAPE, GAMMA_DELAY_SCALE_S
     positive = [np.array([0.9, 0.5, 0.2, 0.1, 0.95]) for _ in trainers]
     weights: list[np.ndarray] = [np.zeros(0) for _ in trainers]
     for _ in range(rounds):

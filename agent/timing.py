@@ -43,27 +43,17 @@ class StudyClock:
         return seconds_to_next_step(reached_end, self.step_s, self.episode_end_pause_s)
 
     def to_dict(self) -> dict[str, float]:
-        return timing_record(self.step_s, self.episode_end_pause_s)
+        """As a run's ``run_spec["timing"]`` records it."""
+        return {"step_s": self.step_s, "episode_end_pause_s": self.episode_end_pause_s}
 
     @classmethod
     def of(cls, run_spec: dict[str, Any]) -> StudyClock:
-        """The clock a run (or a condition's spec) says it is driven at; the study's if it
-        does not say."""
-        return cls(*timing_of(run_spec))
-
-
-def timing_record(step_s: float = STEP_S, pause_s: float = EPISODE_END_PAUSE_S) -> dict[str, float]:
-    """The timing a run was driven at, as its ``run_spec`` records it."""
-    return {"step_s": step_s, "episode_end_pause_s": pause_s}
-
-
-def timing_of(run_spec: dict[str, object]) -> tuple[float, float]:
-    """(step period, pause after the water) a run was driven at; the study's for a run that
-    does not say (recorded before runs recorded it, or a condition's own spec)."""
-    timing = run_spec.get("timing")
-    if not isinstance(timing, dict):
-        return STEP_S, EPISODE_END_PAUSE_S
-    return float(timing["step_s"]), float(timing["episode_end_pause_s"])
+        """The clock a run says it was driven at; the study's for one that does not say (a
+        condition's own spec, or a run recorded before runs recorded it)."""
+        timing = run_spec.get("timing")
+        if not isinstance(timing, dict):
+            return cls()
+        return cls(float(timing["step_s"]), float(timing["episode_end_pause_s"]))
 
 
 def seconds_to_next_step(

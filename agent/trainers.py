@@ -33,11 +33,9 @@ from typing import Protocol
 
 import numpy as np
 
+from agent.credit import GAMMA_DELAY_SCALE_S, GAMMA_DELAY_SHAPE, UNIFORM_DELAY_S
 from agent.gridworld import Cell, Task, wanted_actions
-
-DELAY_SHAPE = 2.0
-DELAY_SCALE = 0.28
-"""002's reaction-delay density, Gamma(2.0, 0.28) seconds (its Figure 2)."""
+from agent.timing import STEP_S
 
 
 @dataclass(frozen=True)
@@ -49,8 +47,8 @@ class TrainerProfile:
     """Chance of responding at all to a given step."""
     delay_offset: float = 0.0
     """Shortest possible reaction, seconds."""
-    delay_shape: float = DELAY_SHAPE
-    delay_scale: float = DELAY_SCALE
+    delay_shape: float = GAMMA_DELAY_SHAPE
+    delay_scale: float = GAMMA_DELAY_SCALE_S
     """Reaction delay = offset + Gamma(shape, scale) seconds."""
     burst_probability: float = 0.15
     """Chance a response is a burst of 2 … ``burst_max`` presses."""
@@ -232,7 +230,9 @@ class CrowdPopulation:
         noncompliant = rng.random() < self.noncompliant_share
         punisher = not noncompliant and rng.random() < self.punisher_share
         react = self.noncompliant_rate if noncompliant else float(rng.uniform(*self.react_range))
-        scale = DELAY_SCALE * (1 + rng.uniform(-self.delay_scale_spread, self.delay_scale_spread))
+        scale = GAMMA_DELAY_SCALE_S * (
+            1 + rng.uniform(-self.delay_scale_spread, self.delay_scale_spread)
+        )
         celebration = 1 + int(rng.poisson(max(0.0, self.celebration_mean - 1.0)))
         if noncompliant:
             celebration = 0  # they barely press at all (001, fn. 11)
@@ -314,10 +314,10 @@ def get_population(name: str) -> Population:
 
 
 def misplaced_credit(
-    shape: float = DELAY_SHAPE,
-    scale: float = DELAY_SCALE,
-    window: tuple[float, float] = (0.15, 0.40),
-    step_s: float = 0.8,
+    shape: float = GAMMA_DELAY_SHAPE,
+    scale: float = GAMMA_DELAY_SCALE_S,
+    window: tuple[float, float] = UNIFORM_DELAY_S,
+    step_s: float = STEP_S,
 ) -> tuple[float, float]:
     """Expected shares of a press's credit that the credit window puts on the moves before
     and after the one reacted to, for a Gamma(shape, scale) delay and moves ``step_s`` apart."""

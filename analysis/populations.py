@@ -18,7 +18,6 @@ import numpy as np
 from agent.engine import RunSpec
 from agent.fitting import LoggedStep, TrainerLog, fitted_population
 from agent.gridworld import make_task
-from agent.timing import timing_of
 from agent.trainers import FittedPopulation, Population, get_population
 from analysis.data import Tables, load_from_db
 from analysis.metrics import group_by, participant_metrics, window_for
@@ -40,7 +39,8 @@ def trainer_logs(tables: Tables) -> list[TrainerLog]:
     for run in tables["runs"]:
         if run["id"] not in analysed:
             continue
-        task = make_task(RunSpec.from_dict(run["run_spec"]).task)
+        spec = RunSpec.from_dict(run["run_spec"])
+        task = make_task(spec.task)
         logged = [
             LoggedStep(
                 float(s["shown_time"]),
@@ -62,8 +62,8 @@ def trainer_logs(tables: Tables) -> list[TrainerLog]:
                     (float(f["participant_time"]), float(f["value"]))
                     for f in presses.get(run["id"], [])
                 ],
-                RunSpec.from_dict(run["run_spec"]),
-                timing_of(run["run_spec"]),
+                spec,
+                (spec.timing.step_s, spec.timing.episode_end_pause_s),
             )
         )
     return logs

@@ -47,8 +47,11 @@ class Settings(BaseSettings):
     (``sys.setswitchinterval``; CPython's default is 5 ms). A planning thread back from its
     kernel may wait this long for the busy event loop to let it go on: a short interval keeps
     both cores planning under load."""
-    practice_steps: int = Field(default=60, ge=1)
+    practice_steps: int | None = Field(default=None, ge=1)
+    """Steps of every experiment's practice run, instead of the length the experiment stored
+    (``agent.presets.PRACTICE_RUN``: 60); for demonstrations and tests."""
     control_goals: int = Field(default=2, ge=1)
+    """How often the participant drives the robot to the water in the control period."""
     completion_hosts: list[str] = Field(
         default_factory=lambda: ["app.prolific.com", "www.mturk.com", "workersandbox.mturk.com"]
     )

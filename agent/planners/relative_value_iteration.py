@@ -28,7 +28,8 @@ class RelativeValueIteration:
     kind: ClassVar[str] = "rvi"
     heavy: ClassVar[bool] = False
 
-    def __init__(self, task: Task, sweeps_per_step: int = 40, step_size: float = 0.5) -> None:
+    def __init__(self, task: Task, sweeps_per_step: int, step_size: float) -> None:
+        """No defaults: a learner's come from ``LearnerConfig`` (``agent.planners.registry``)."""
         if not 0.0 < step_size <= 1.0:
             raise ValueError("the aperiodicity step size must be in (0, 1]")
         self.task = task

@@ -77,15 +77,16 @@ class UctValueIteration:
         self,
         task: Task,
         gamma: float,
-        trajectories_per_step: int | None = 1000,
-        depth: int = 40,
-        ucb_constant: UcbConstant = "code",
+        trajectories_per_step: int | None,
+        depth: int,
+        ucb_constant: UcbConstant,
         *,
+        at_gamma_one: UcbAtGammaOne,
         updates_per_step: int | None = None,
-        at_gamma_one: UcbAtGammaOne = "least-tried",
     ) -> None:
-        """Give the budget as ``trajectories_per_step`` or, for a run stored with the earlier
-        budget, as ``updates_per_step`` (then ``trajectories_per_step`` must be ``None``)."""
+        """No defaults (a learner's come from ``LearnerConfig``). Give the budget as
+        ``trajectories_per_step`` or, for a run stored with the earlier budget, as
+        ``updates_per_step`` (then ``trajectories_per_step`` must be ``None``)."""
         if not 0.0 <= gamma <= 1.0:
             raise ValueError("γ must be in [0, 1]")
         if (trajectories_per_step is None) == (updates_per_step is None):

@@ -43,11 +43,12 @@ class ValueIteration:
         self,
         task: Task,
         gamma: float,
-        sweeps_per_step: int = 40,
+        sweeps_per_step: int,
         *,
-        sweep_interval_s: float | None = None,
-        order: SweepOrder = "rows",
+        sweep_interval_s: float | None,
+        order: SweepOrder,
     ) -> None:
+        """No defaults: a learner's come from ``LearnerConfig`` (``agent.planners.registry``)."""
         if not 0.0 <= gamma <= 1.0:
             raise ValueError("γ must be in [0, 1]")
         if sweeps_per_step < 0:

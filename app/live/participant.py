@@ -29,7 +29,7 @@ from fastapi import WebSocket
 from sqlalchemy.orm import Session
 
 from agent.gridworld import ACTIONS
-from agent.timing import timing_record
+from agent.timing import StudyClock
 from app.flow import LIVE_STAGES, event_rows, record_event, release_assignment
 from app.live.protocol import (
     ClockMsg,
@@ -46,7 +46,14 @@ from app.live.protocol import (
     server_message,
 )
 from app.live.recorder import Recorder, Rows
-from app.live.runs import OpenedRun, feedback_rows, open_run, shown_rows, step_rows
+from app.live.runs import (
+    OpenedRun,
+    RunSettings,
+    feedback_rows,
+    open_run,
+    shown_rows,
+    step_rows,
+)
 from app.live.schedule import ScheduleState
 from app.live.sending import PageChannel
 from app.live.stepping import Stepper
@@ -125,13 +132,13 @@ class LiveParticipant:
         assert participant is not None
         if participant.stage not in LIVE_STAGES:
             return participant.stage, None
-        return participant.stage, open_run(
-            session,
-            participant,
+        settings = RunSettings(
             self.settings.control_goals,
             self.settings.practice_steps,
-            timing_record(self.manager.step_s, self.manager.pause_s),
-            stage_just_begun=stage_just_begun,
+            StudyClock(self.manager.step_s, self.manager.pause_s),
+        )
+        return participant.stage, open_run(
+            session, participant, settings, stage_just_begun=stage_just_begun
         )
 
     def opened(self, run: OpenedRun | None) -> None:

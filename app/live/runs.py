@@ -8,7 +8,7 @@ import asyncio
 import secrets
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import Any
 
@@ -18,14 +18,17 @@ from sqlalchemy.orm import Session
 from agent.credit import FinishedStep
 from agent.engine import (
     ControlEngine,
+    ControlSpec,
     Engine,
     LearnerEngine,
     RunFinished,
     RunSpec,
     StepTaken,
+    load_run_spec,
 )
 from agent.gridworld import TaskSpec
 from agent.replay import events_from_log, replay_run
+from agent.timing import StudyClock
 from app.flow import advance, assign_condition, next_stage, record_event
 from app.live.recorder import Recorder, Rows
 from kermitbot.study.models import (
@@ -130,24 +133,38 @@ def control_task(experiment: Experiment) -> TaskSpec:
 
 
 def phase_spec(
-    session: Session, participant: Participant, phase: str
-) -> tuple[dict[str, Any], int | None]:
+    session: Session, participant: Participant, phase: str, settings: RunSettings
+) -> tuple[RunSpec | ControlSpec, int | None]:
+    """The typed spec of the participant's run of ``phase`` and its condition (training)."""
     experiment = session.get(Experiment, participant.experiment_id)
     assert experiment is not None
     if phase == "control":
-        return {"control": True, "task": control_task(experiment).to_dict()}, None
+        return ControlSpec(control_task(experiment), settings.control_goals), None
     if phase == "practice":
-        return dict(experiment.settings["practice_run"]), None
+        practice = RunSpec.from_dict(experiment.settings["practice_run"])
+        if settings.practice_steps is not None:
+            practice = replace(
+                practice, stop=replace(practice.stop, max_steps=settings.practice_steps)
+            )
+        return replace(practice, timing=settings.clock), None
     condition: Condition = assign_condition(session, participant)
-    return dict(condition.run_spec), condition.id
+    return replace(RunSpec.from_dict(condition.run_spec), timing=settings.clock), condition.id
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """What the server's settings decide of a run it opens."""
+
+    control_goals: int
+    practice_steps: int | None
+    """None: the experiment's own practice length (``agent.presets.PRACTICE_RUN``)."""
+    clock: StudyClock
 
 
 def open_run(
     session: Session,
     participant: Participant,
-    control_goals: int,
-    practice_steps: int,
-    timing: dict[str, float],
+    settings: RunSettings,
     *,
     stage_just_begun: bool = False,
 ) -> OpenedRun:
@@ -161,19 +178,13 @@ def open_run(
             select(Run).where(Run.participant_id == participant.id, Run.phase == phase)
         )
     if run is None:
-        spec, condition_id = phase_spec(session, participant, phase)
-        if phase == "practice":
-            spec["stop"] = {**spec["stop"], "max_steps": practice_steps}
-        if phase == "control":
-            spec["goals_needed"] = control_goals
-        else:
-            spec["timing"] = timing  # the clock the run is driven at (agent.timing)
+        spec, condition_id = phase_spec(session, participant, phase, settings)
         run = Run(
             participant_id=participant.id,
             condition_id=condition_id,
             phase=phase,
             seed=secrets.randbits(31),
-            run_spec=spec,
+            run_spec=spec.to_dict(),
         )
         session.add(run)
         session.flush()
@@ -197,14 +208,13 @@ def rebuild(session: Session, run: Run, *, new: bool = False) -> OpenedRun:
         presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id)).all()
     engine: LearnerEngine | ControlEngine
     outputs: list[StepTaken | RunFinished] = []
-    if run.run_spec.get("control"):
-        engine = ControlEngine(
-            TaskSpec.from_dict(run.run_spec["task"]), run.run_spec["goals_needed"]
-        )
+    spec = load_run_spec(run.run_spec)
+    if isinstance(spec, ControlSpec):
+        engine = ControlEngine(spec)
         outputs = [engine.move(s.action) for s in steps]
     else:
         events = events_from_log([as_row(s) for s in steps], [as_row(f) for f in presses])
-        engine, outputs = replay_run(RunSpec.from_dict(run.run_spec), run.seed, events)
+        engine, outputs = replay_run(spec, run.seed, events)
     ordinals = [s.ordinal for s in steps] + [s.shown_ordinal or 0 for s in steps]
     ordinals += [f.ordinal or 0 for f in presses]
     taken = [o for o in outputs if isinstance(o, StepTaken)]

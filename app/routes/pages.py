@@ -23,6 +23,7 @@ from app.live.protocol import grid_description, page_constants
 from app.progress import Progress, progress
 from app.services import ServicesDep, SessionDep, Slug, Token
 from app.settings import Settings
+from kermitbot.study.experiments import practice_length
 from kermitbot.study.files import ROOT
 from kermitbot.study.i18n import N_, gettext, install, language_of, use_language
 from kermitbot.study.models import Experiment, Participant, Refusal, SurveyAnswer, utcnow
@@ -152,7 +153,8 @@ def experiment_of(db: Session, participant: Participant) -> Experiment:
 def journey(experiment: Experiment, stage: str, settings: Settings) -> Progress:
     """The participant's progress bar; the training is as long as the longest condition's."""
     longest = max((c.max_steps for c in experiment.conditions), default=0)
-    return progress(stage, settings.step_ms / 1000, settings.practice_steps, longest)
+    practice = settings.practice_steps or practice_length(experiment.settings)
+    return progress(stage, settings.step_ms / 1000, practice, longest)
 
 
 def taught(experiment: Experiment) -> tuple[TargetBehaviour | None, TaskSpec]:

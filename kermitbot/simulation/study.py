@@ -18,7 +18,7 @@ from __future__ import annotations
 import base64
 import hashlib
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from functools import partial
 from typing import Any
@@ -32,7 +32,7 @@ from agent.engine import RunSpec
 from agent.events import KeyPress, RunEnded, Shown, StepDue
 from agent.presets import AnalysisWindow, get_preset
 from agent.simulation import SimulatedSession, simulate_session
-from agent.timing import timing_record
+from agent.timing import StudyClock
 from agent.trainers import Population, get_population
 from kermitbot.simulation.batch import parallel_imap
 from kermitbot.study.assignment import balanced_choice
@@ -265,7 +265,9 @@ def write_session(
         condition_id=condition.id,
         phase="training",
         seed=engine.seed,
-        run_spec={**condition.run_spec, "timing": timing_record(result.step_s, result.pause_s)},
+        run_spec=replace(
+            RunSpec.from_dict(condition.run_spec), timing=StudyClock(result.step_s, result.pause_s)
+        ).to_dict(),
         started_at=at(start),
         ended_at=at(end),
         end_reason=finished.reason,

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import secrets
+from typing import Any
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from agent.behaviours import TargetBehaviour
+from agent.engine import RunSpec
 from agent.presets import PRACTICE_RUN, ConditionSpec, get_preset
 from kermitbot.study.models import Condition, Experiment
 from kermitbot.study.survey import SURVEY
@@ -107,3 +109,8 @@ def ensure_demo_study(session: Session) -> Experiment | None:
     if session.scalar(select(func.count()).select_from(Experiment)):
         return session.scalar(select(Experiment).where(Experiment.slug == DEMO_SLUG))
     return create_from_preset(session, "continuing-task", DEMO_SLUG, name="Demo: continuing task")
+
+
+def practice_length(settings: dict[str, Any]) -> int:
+    """Steps of the practice run an experiment stored (``Experiment.settings``)."""
+    return RunSpec.from_dict(settings["practice_run"]).stop.max_steps

@@ -5,6 +5,7 @@ import numpy as np
 from agent.config import LearnerConfig
 from agent.engine import (
     ControlEngine,
+    ControlSpec,
     LearnerEngine,
     RunFinished,
     RunSpec,
@@ -28,7 +29,7 @@ def test_stop_rule_reasons() -> None:
 
 
 def test_control_period_ends_after_two_goals_and_restarts_at_start() -> None:
-    control = ControlEngine(TaskSpec(), goals_needed=2)
+    control = ControlEngine(ControlSpec(TaskSpec(), goals_needed=2))
     steps = [control.move(a) for a in SHORTEST]
     assert steps[-1].goal and steps[-1].next_cell == (5, 0) and steps[-1].goals == 1
     assert control.task.cells[control.position] == (4, 0)  # reappears at the start

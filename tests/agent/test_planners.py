@@ -12,9 +12,32 @@ from agent.features import FloatArray
 from agent.gridworld import DOWN, LEFT, RIGHT, UP, Task, TaskSpec, make_task
 from agent.planners import RelativeValueIteration, UctValueIteration, ValueIteration
 from agent.planners.kernels import root_tries, uct_planning, uct_workspace
-from agent.planners.uct import UcbConstant, scratch_workspace, ucb_constant_value
+from agent.planners.uct import UcbAtGammaOne, UcbConstant, scratch_workspace, ucb_constant_value
 
 from .conftest import tiny_task
+
+
+def uct(
+    task: Task,
+    gamma: float,
+    trajectories: int | None = 1000,
+    *,
+    depth: int = 40,
+    ucb_constant: UcbConstant = "code",
+    at_gamma_one: UcbAtGammaOne = "least-tried",
+    updates_per_step: int | None = None,
+) -> UctValueIteration:
+    """aVI-TAMER's planner with the settings these tests vary and the rest as they need it
+    (least-tried at γ = 1: a pick that the brute-force references can follow)."""
+    return UctValueIteration(
+        task,
+        gamma,
+        trajectories,
+        depth,
+        ucb_constant,
+        at_gamma_one=at_gamma_one,
+        updates_per_step=updates_per_step,
+    )
 
 
 def policy_values(task: Task, H: FloatArray, gamma: float, policy: tuple[int, ...]) -> FloatArray:
@@ -40,7 +63,7 @@ def greedy(
 def test_vi_converges_to_the_bellman_solution_of_its_greedy_policy(episodic: bool) -> None:
     task = tiny_task(episodic)
     H = np.random.default_rng(1).normal(size=(task.n_states, 4))
-    planner = ValueIteration(task, gamma=0.9, sweeps_per_step=2000)
+    planner = ValueIteration(task, 0.9, 2000, sweep_interval_s=None, order="rows")
     planner.plan(H, task.start, H)
     policy = tuple(greedy(planner, H, s) for s in range(task.n_states))
     np.testing.assert_allclose(planner.V, policy_values(task, H, 0.9, policy), atol=1e-9)
@@ -50,7 +73,7 @@ def test_vi_converges_to_the_bellman_solution_of_its_greedy_policy(episodic: boo
 def test_vi_policy_is_optimal_by_brute_force_over_all_policies(episodic: bool) -> None:
     task = tiny_task(episodic)
     H = np.random.default_rng(2).normal(size=(task.n_states, 4))
-    planner = ValueIteration(task, gamma=0.8, sweeps_per_step=2000)
+    planner = ValueIteration(task, 0.8, 2000, sweep_interval_s=None, order="rows")
     planner.plan(H, task.start, H)
     best = np.max(
         [policy_values(task, H, 0.8, p) for p in itertools.product(range(4), repeat=task.n_states)],
@@ -64,7 +87,7 @@ def test_vi_sweeps_are_in_place() -> None:
     task = tiny_task(episodic=True)
     H = np.zeros((task.n_states, 4))
     H[task.state_of((1, 0)), RIGHT] = 1.0
-    planner = ValueIteration(task, gamma=0.5, sweeps_per_step=1)
+    planner = ValueIteration(task, 0.5, 1, sweep_interval_s=None, order="rows")
     planner.plan(H, task.start, H)
     # (1,0) comes after (0,0) in sweep order, so one sweep reaches (1,0) only ...
     assert planner.V[task.state_of((1, 0))] == 1.0
@@ -95,12 +118,20 @@ def goals_reached(task: Task, planner: ValueIteration, H: FloatArray, steps: int
 
 def test_positive_circuit_keeps_episodic_gamma_1_from_the_goal() -> None:
     episodic, _, H = loop_maze_reward(goal_reward=0.5)
-    assert goals_reached(episodic, ValueIteration(episodic, 1.0), H, 1000) == 0
+    assert (
+        goals_reached(
+            episodic,
+            ValueIteration(episodic, 1.0, 40, sweep_interval_s=None, order="rows"),
+            H,
+            1000,
+        )
+        == 0
+    )
 
 
 def test_gamma_0_follows_h_greedily() -> None:
     episodic, _, H = loop_maze_reward(goal_reward=0.5)
-    planner = ValueIteration(episodic, 0.0)
+    planner = ValueIteration(episodic, 0.0, 40, sweep_interval_s=None, order="rows")
     planner.plan(H, episodic.start, H)
     assert greedy(planner, H, episodic.state_of((2, 5))) == RIGHT
     assert greedy(planner, H, episodic.state_of((3, 5))) == LEFT
@@ -109,14 +140,30 @@ def test_gamma_0_follows_h_greedily() -> None:
 
 def test_continuing_task_reaches_goal_when_it_pays_more_per_step_than_the_loop() -> None:
     _, continuing, H = loop_maze_reward(goal_reward=28.5)  # (28.5 + 1) / 19 > 1 per step
-    assert goals_reached(continuing, ValueIteration(continuing, 0.99), H, 400) >= 10
+    assert (
+        goals_reached(
+            continuing,
+            ValueIteration(continuing, 0.99, 40, sweep_interval_s=None, order="rows"),
+            H,
+            400,
+        )
+        >= 10
+    )
     _, continuing, H = loop_maze_reward(goal_reward=5.0)  # (5 + 1) / 19 < 1: the loop wins
-    assert goals_reached(continuing, ValueIteration(continuing, 0.99), H, 400) <= 1
+    assert (
+        goals_reached(
+            continuing,
+            ValueIteration(continuing, 0.99, 40, sweep_interval_s=None, order="rows"),
+            H,
+            400,
+        )
+        <= 1
+    )
 
 
 def test_gamma_1_values_grow_but_stay_finite_over_a_long_session() -> None:
     episodic, _, H = loop_maze_reward(goal_reward=0.5)
-    planner = ValueIteration(episodic, 1.0, sweeps_per_step=40)
+    planner = ValueIteration(episodic, 1.0, 40, sweep_interval_s=None, order="rows")
     for _ in range(450):
         planner.plan(H * 10, episodic.start, H)
     assert np.isfinite(planner.V).all() and planner.V.max() > 1000
@@ -125,9 +172,9 @@ def test_gamma_1_values_grow_but_stay_finite_over_a_long_session() -> None:
 def test_avi_with_a_large_budget_matches_vi_at_the_root() -> None:
     task = tiny_task(episodic=True)
     H = np.random.default_rng(4).normal(size=(task.n_states, 4))
-    vi = ValueIteration(task, 0.9, sweeps_per_step=2000)
+    vi = ValueIteration(task, 0.9, 2000, sweep_interval_s=None, order="rows")
     vi.plan(H, task.start, H)
-    avi = UctValueIteration(task, 0.9, trajectories_per_step=125, ucb_constant="paper")
+    avi = uct(task, 0.9, 125, ucb_constant="paper")
     priority = np.random.default_rng(5).random(H.shape)
     for _ in range(40):
         avi.plan(H, task.start, priority)
@@ -141,7 +188,7 @@ def test_avi_runs_exactly_its_budget_of_full_depth_trajectories(budget: int) -> 
     task = make_task(TaskSpec())  # continuing: no absorbing state, every trajectory is 40 long
     assert not task.absorbing.any()
     H = np.random.default_rng(6).normal(size=(30, 4))
-    avi = UctValueIteration(task, 0.99, trajectories_per_step=budget)
+    avi = uct(task, 0.99, budget)
     assert avi.plan(H, task.start, np.random.default_rng(7).random(H.shape)) == 40 * budget
     assert avi.last_trajectories == budget
 
@@ -152,7 +199,7 @@ def test_avi_trajectories_end_at_an_absorbing_state() -> None:
     H = np.zeros((task.n_states, 4))
     priority = np.zeros(H.shape)
     priority[:, RIGHT] = 1.0  # untried actions tie at Q = 0: the roll-out goes right, to water
-    avi = UctValueIteration(task, 0.5, trajectories_per_step=1, depth=10)
+    avi = uct(task, 0.5, 1, depth=10)
     assert avi.plan(H, next_to_water, priority) == 1
     assert avi.last_trajectories == 1
 
@@ -161,7 +208,7 @@ def test_avi_trajectories_end_at_an_absorbing_state() -> None:
 def test_a_stored_update_budget_performs_exactly_that_many_td_updates(budget: int) -> None:
     task = make_task(TaskSpec())
     H = np.random.default_rng(6).normal(size=(30, 4))
-    avi = UctValueIteration(task, 0.99, None, ucb_constant="paper", updates_per_step=budget)
+    avi = uct(task, 0.99, None, ucb_constant="paper", updates_per_step=budget)
     assert avi.plan(H, task.start, np.random.default_rng(7).random(H.shape)) == budget
     assert avi.last_trajectories == -(-budget // 40)  # the last one cut short
 
@@ -169,16 +216,16 @@ def test_a_stored_update_budget_performs_exactly_that_many_td_updates(budget: in
 def test_a_planner_takes_one_budget() -> None:
     task = make_task(TaskSpec())
     with pytest.raises(ValueError):
-        UctValueIteration(task, 0.99, 10, updates_per_step=400)
+        uct(task, 0.99, 10, updates_per_step=400)
     with pytest.raises(ValueError):
-        UctValueIteration(task, 0.99, None)
+        uct(task, 0.99, None)
 
 
 def test_avi_backup_is_reward_plus_discounted_max_and_zero_beyond_absorbing() -> None:
     task = tiny_task(episodic=True)
     H = np.zeros((task.n_states, 4))
     H[task.state_of((1, 0)), RIGHT] = 2.0  # into the water
-    avi = UctValueIteration(task, 0.5, trajectories_per_step=1, depth=1)
+    avi = uct(task, 0.5, 1, depth=1)
     priority = np.zeros(H.shape)
     priority[task.state_of((1, 0)), RIGHT] = 1.0  # untried actions tie at Q = 0
     avi.plan(H, task.state_of((1, 0)), priority)
@@ -190,7 +237,7 @@ def test_avi_tries_untried_actions_first() -> None:
     task = make_task(TaskSpec())
     H = np.zeros((30, 4))
     H[task.start] = [1.0, 2.0, 3.0, 4.0]
-    avi = UctValueIteration(task, 0.0, trajectories_per_step=4, depth=1)
+    avi = uct(task, 0.0, 4, depth=1)
     avi.plan(H, task.start, np.random.default_rng(0).random(H.shape))
     # four one-step trajectories from the root: every action once (UCB alone would repeat 4)
     np.testing.assert_array_equal(avi.Q[task.start], [1.0, 2.0, 3.0, 4.0])
@@ -198,12 +245,12 @@ def test_avi_tries_untried_actions_first() -> None:
 
 def test_code_ucb_constant_is_2_10_over_1_minus_gamma_and_the_default() -> None:
     task = make_task(TaskSpec())
-    assert UctValueIteration(task, 0.99).c == pytest.approx(2000.0)
-    assert UctValueIteration(task, 0.9, ucb_constant="code").c == pytest.approx(200.0)
-    assert UctValueIteration(task, 0.99, ucb_constant="paper").c == 1.0
-    assert UctValueIteration(task, 1.0).c == math.inf
+    assert uct(task, 0.99).c == pytest.approx(2000.0)
+    assert uct(task, 0.9, ucb_constant="code").c == pytest.approx(200.0)
+    assert uct(task, 0.99, ucb_constant="paper").c == 1.0
+    assert uct(task, 1.0).c == math.inf
     with pytest.raises(ValueError):
-        UctValueIteration(task, 0.99, ucb_constant=-1.0)
+        uct(task, 0.99, ucb_constant=-1.0)
 
 
 def root_visits(gamma: float, ucb_constant: UcbConstant, trajectories: int) -> list[float]:
@@ -249,10 +296,10 @@ def test_at_gamma_1_the_codes_infinite_bonuses_pick_uniformly_at_every_visit() -
     priority = np.random.default_rng(7).random(H.shape)
     tries = {}
     for rule in ("uniform", "least-tried"):
-        planner = UctValueIteration(task, 1.0, 1000, at_gamma_one=rule)
+        planner = uct(task, 1.0, 1000, at_gamma_one=rule)
         planner.plan(H, task.start, priority)
         tries[rule] = [int(n) for n in root_tries(scratch_workspace(planner._nodes, 40))]
-        again = UctValueIteration(task, 1.0, 1000, at_gamma_one=rule)
+        again = uct(task, 1.0, 1000, at_gamma_one=rule)
         again.plan(H, task.start, priority)
         np.testing.assert_array_equal(again.Q, planner.Q)
     assert tries["least-tried"] == [250] * 4
@@ -287,7 +334,7 @@ def best_average_reward(task: Task, H: FloatArray) -> float:
 def test_rvi_finds_the_best_average_reward_by_brute_force() -> None:
     task = tiny_task(episodic=False)
     H = np.random.default_rng(8).normal(size=(task.n_states, 4))
-    planner = RelativeValueIteration(task, sweeps_per_step=3000)
+    planner = RelativeValueIteration(task, 3000, 0.5)
     planner.plan(H, task.start, H)
     gain = best_average_reward(task, H)
     assert planner.gain == pytest.approx(gain, abs=1e-8)
@@ -300,7 +347,7 @@ def test_rvi_finds_the_best_average_reward_by_brute_force() -> None:
 def test_rvi_values_stay_finite_with_all_positive_reward() -> None:
     task = make_task(TaskSpec())
     H = np.abs(np.random.default_rng(9).normal(size=(30, 4))) + 1.0
-    planner = RelativeValueIteration(task)
+    planner = RelativeValueIteration(task, 40, 0.5)
     for _ in range(450):
         planner.plan(H, task.start, H)
     assert np.isfinite(planner.V).all() and np.abs(planner.V).max() < 1e3
@@ -308,7 +355,7 @@ def test_rvi_values_stay_finite_with_all_positive_reward() -> None:
 
 def test_rvi_policy_on_loop_maze_prefers_the_better_circuit() -> None:
     _, continuing, H = loop_maze_reward(goal_reward=28.5)
-    planner = RelativeValueIteration(continuing, sweeps_per_step=5000)
+    planner = RelativeValueIteration(continuing, 5000, 0.5)
     planner.plan(H, continuing.start, H)
     assert planner.gain == pytest.approx(29.5 / 19, rel=1e-6)
     assert greedy(planner, H, continuing.start) == LEFT

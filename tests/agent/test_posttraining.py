@@ -152,11 +152,11 @@ def test_shared_value_iteration_walks_equal_one_walk_at_a_time() -> None:
         for trial in range(30):
             H = rng.normal(0.0, 1.0, size=(task.n_states, 4)) + 0.8 * shaped_reward(task)
             gamma = (0.0, 0.7, 0.9, 0.99)[trial % 4]
-            planner = ValueIteration(task, gamma)
+            planner = ValueIteration(task, gamma, 40, sweep_interval_s=None, order="rows")
             planner.V = rng.normal(0.0, 3.0, size=task.n_states)
             shared = value_iteration_walks_to_goal(task, H, planner, starts)
             for start, steps in zip(starts, shared, strict=True):
-                alone = ValueIteration(task, gamma)
+                alone = ValueIteration(task, gamma, 40, sweep_interval_s=None, order="rows")
                 alone.V = planner.V.copy()
                 assert walk_to_goal(task, H, alone, start) == steps
                 outcomes.add(steps is None)

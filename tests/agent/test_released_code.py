@@ -225,12 +225,13 @@ def test_value_iteration_sweeps_as_the_released_code_swept(index: int) -> None:
     run = released()["vi"][index]
     task = loop_maze(episodic=not run["cont"], pit=run["pit"])
     assert [cell(c) for c in run["sweep_order"]] == [
-        task.cells[s] for s in ValueIteration(task, 0.0, order="columns").order
+        task.cells[s]
+        for s in ValueIteration(task, 0.0, 40, sweep_interval_s=None, order="columns").order
     ]
     H = table_of(run["table"], task)
     gamma = double(run["gamma"])
     config = LearnerConfig(gamma=gamma)
-    planner = ValueIteration(task, gamma, order="columns")
+    planner = ValueIteration(task, gamma, 40, sweep_interval_s=None, order="columns")
     swept = 0
     for snapshot in run["snapshots"]:
         planner.sweeps_per_step = snapshot["sweeps"] - swept
@@ -258,7 +259,7 @@ def test_row_by_row_sweeps_reach_other_values_where_forty_do_not_converge() -> N
     H = table_of(run["table"], task)
     after_40 = {}
     for order in ("columns", "rows"):
-        planner = ValueIteration(task, 0.99, 40, order=order)
+        planner = ValueIteration(task, 0.99, 40, sweep_interval_s=None, order=order)
         planner.plan(H, task.start, H)
         after_40[order] = planner.V
     assert np.abs(after_40["columns"] - after_40["rows"]).max() > 0.1
@@ -270,7 +271,7 @@ def test_exact_ties_are_not_the_papers_tolerance() -> None:
     run = next(r for r in released()["vi"] if r["hhat"] == "neartie" and double(r["gamma"]) == 0.0)
     task = loop_maze(episodic=not run["cont"])
     H = table_of(run["table"], task)
-    planner = ValueIteration(task, 0.0, 1, order="columns")
+    planner = ValueIteration(task, 0.0, 1, sweep_interval_s=None, order="columns")
     planner.plan(H, task.start, H)
     state = task.state_of((2, 0))
     exact = greedy_sets(task, LearnerConfig(gamma=0.0), planner, H)[state]

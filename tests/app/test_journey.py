@@ -5,6 +5,7 @@ from __future__ import annotations
 from fastapi.testclient import TestClient
 
 from app.progress import progress
+from app.routes.pages import journey
 
 from .factories import create_short_experiment, enter, services
 
@@ -31,8 +32,20 @@ def test_the_consent_page_promises_the_duration_the_bar_counts_down(client: Test
     settings = services(client).settings
     longest = experiment.conditions[0].max_steps
     step_s = settings.step_ms / 1000
+    assert settings.practice_steps is not None
     expected = progress("consent", step_s, settings.practice_steps, longest).parts[0]
     token = enter(client, "short")
     page = client.get(f"/p/{token}").text
     assert f"It takes about {expected.minutes_left} minutes." in page
     assert f"Part 1 of 6 · about {expected.minutes_left} min left" in page
+
+
+def test_without_an_override_the_practice_is_as_long_as_the_experiment_stored_it(
+    client: TestClient,
+) -> None:
+    experiment = create_short_experiment(client, max_steps=450)
+    settings = services(client).settings.model_copy(update={"practice_steps": None, "step_ms": 800})
+    bar = journey(experiment, "consent", settings)
+    step_s = settings.step_ms / 1000
+    assert bar == progress("consent", step_s, 60, 450)  # the papers' practice: 60 steps
+    assert bar != progress("consent", step_s, 4, 450)
