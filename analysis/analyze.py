@@ -27,6 +27,7 @@ from analysis.behaviour import AgreementCurve, RunAgreement, agreement_by_step, 
 from analysis.curves import GoalsCurve, goals_curve
 from analysis.data import Tables
 from analysis.heatmaps import HeatMap, heat_map
+from analysis.labels import MWU_EPISODES_FINISHED, MWU_TIME_TO_GOAL, fisher_success
 from analysis.metrics import (
     SUCCESS_LEVELS,
     ParticipantMetrics,
@@ -145,9 +146,7 @@ def pairwise_tests(
     for a, b in itertools.combinations(names, 2):
         x, y = groups[a], groups[b]
         full = (sum(m.success == "full" for m in x), sum(m.success == "full" for m in y))
-        tests.append(
-            fisher_exact(f"Fisher Success ({window.threshold})", (a, b), full, (len(x), len(y)))
-        )
+        tests.append(fisher_exact(fisher_success(window.threshold), (a, b), full, (len(x), len(y))))
         for other in window.also:
             hits = tuple(
                 sum(other.goals_within(m.goal_steps) >= other.threshold for m in group)
@@ -158,7 +157,7 @@ def pairwise_tests(
             )
         tests.append(
             mann_whitney(
-                "MWU Episodes Finished",
+                MWU_EPISODES_FINISHED,
                 (a, b),
                 [m.episodes_finished for m in x],
                 [m.episodes_finished for m in y],
@@ -167,7 +166,7 @@ def pairwise_tests(
         )
         tests.append(
             mann_whitney(
-                "MWU Time To Goal",
+                MWU_TIME_TO_GOAL,
                 (a, b),
                 [float(m.time_to_first_goal or 0) for m in x],
                 [float(m.time_to_first_goal or 0) for m in y],

@@ -11,6 +11,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from analysis.labels import (
+    MWU_EPISODES_FINISHED,
+    MWU_TIME_TO_GOAL,
+    fisher_success,
+    preset_fisher_success,
+)
+
 
 @dataclass(frozen=True)
 class PaperCondition:
@@ -58,18 +65,18 @@ def _spearman_gamma(label: str, with_one: bool) -> str:
 GAMMA_NAMES = ("gamma-0", "gamma-0.7", "gamma-0.9", "gamma-0.99", "gamma-1")
 
 FIGURE_13: tuple[tuple[str, tuple[str, str], float, str, str], ...] = (
-    ("Fisher Success (10)", ("VI-cont", "VI-epis"), 0.0001, "VI-cont", "<"),
-    ("MWU Episodes Finished", ("VI-cont", "VI-epis"), 0.0022, "VI-cont", "="),
-    ("MWU Time To Goal", ("VI-cont", "VI-epis"), 0.0128, "VI-cont", "="),
-    ("Fisher Success (10)", ("VI-cont", "aVI-cont"), 0.2635, "VI-cont", "="),
-    ("MWU Episodes Finished", ("VI-cont", "aVI-cont"), 0.0574, "VI-cont", "="),
-    ("MWU Time To Goal", ("VI-cont", "aVI-cont"), 0.0257, "VI-cont", "="),
-    ("Fisher Success (10)", ("VI-epis", "aVI-epis"), 0.0365, "aVI-epis", "="),
-    ("MWU Episodes Finished", ("VI-epis", "aVI-epis"), 0.0615, "aVI-epis", "="),
-    ("MWU Time To Goal", ("VI-epis", "aVI-epis"), 0.5222, "aVI-epis", "="),
-    ("Fisher Success (10)", ("aVI-cont", "aVI-epis"), 0.4401, "aVI-cont", "="),
-    ("MWU Episodes Finished", ("aVI-cont", "aVI-epis"), 0.5823, "aVI-cont", "="),
-    ("MWU Time To Goal", ("aVI-cont", "aVI-epis"), 0.4593, "aVI-epis", "="),
+    (preset_fisher_success("failure-state"), ("VI-cont", "VI-epis"), 0.0001, "VI-cont", "<"),
+    (MWU_EPISODES_FINISHED, ("VI-cont", "VI-epis"), 0.0022, "VI-cont", "="),
+    (MWU_TIME_TO_GOAL, ("VI-cont", "VI-epis"), 0.0128, "VI-cont", "="),
+    (preset_fisher_success("failure-state"), ("VI-cont", "aVI-cont"), 0.2635, "VI-cont", "="),
+    (MWU_EPISODES_FINISHED, ("VI-cont", "aVI-cont"), 0.0574, "VI-cont", "="),
+    (MWU_TIME_TO_GOAL, ("VI-cont", "aVI-cont"), 0.0257, "VI-cont", "="),
+    (preset_fisher_success("failure-state"), ("VI-epis", "aVI-epis"), 0.0365, "aVI-epis", "="),
+    (MWU_EPISODES_FINISHED, ("VI-epis", "aVI-epis"), 0.0615, "aVI-epis", "="),
+    (MWU_TIME_TO_GOAL, ("VI-epis", "aVI-epis"), 0.5222, "aVI-epis", "="),
+    (preset_fisher_success("failure-state"), ("aVI-cont", "aVI-epis"), 0.4401, "aVI-cont", "="),
+    (MWU_EPISODES_FINISHED, ("aVI-cont", "aVI-epis"), 0.5823, "aVI-cont", "="),
+    (MWU_TIME_TO_GOAL, ("aVI-cont", "aVI-epis"), 0.4593, "aVI-epis", "="),
 )
 """000 Figure 13: test, pair, p, the better condition, how p was printed."""
 
@@ -88,13 +95,25 @@ PAPER_RESULTS: dict[str, PaperResults] = {
             ),
             (
                 PaperTest(
-                    "Fisher Success (5)", ("gamma-0", "gamma-1"), 0.0006, "001 §V-B", "gamma-0"
+                    preset_fisher_success("episodic-discount"),
+                    ("gamma-0", "gamma-1"),
+                    0.0006,
+                    "001 §V-B",
+                    "gamma-0",
                 ),
                 PaperTest(
-                    "Fisher Success (5)", ("gamma-0", "gamma-0.9"), 0.0325, "001 §V-B", "gamma-0"
+                    preset_fisher_success("episodic-discount"),
+                    ("gamma-0", "gamma-0.9"),
+                    0.0325,
+                    "001 §V-B",
+                    "gamma-0",
                 ),
                 PaperTest(
-                    "Fisher Success (5)", ("gamma-0", "gamma-0.7"), 0.4444, "001 §V-B", "gamma-0"
+                    preset_fisher_success("episodic-discount"),
+                    ("gamma-0", "gamma-0.7"),
+                    0.4444,
+                    "001 §V-B",
+                    "gamma-0",
                 ),
                 PaperTest(
                     _spearman_gamma("all trainers", True),
@@ -126,7 +145,7 @@ PAPER_RESULTS: dict[str, PaperResults] = {
             ),
             (
                 PaperTest(
-                    "Fisher Success (5)",
+                    preset_fisher_success("continuing-task"),
                     ("gamma-0.99", "gamma-1"),
                     0.0574,
                     "000 exp. 1",
@@ -169,17 +188,21 @@ PAPER_RESULTS: dict[str, PaperResults] = {
             ),
             (
                 PaperTest(
-                    "Fisher Success (10)", ("VI-cont", "aVI-cont"), 0.0001, "000 exp. 2", "VI-cont"
+                    preset_fisher_success("local-bias"),
+                    ("VI-cont", "aVI-cont"),
+                    0.0001,
+                    "000 exp. 2",
+                    "VI-cont",
                 ),
                 PaperTest(
-                    "MWU Episodes Finished",
+                    MWU_EPISODES_FINISHED,
                     ("VI-cont", "aVI-cont"),
                     0.0016,
                     "000 exp. 2",
                     "VI-cont",
                 ),
                 PaperTest(
-                    "MWU Time To Goal",
+                    MWU_TIME_TO_GOAL,
                     ("VI-cont", "aVI-cont"),
                     0.0001,
                     "000 exp. 2",
@@ -238,9 +261,8 @@ PAPER_RESULTS: dict[str, PaperResults] = {
 
 @dataclass(frozen=True)
 class CrossExperimentTest:
-    """A test 000 ran between conditions of two experiments."""
+    """A Fisher test of success 000 ran between conditions of two experiments."""
 
-    name: str
     first: tuple[str, str]
     """(preset, condition)."""
     second: tuple[str, str]
@@ -254,10 +276,13 @@ class CrossExperimentTest:
     reconstruction: str
     """Which success counts give the printed p at the papers' sample sizes."""
 
+    @property
+    def name(self) -> str:
+        return fisher_success(self.threshold)
+
 
 CROSS_EXPERIMENT_TESTS: tuple[CrossExperimentTest, ...] = (
     CrossExperimentTest(
-        "Fisher Success (5)",
         ("episodic-discount", "gamma-0"),
         ("continuing-task", "gamma-0"),
         5,
@@ -269,7 +294,6 @@ CROSS_EXPERIMENT_TESTS: tuple[CrossExperimentTest, ...] = (
         "10 of 10; 10 of 10 against 19 of 23 (the continuing γ = 0.99 condition's count) does",
     ),
     CrossExperimentTest(
-        "Fisher Success (10)",
         ("local-bias", "VI-cont"),
         ("continuing-task", "gamma-0.99"),
         10,

@@ -30,7 +30,7 @@ from app.services import Services, ServicesDep, SessionDep, Slug
 from kermitbot.study.experiments import create_experiment, create_from_preset
 from kermitbot.study.i18n import LANGUAGES, language_of
 from kermitbot.study.models import Experiment
-from kermitbot.study.press_keys import US_LABELS, FeedbackKeys, keys_of
+from kermitbot.study.press_keys import US_LABELS, PressKeys, keys_of
 
 router = APIRouter(prefix="/admin")
 STATUSES = ("open", "paused", "closed")
@@ -374,7 +374,7 @@ def participant_texts(experiment: Experiment, form: Any) -> dict[str, Any]:
     keys = keys_of(settings)
     if "reward_key" in form or "punish_key" in form:
         try:
-            chosen = FeedbackKeys(
+            chosen = PressKeys(
                 str(form.get("reward_key", keys.reward)), str(form.get("punish_key", keys.punish))
             )
         except ValueError as error:

@@ -14,11 +14,12 @@ from agent.engine import RunSpec
 from agent.gridworld import make_task
 from app.admin.auth import COOKIE, CurrentAdmin, live_session
 from app.flow import DONE_STAGES
-from app.live.protocol import CloseCode, grid_description
+from app.live.protocol import CloseCode, grid_description, page_constants
 from app.origins import origin_allowed
 from app.routes.pages import templates
 from app.services import RowId, Services, SessionDep
-from kermitbot.study.models import Participant, Run, Step
+from kermitbot.study.models import Experiment, Participant, Run, Step
+from kermitbot.study.press_keys import keys_of
 
 router = APIRouter(prefix="/admin")
 NOT_YET = object()
@@ -31,9 +32,15 @@ def watch_page(
     participant = db.get(Participant, participant_id)
     if participant is None:
         raise HTTPException(status_code=404, detail="no such participant")
-    return templates.TemplateResponse(
-        request, "admin/watch.html", {"admin": admin, "participant": participant}
-    )
+    experiment = db.get(Experiment, participant.experiment_id)
+    assert experiment is not None
+    context = {
+        "admin": admin,
+        "participant": participant,
+        "protocol": page_constants(),
+        "keys": keys_of(experiment.settings),
+    }
+    return templates.TemplateResponse(request, "admin/watch.html", context)
 
 
 @router.websocket("/ws/watch/{participant_id}")
@@ -50,7 +57,7 @@ async def watch_socket(websocket: WebSocket, participant_id: RowId) -> None:
         await websocket.send_json(
             {"type": "error", "code": "not-logged-in", "message": "log in first"}
         )
-        await websocket.close(code=4401)
+        await websocket.close(code=CloseCode.NOT_LOGGED_IN)
         return
     queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue()
     watched: Any = NOT_YET  # so that a participant who is not live is shown at once too

@@ -44,6 +44,7 @@ class CloseCode(IntEnum):
     ABANDONED = 4001  # the page was away longer than the abandonment limit
     ELSEWHERE = 4003  # another server process drives the session
     NOT_LIVE = 4100  # the participant is not in a live stage: follow the redirect
+    NOT_LOGGED_IN = 4401  # an admin's watch socket without a live admin session
     FORBIDDEN_ORIGIN = 4403  # the page is not of this server
     UNKNOWN_PARTICIPANT = 4404
 
@@ -58,8 +59,8 @@ FINAL_CLOSE_CODES = (
 
 
 def page_constants() -> dict[str, Any]:
-    """What the browser client takes from this module (rendered into the task page, so the
-    page and the server share one definition)."""
+    """What the browser client takes from this module (rendered into the task page and the
+    admin's watch page, so the pages and the server share one definition)."""
     return {
         "version": PROTOCOL_VERSION,
         "close_codes": {code.name.lower(): int(code) for code in CloseCode},

@@ -12,7 +12,7 @@ from typing import Any
 
 from agent.gridworld import GridMap, Task, TaskSpec, make_task
 from app.live.protocol import FINAL_CLOSE_CODES, PROTOCOL_VERSION, RESEND_PER_S, CloseCode
-from kermitbot.study.press_keys import FeedbackKeys
+from kermitbot.study.press_keys import PressKeys
 
 __all__ = [
     "FINAL_CLOSE_CODES",
@@ -53,7 +53,7 @@ def shown(step: int, t: float, phase: str) -> Message:
 def feedback(
     seq: int, value: int, t: float, step: int, phase: str, *, repeat: bool = False
 ) -> Message:
-    keys = FeedbackKeys()  # the study's, as a US keyboard types them
+    keys = PressKeys()  # the study's, as a US keyboard types them
     key, code = (keys.reward_label, keys.reward) if value > 0 else (keys.punish_label, keys.punish)
     return _message(
         "feedback",

@@ -49,13 +49,13 @@ from kermitbot.study.models import (
     SessionEvent,
     Step,
 )
-from kermitbot.study.press_keys import FeedbackKeys
+from kermitbot.study.press_keys import PressKeys
 from kermitbot.study.rows import credit_rows, feedback_row, step_row
 
 SIMULATION_EPOCH = datetime(2026, 1, 1, tzinfo=UTC)
 NETWORK_DELAY = 0.02  # virtual seconds from a press to the server, for server_time columns
 
-STUDY_KEYS = FeedbackKeys()
+STUDY_KEYS = PressKeys()
 """What a simulated trainer's presses are stored as: the study's keys."""
 
 

@@ -32,7 +32,7 @@ types on a US layout."""
 
 
 @dataclass(frozen=True)
-class FeedbackKeys:
+class PressKeys:
     reward: str = "Slash"
     punish: str = "KeyZ"
     """``KeyboardEvent.code`` values; the defaults are the study's ``/`` and ``z``."""
@@ -56,7 +56,7 @@ class FeedbackKeys:
         return {"reward": self.reward, "punish": self.punish}
 
 
-def keys_of(settings: dict[str, Any]) -> FeedbackKeys:
+def keys_of(settings: dict[str, Any]) -> PressKeys:
     """An experiment's keys (``Experiment.settings["feedback_keys"]``; the study's if unset)."""
     stored = settings.get("feedback_keys")
-    return FeedbackKeys(**stored) if stored else FeedbackKeys()
+    return PressKeys(**stored) if stored else PressKeys()

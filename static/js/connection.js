@@ -86,10 +86,10 @@ export class Connection {
   // A run's end answers the page's "stopped" report for it.
   runEnded(phase) { this.outbox.delete(`stopped:${phase}`); }
 
-  send(message) { this.sendNow({ v: 1, ...message }); }
+  send(message) { this.sendNow({ v: PROTOCOL.version, ...message }); }
 
   sendReliably(key, message) {
-    const full = { v: 1, ...message };
+    const full = { v: PROTOCOL.version, ...message };
     this.outbox.set(key, { message: full, sentAt: performance.now() });
     this.sendNow(full);
   }

@@ -1,6 +1,8 @@
 // Read-only live view of one participant's session.
 import { GridView } from "./grid.js";
 
+// The protocol's constants, as the server renders them into the page (app/live/protocol.py).
+const PROTOCOL = JSON.parse(document.getElementById("protocol").textContent);
 const root = document.getElementById("watch");
 const grid = new GridView(document.getElementById("grid"));
 const counts = document.getElementById("counts");
@@ -15,7 +17,7 @@ function connect() {
   socket.addEventListener("open", () => { badge.textContent = "watching"; badge.dataset.state = "open"; });
   socket.addEventListener("close", (event) => {
     badge.textContent = "disconnected"; badge.dataset.state = "closed";
-    if (event.code !== 4401) setTimeout(connect, 2000);
+    if (event.code !== PROTOCOL.close_codes.not_logged_in) setTimeout(connect, 2000);
   });
   socket.addEventListener("message", (event) => {
     const m = JSON.parse(event.data);
@@ -30,7 +32,8 @@ function connect() {
       counts.textContent = `step ${m.step} · water ${m.goals}` + (m.steps_left != null ? ` · ${m.steps_left} left` : "");
     } else if (m.type === "feedback") {
       const item = document.createElement("li");
-      item.textContent = `${m.value > 0 ? "reward /" : "punish z"} on step ${m.step}${m.credited ? "" : " (not credited)"}`;
+      const key = m.value > 0 ? root.dataset.rewardKey : root.dataset.punishKey;
+      item.textContent = `${m.value > 0 ? "reward" : "punish"} ${key} on step ${m.step}${m.credited ? "" : " (not credited)"}`;
       item.className = m.value > 0 ? "reward" : "punish";
       presses.prepend(item);
       flash.className = `flash ${m.value > 0 ? "reward" : "punish"}`;

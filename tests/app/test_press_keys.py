@@ -7,20 +7,20 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
-from kermitbot.study.models import Experiment, Feedback
-from kermitbot.study.press_keys import FeedbackKeys, keys_of
+from kermitbot.study.models import Experiment, Feedback, Participant
+from kermitbot.study.press_keys import PressKeys, keys_of
 
 from .factories import create_short_experiment, enter, log_in, services, to_control
 from .ws_driver import Trainer
 
 
 def test_keys_are_two_different_known_physical_keys() -> None:
-    assert (FeedbackKeys().reward_label, FeedbackKeys().punish_label) == ("/", "z")
+    assert (PressKeys().reward_label, PressKeys().punish_label) == ("/", "z")
     with pytest.raises(ValueError, match="different"):
-        FeedbackKeys("KeyZ", "KeyZ")
+        PressKeys("KeyZ", "KeyZ")
     with pytest.raises(ValueError, match="ArrowUp"):
-        FeedbackKeys("ArrowUp", "KeyZ")
-    assert keys_of({}) == FeedbackKeys()
+        PressKeys("ArrowUp", "KeyZ")
+    assert keys_of({}) == PressKeys()
     assert keys_of({"feedback_keys": {"reward": "KeyM", "punish": "KeyX"}}).reward_label == "m"
 
 
@@ -40,7 +40,7 @@ def test_the_admin_chooses_the_keys_and_the_pages_use_them(client: TestClient) -
     with services(client).db.session() as db:
         experiment = db.scalar(select(Experiment).where(Experiment.slug == "short"))
         assert experiment is not None
-        assert keys_of(experiment.settings) == FeedbackKeys("KeyM", "KeyX")
+        assert keys_of(experiment.settings) == PressKeys("KeyM", "KeyX")
     token = enter(client, "short")
     client.post(f"/p/{token}/consent", data={"agree": "yes"})
     keys_page = client.get(f"/p/{token}/instructions/2").text
@@ -49,6 +49,11 @@ def test_the_admin_chooses_the_keys_and_the_pages_use_them(client: TestClient) -
     to_control(client, token)
     task = client.get(f"/p/{token}").text
     assert 'data-reward-code="KeyM"' in task and 'data-punish-code="KeyX"' in task
+    with services(client).db.session() as db:
+        pid = db.scalar(select(Participant.id).where(Participant.token == token))
+    watch = client.get(f"/admin/watch/{pid}").text  # the admin sees the presses as typed
+    assert 'data-reward-key="m" data-punish-key="x"' in watch
+    assert '"not_logged_in": 4401' in watch  # the close code the watch page stops after
 
 
 def test_a_press_is_stored_with_the_key_typed_and_the_physical_key(client: TestClient) -> None:
