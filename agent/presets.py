@@ -1,4 +1,4 @@
-"""The papers' experiments as data (reference.md, "The experiments").
+"""The papers' experiments as data (the papers are named in docs/references.md).
 
 Each preset names its conditions; a condition is a complete ``RunSpec`` plus the instruction
 variant its trainers read. All conditions use the baseline agent unless stated.
@@ -100,7 +100,7 @@ class Preset:
     source: str
     conditions: tuple[ConditionSpec, ...]
     analysis: AnalysisWindow
-    """What its analysis reads and calls success (reference.md, "The experiments")."""
+    """What its analysis reads and calls success (the paper's own rule, in its source)."""
 
 
 def gamma_label(gamma: float) -> str:
