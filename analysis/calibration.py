@@ -31,6 +31,7 @@ from scipy import stats
 
 from agent.presets import get_preset
 from agent.trainers import CROWD, CrowdPopulation, misplaced_credit
+from analysis.tables import markdown_table
 from kermitbot.simulation.batch import SessionJob, SessionOutcome, run_jobs
 
 CALIBRATION_PRESET = "episodic-discount"
@@ -322,32 +323,42 @@ def calibration_markdown(
         "",
         "## Parameters",
         "",
-        "| parameter | value | source | what it is |",
-        "|---|---|---|---|",
     ]
-    lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in parameter_rows(population)]
+    header = ["parameter", "value", "source", "what it is"]
+    lines += markdown_table(header, parameter_rows(population))
     lines += [
         "",
         "## Fitted behaviour against the paper's",
         "",
-        "| statistic | paper | simulated | paper's sampling error | used in the fit |",
-        "|---|---|---|---|---|",
     ]
-    for t, used in [(t, "yes") for t in FITTED] + [(t, "no (check)") for t in CHECKED]:
-        lines.append(
-            f"| {t.label} ({t.source}) | {t.paper:.3f} | {fmt(measured[t.key])} | "
-            f"±{t.standard_error:.3f} | {used} |"
-        )
+    rows: list[list[object]] = [
+        [
+            f"{t.label} ({t.source})",
+            f"{t.paper:.3f}",
+            fmt(measured[t.key]),
+            f"±{t.standard_error:.3f}",
+            used,
+        ]
+        for t, used in [(t, "yes") for t in FITTED] + [(t, "no (check)") for t in CHECKED]
+    ]
+    rows += [
+        [
+            "largest ratio of a trainer whose agent has no positive circuit (001: all below 0.63)",
+            "< 0.63", fmt(measured["max_ratio_without_circuit"]), "", "no (check)",
+        ],
+        [
+            "fewest presses a step of a retained trainer (001 fn. 11: above 0.1)",
+            "> 0.1", fmt(measured["min_presses_per_step"]), "", "no (check)",
+        ],
+    ]  # fmt: skip
+    header = ["statistic", "paper", "simulated", "paper's sampling error", "used in the fit"]
+    lines += markdown_table(header, rows)
     missed = [
         t
         for t in FITTED + CHECKED
         if not math.isnan(measured[t.key]) and abs(measured[t.key] - t.paper) > 2 * t.standard_error
     ]
     lines += [
-        f"| largest ratio of a trainer whose agent has no positive circuit (001: all below "
-        f"0.63) | < 0.63 | {fmt(measured['max_ratio_without_circuit'])} | | no (check) |",
-        f"| fewest presses a step of a retained trainer (001 fn. 11: above 0.1) | > 0.1 | "
-        f"{fmt(measured['min_presses_per_step'])} | | no (check) |",
         "",
         "## Where the fit falls short",
         "",

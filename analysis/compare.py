@@ -13,6 +13,7 @@ from analysis.metrics import ParticipantMetrics, participant_metrics, window_for
 from analysis.papers import CROSS_EXPERIMENT_TESTS, CrossExperimentTest
 from analysis.report import estimate_text, methods_line, p_text
 from analysis.stats import TestResult, fisher_exact, holm
+from analysis.tables import markdown_table
 
 
 @dataclass
@@ -91,23 +92,22 @@ def markdown(comparisons: list[Comparison], slugs: tuple[str, str]) -> str:
             "local-bias with continuing-task (VI-cont with γ = 0.99)."
         )
         return "\n".join(lines) + "\n"
-    lines += [
-        "| test | groups | successes | rate difference [95 % CI] | odds ratio [95 % CI] | p "
-        "| paper p | better | paper's better | counts that give the paper's p |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
+    header = [
+        "test", "groups", "successes", "rate difference [95 % CI]", "odds ratio [95 % CI]", "p",
+        "paper p", "better", "paper's better", "counts that give the paper's p",
+    ]  # fmt: skip
+    rows = []
     for c in comparisons:
         r = c.result
         hits = r.details.get("hits", [0, 0])
         diff, odds = r.effects.get("rate_difference"), r.effects.get("odds_ratio")
-        lines.append(
-            f"| {r.name} | {' vs '.join(r.groups)} | "
-            f"{hits[0]}/{r.n[0]}, {hits[1]}/{r.n[1]} | "
-            f"{estimate_text(diff.to_dict() if diff else None)} | "
-            f"{estimate_text(odds.to_dict() if odds else None)} | "
-            f"{r.note or p_text(r.p_value)} | {c.declared.p:.4f} | {r.better or '—'} | "
-            f"{r.groups[0 if c.declared.better == 'first' else 1]} | "
-            f"{c.declared.reconstruction} |"
-        )
+        rows.append([
+            r.name, " vs ".join(r.groups), f"{hits[0]}/{r.n[0]}, {hits[1]}/{r.n[1]}",
+            estimate_text(diff.to_dict() if diff else None),
+            estimate_text(odds.to_dict() if odds else None),
+            r.note or p_text(r.p_value), f"{c.declared.p:.4f}", r.better or "—",
+            r.groups[0 if c.declared.better == "first" else 1], c.declared.reconstruction,
+        ])  # fmt: skip
+    lines += markdown_table(header, rows)
     lines += methods_line([c.result.to_dict() for c in comparisons])
     return "\n".join(lines)

@@ -21,6 +21,7 @@ from agent.gridworld import make_task
 from agent.trainers import FittedPopulation, Population, get_population
 from analysis.data import Tables, load_from_db
 from analysis.metrics import group_by, participant_metrics, window_for
+from analysis.tables import markdown_table
 
 FITTED_PREFIX = "fitted:"
 
@@ -77,18 +78,25 @@ def fitted_population_summary(logs: Sequence[TrainerLog], slug: str) -> str:
         "",
         population.description + ".",
         "",
-        "| participant | responds | rewards path moves | positive bias | mistakes | adaptation "
-        "| bursts | celebration |",
-        "|---|---|---|---|---|---|---|---|",
     ]
-    for log, p in zip(logs, population.profiles, strict=True):
-        lines.append(
-            f"| {log.participant} | {p.react_probability:.2f} | {p.reward_optimal:.2f} | "
-            f"{p.positive_bias:.2f} | "
-            f"{p.mistake_rate:.3f} | {p.adaptation:.2f} | {p.burst_probability:.2f} | "
-            f"{p.celebration_presses} |"
-        )
-    return "\n".join(lines) + "\n"
+    header = [
+        "participant", "responds", "rewards path moves", "positive bias", "mistakes",
+        "adaptation", "bursts", "celebration",
+    ]  # fmt: skip
+    rows = [
+        [
+            log.participant,
+            f"{p.react_probability:.2f}",
+            f"{p.reward_optimal:.2f}",
+            f"{p.positive_bias:.2f}",
+            f"{p.mistake_rate:.3f}",
+            f"{p.adaptation:.2f}",
+            f"{p.burst_probability:.2f}",
+            p.celebration_presses,
+        ]
+        for log, p in zip(logs, population.profiles, strict=True)
+    ]
+    return "\n".join(lines + markdown_table(header, rows)) + "\n"
 
 
 def fitted_from_db(database_url: str, slug: str) -> FittedPopulation:
@@ -161,14 +169,15 @@ class HeldOutCheck:
             f"Fitted on {self.fitted_on} participants; compared with {self.held_out.trainers} "
             f"held out and {self.simulated.trainers} simulated from the fit in their conditions.",
             "",
-            "| behaviour | held-out participants | simulated from the fit |",
-            "|---|---|---|",
         ]
-        for (label, real), (_, simulated) in zip(
-            self.held_out.rows(), self.simulated.rows(), strict=True
-        ):
-            lines.append(f"| {label} | {real:.3f} | {simulated:.3f} |")
-        return "\n".join(lines) + "\n"
+        rows = [
+            [label, f"{real:.3f}", f"{simulated:.3f}"]
+            for (label, real), (_, simulated) in zip(
+                self.held_out.rows(), self.simulated.rows(), strict=True
+            )
+        ]
+        header = ["behaviour", "held-out participants", "simulated from the fit"]
+        return "\n".join(lines + markdown_table(header, rows)) + "\n"
 
 
 def held_out_check(logs: Sequence[TrainerLog], repeats: int = 5, seed: int = 0) -> HeldOutCheck:

@@ -28,6 +28,7 @@ from scipy import stats
 
 from analysis.metrics import ParticipantMetrics, outcome_metrics
 from analysis.stats import fisher_exact, mann_whitney
+from analysis.tables import markdown_table
 
 
 @dataclass(frozen=True)
@@ -263,17 +264,22 @@ def power_markdown(curve: PowerCurve, preset: str, population: str, evidence: st
         f"**Participants per condition for power {curve.target}: {beyond(curve.required)}** "
         f"(by the pools' 10th–90th percentile: {beyond(high)} to {beyond(low)}).",
         "",
-        "| N per condition | power | Monte Carlo SE | pool range (10–90 %) "
-        "| exact (Fisher, pools' rates) |",
-        "|---|---|---|---|---|",
     ]
-    for p in curve.points:
-        exact = "—" if p.exact is None else f"{p.exact:.3f}"
-        lines.append(
-            f"| {p.n} | {p.power:.3f} | {p.monte_carlo_se:.3f} "
-            f"| {p.pool_low:.3f}–{p.pool_high:.3f} | {exact} |"
-        )
-    return "\n".join(lines) + "\n"
+    header = [
+        "N per condition", "power", "Monte Carlo SE", "pool range (10–90 %)",
+        "exact (Fisher, pools' rates)",
+    ]  # fmt: skip
+    rows = [
+        [
+            p.n,
+            f"{p.power:.3f}",
+            f"{p.monte_carlo_se:.3f}",
+            f"{p.pool_low:.3f}–{p.pool_high:.3f}",
+            "—" if p.exact is None else f"{p.exact:.3f}",
+        ]
+        for p in curve.points
+    ]
+    return "\n".join(lines + markdown_table(header, rows)) + "\n"
 
 
 def power_figure(curve: PowerCurve, path: Any) -> None:

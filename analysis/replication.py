@@ -30,6 +30,7 @@ from analysis.analyze import named_tests
 from analysis.metrics import ParticipantMetrics, outcome_metrics
 from analysis.papers import PAPER_RESULTS, PaperTest
 from analysis.stats import TestResult
+from analysis.tables import markdown_table
 from kermitbot.simulation.batch import SessionJob, SessionOutcome, run_jobs
 
 ALPHA = 0.05
@@ -286,9 +287,8 @@ def replication_markdown(replication: Replication, figures: dict[str, str]) -> s
         lines += [
             f"## `{preset}` ({section['source']})",
             "",
-            "| condition | paper: full successes / analysed | simulated: mean ± sd (min–max) |",
-            "|---|---|---|",
         ]
+        rows = []
         for c in section["conditions"]:
             paper = (
                 f"{c['paper_successes']} / {c['paper_analysed']}"
@@ -296,24 +296,27 @@ def replication_markdown(replication: Replication, figures: dict[str, str]) -> s
                 else f"— / {c['paper_analysed']} ({c['paper_source']})"
             )
             short = f"; {c['short_seeds']} seeds short of trainers" if c["short_seeds"] else ""
-            lines.append(
-                f"| {c['condition']} | {paper} | {c['simulated_mean']:.1f} ± "
-                f"{c['simulated_sd']:.1f} ({c['simulated_min']}–{c['simulated_max']}){short} |"
+            simulated = (
+                f"{c['simulated_mean']:.1f} ± {c['simulated_sd']:.1f} "
+                f"({c['simulated_min']}–{c['simulated_max']}){short}"
             )
-        lines += [
-            "",
-            "| test | groups | paper | simulated median p | significant | same direction "
-            "| reproduces |",
-            "|---|---|---|---|---|---|---|",
-        ]
+            rows.append([c["condition"], paper, simulated])
+        header = ["condition", "paper: full successes / analysed", "simulated: mean ± sd (min–max)"]
+        lines += [*markdown_table(header, rows), ""]
+        rows = []
         for t in section["tests"]:
             direction = f", {t['paper_direction']}" if t["paper_direction"] else ""
             groups = " vs ".join(t["groups"]) if len(t["groups"]) <= 2 else "all γ"
-            lines.append(
-                f"| {t['test']} | {groups} | {t['paper']}{direction} | {fmt_p(t['median_p'])} | "
-                f"{fmt_share(t['share_significant'])} | {fmt_share(t['share_same_direction'])} | "
-                f"**{fmt_share(t['share_reproduced'])}** |"
-            )
+            rows.append([
+                t["test"], groups, f"{t['paper']}{direction}", fmt_p(t["median_p"]),
+                fmt_share(t["share_significant"]), fmt_share(t["share_same_direction"]),
+                f"**{fmt_share(t['share_reproduced'])}**",
+            ])  # fmt: skip
+        header = [
+            "test", "groups", "paper", "simulated median p", "significant", "same direction",
+            "reproduces",
+        ]  # fmt: skip
+        lines += markdown_table(header, rows)
         if preset in figures:
             lines += ["", f"![{preset}]({figures[preset]})"]
         lines.append("")

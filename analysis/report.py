@@ -4,21 +4,21 @@ from __future__ import annotations
 
 import base64
 import csv
-import html
 import json
 import math
-import re
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from markdown_it import MarkdownIt
 
 from agent.gridworld import TaskSpec
 from analysis import metrics
 from analysis.analyze import FAMILIES, Analysis
 from analysis.behaviour import EVERY as BEHAVIOUR_EVERY
 from analysis.figures import all_figures
+from analysis.tables import markdown_table
 from analysis.tidy import write_tests_csv
 
 CONVENTIONS = metrics.__doc__ or ""
@@ -64,17 +64,15 @@ def behaviour_section(data: dict[str, Any]) -> list[str]:
         "analysed run with its own learner; the figure *behaviour_agreement* shows the mean "
         "curve with a 95 % t-interval.",
         "",
-        "| condition | n | final agreement (mean ± s.e.) | median |",
-        "|---|---|---|---|",
     ]
+    rows = []
     for c in data["behaviour"]:
         final = c["final"]
         se = float(np.std(final, ddof=1) / np.sqrt(len(final))) if len(final) > 1 else None
-        lines.append(
-            f"| {c['condition']} | {c['n']} | {fmt(float(np.mean(final)), 3)} ± {fmt(se, 3)} | "
-            f"{fmt(float(np.median(final)), 3)} |"
-        )
-    return lines
+        mean = f"{fmt(float(np.mean(final)), 3)} ± {fmt(se, 3)}"
+        rows.append([c["condition"], c["n"], mean, fmt(float(np.median(final)), 3)])
+    header = ["condition", "n", "final agreement (mean ± s.e.)", "median"]
+    return lines + markdown_table(header, rows)
 
 
 def results(analysis: Analysis) -> dict[str, Any]:
@@ -148,10 +146,11 @@ def estimate_text(e: dict[str, Any] | None) -> str:
     return f"{fmt(e['value'], 3)} [{fmt(e['low'], 3)}, {fmt(e['high'], 3)}]"
 
 
-def p_cells(t: dict[str, Any]) -> str:
+def p_cells(t: dict[str, Any]) -> list[str]:
+    """The p and Holm's p cells (a test that was not computed says why in the first)."""
     if t["note"]:
-        return f"{t['note']} | —"
-    return f"{p_text(t['p_value'])} | {p_text(t['p_holm'])}"
+        return [t["note"], "—"]
+    return [p_text(t["p_value"]), p_text(t["p_holm"])]
 
 
 def methods_line(tests: list[dict[str, Any]]) -> list[str]:
@@ -171,49 +170,65 @@ def test_tables(tests: list[dict[str, Any]]) -> list[str]:
     rho = [t for t in tests if t["name"].startswith("Spearman")]
     lines: list[str] = []
     if fisher:
+        header = [
+            "test",
+            "A vs B",
+            "successes A, B",
+            "rate difference A − B [95 % CI]",
+            "odds ratio [95 % CI]",
+            "p",
+            "p (Holm)",
+            "better",
+        ]
+        rows = []
+        for t in fisher:
+            hits = t["details"].get("hits", ["—", "—"])
+            rows.append([
+                t["name"], " vs ".join(t["groups"]), f"{hits[0]}/{t['n'][0]}, {hits[1]}/{t['n'][1]}",
+                estimate_text(t["effects"].get("rate_difference")), estimate_text(t["effects"].get("odds_ratio")),
+                *p_cells(t), t["better"] or "—",
+            ])  # fmt: skip
         lines += [
             "### Fisher's exact tests",
             "",
-            "| test | A vs B | successes A, B | rate difference A − B [95 % CI] | odds ratio [95 % CI] | p | p (Holm) | better |",
-            "|---|---|---|---|---|---|---|---|",
+            *markdown_table(header, rows),
+            *methods_line(fisher),
         ]
-        for t in fisher:
-            hits = t["details"].get("hits", ["—", "—"])
-            lines.append(
-                f"| {t['name']} | {' vs '.join(t['groups'])} | {hits[0]}/{t['n'][0]}, {hits[1]}/{t['n'][1]} | "
-                f"{estimate_text(t['effects'].get('rate_difference'))} | {estimate_text(t['effects'].get('odds_ratio'))} | "
-                f"{p_cells(t)} | {t['better'] or '—'} |"
-            )
-        lines += methods_line(fisher)
     if mwu:
-        lines += [
-            "### Mann–Whitney U tests",
-            "",
-            "| test | A vs B | n A, B | U of A | mean ranks A, B | P(A > B) + ½P(A = B) [95 % CI] | rank-biserial r [95 % CI] | p | p (Holm) | better |",
-            "|---|---|---|---|---|---|---|---|---|---|",
+        header = [
+            "test",
+            "A vs B",
+            "n A, B",
+            "U of A",
+            "mean ranks A, B",
+            "P(A > B) + ½P(A = B) [95 % CI]",
+            "rank-biserial r [95 % CI]",
+            "p",
+            "p (Holm)",
+            "better",
         ]
+        rows = []
         for t in mwu:
             ranks = t["details"].get("mean_ranks")
-            lines.append(
-                f"| {t['name']} | {' vs '.join(t['groups'])} | {t['n'][0]}, {t['n'][1]} | {fmt(t['statistic'])} | "
-                f"{', '.join(fmt(r, 4) for r in ranks) if ranks else '—'} | "
-                f"{estimate_text(t['effects'].get('probability_of_superiority'))} | "
-                f"{estimate_text(t['effects'].get('rank_biserial'))} | {p_cells(t)} | {t['better'] or '—'} |"
-            )
-        lines += methods_line(mwu)
+            rows.append([
+                t["name"], " vs ".join(t["groups"]), f"{t['n'][0]}, {t['n'][1]}", fmt(t["statistic"]),
+                ", ".join(fmt(r, 4) for r in ranks) if ranks else "—",
+                estimate_text(t["effects"].get("probability_of_superiority")),
+                estimate_text(t["effects"].get("rank_biserial")), *p_cells(t), t["better"] or "—",
+            ])  # fmt: skip
+        lines += ["### Mann–Whitney U tests", "", *markdown_table(header, rows), *methods_line(mwu)]
     if rho:
+        header = ["test", "conditions", "n", "ρ [95 % CI]", "p", "p (Holm)", "sign"]
+        rows = [
+            [t["name"], ", ".join(t["groups"]), t["n"][0], estimate_text(t["effects"].get("rho")), *p_cells(t), t["better"] or "—"]
+            for t in rho
+        ]  # fmt: skip
         lines += [
             "### Spearman rank correlations",
             "",
-            "| test | conditions | n | ρ [95 % CI] | p | p (Holm) | sign |",
-            "|---|---|---|---|---|---|---|",
+            *markdown_table(header, rows),
+            *methods_line(rho),
         ]
-        for t in rho:
-            lines.append(
-                f"| {t['name']} | {', '.join(t['groups'])} | {t['n'][0]} | {estimate_text(t['effects'].get('rho'))} | "
-                f"{p_cells(t)} | {t['better'] or '—'} |"
-            )
-        lines += methods_line(rho)
     return lines
 
 
@@ -235,9 +250,8 @@ def figure_13_table(data: dict[str, Any]) -> list[str]:
         "",
         "Each cell: p (Holm-adjusted p), then the better condition; *n/c*: not computed.",
         "",
-        "| pair | " + " | ".join(names) + " |",
-        "|---|" + "---|" * len(names),
     ]
+    rows = []
     for pair in pairs:
         row = []
         for name in names:
@@ -248,8 +262,8 @@ def figure_13_table(data: dict[str, Any]) -> list[str]:
                 row.append(
                     f"{p_text(t['p_value'])} ({p_text(t['p_holm'])}), {t['better'] or 'neither'}"
                 )
-        lines.append(f"| {' vs '.join(pair)} | " + " | ".join(row) + " |")
-    return [*lines, ""]
+        rows.append([" vs ".join(pair), *row])
+    return [*lines, *markdown_table(["pair", *names], rows), ""]
 
 
 def markdown(
@@ -274,16 +288,15 @@ def markdown(
         "",
         "## Participants",
         "",
-        "| condition | enrolled | excluded | analysed | none | partial | full |",
-        "|---|---|---|---|---|---|---|",
     ]
+    rows: list[list[Any]] = []
     for name, s in data["conditions"].items():
         excluded = ", ".join(f"{k}: {v}" for k, v in s["excluded"].items()) or "0"
         success = s.get("success", {})
-        lines.append(
-            f"| {name} | {s['enrolled']} | {excluded} | {s['analysed']} | {success.get('none', '—')} | "
-            f"{success.get('partial', '—')} | {success.get('full', '—')} |"
-        )
+        counts = [success.get(k, "—") for k in ("none", "partial", "full")]
+        rows.append([name, s["enrolled"], excluded, s["analysed"], *counts])
+    header = ["condition", "enrolled", "excluded", "analysed", "none", "partial", "full"]
+    lines += markdown_table(header, rows)
     lines += [
         "",
         "## Time to first goal",
@@ -291,16 +304,13 @@ def markdown(
         "Steps up to the first goal among agents that reached it; the others are censored at "
         "the window's end (and ranked last by MWU Time To Goal).",
         "",
-        "| condition | reached | censored | mean | median |",
-        "|---|---|---|---|---|",
     ]
-    for name, s in data["conditions"].items():
-        t = s.get("time_to_first_goal")
-        if t:
-            lines.append(
-                f"| {name} | {t['reached']} | {t['censored']} | {fmt(t['mean'])} | "
-                f"{fmt(t['median'])} |"
-            )
+    rows = [
+        [name, t["reached"], t["censored"], fmt(t["mean"]), fmt(t["median"])]
+        for name, s in data["conditions"].items()
+        if (t := s.get("time_to_first_goal"))
+    ]
+    lines += markdown_table(["condition", "reached", "censored", "mean", "median"], rows)
     lines += [
         "",
         "## Tests",
@@ -318,22 +328,21 @@ def markdown(
         "below) and the log-rank test between each pair; z > 0 means the first group reached "
         "the water sooner. Holm's adjustment over these pairs.",
         "",
-        "| A vs B | reached A, B | z | p | p (Holm) | sooner |",
-        "|---|---|---|---|---|---|",
     ]
+    rows = []
     for t in data["additional_tests"]:
         reached = t["details"].get("reached")
-        lines.append(
-            f"| {' vs '.join(t['groups'])} | {', '.join(map(str, reached)) if reached else '—'} of "
-            f"{', '.join(map(str, t['n']))} | {fmt(t['statistic'])} | {p_cells(t)} | {t['better'] or '—'} |"
+        of = f"{', '.join(map(str, reached)) if reached else '—'} of {', '.join(map(str, t['n']))}"
+        rows.append(
+            [" vs ".join(t["groups"]), of, fmt(t["statistic"]), *p_cells(t), t["better"] or "—"]
         )
+    lines += markdown_table(["A vs B", "reached A, B", "z", "p", "p (Holm)", "sooner"], rows)
     lines += [
         "",
         "## Post-training tests",
         "",
-        "| condition | final Ĥ stored | qualified | off-path success (mean ± s.e.) | blocked path | positive circuits | note |",
-        "|---|---|---|---|---|---|---|",
     ]
+    rows = []
     for name, p in data["post_training"].items():
         tested = p.get("blocked_path_tested", p["qualified"])
         blocked = f"{p['blocked_path_successes']} of {tested}" if tested else "—"
@@ -343,9 +352,17 @@ def markdown(
             if p["qualified"]
             else "—"
         )
-        lines.append(
-            f"| {name} | {p['snapshots']} | {p['qualified']} | {off} | {blocked} | {circuits} | {p['note'] or ''} |"
-        )
+        rows.append([name, p["snapshots"], p["qualified"], off, blocked, circuits, p["note"] or ""])
+    header = [
+        "condition",
+        "final Ĥ stored",
+        "qualified",
+        "off-path success (mean ± s.e.)",
+        "blocked path",
+        "positive circuits",
+        "note",
+    ]
+    lines += markdown_table(header, rows)
     if data["behaviour"]:
         lines += behaviour_section(data)
     lines += ["", "## Figures", ""]
@@ -358,94 +375,31 @@ def markdown(
     return "\n".join(lines)
 
 
-INLINE = (
-    (re.compile(r"`([^`]+)`"), r"<code>\1</code>"),
-    (re.compile(r"\*\*([^*]+)\*\*"), r"<strong>\1</strong>"),
-    (re.compile(r"(?<![\w*])\*([^*\s][^*]*)\*(?![\w*])"), r"<em>\1</em>"),
+STYLE = (
+    "body{font:15px/1.45 system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#1a1a1a}"
+    "table{border-collapse:collapse;margin:1em 0;font-size:13px}td,th{border:1px solid #ccc;padding:3px 6px;vertical-align:top}"
+    "th{background:#f2f2f2}img{max-width:100%}code{background:#f3f3f3;padding:0 3px;border-radius:3px}"
 )
 
 
-def inline(text: str) -> str:
-    """Escaped text with Markdown's code spans, bold and italics rendered (``` ``x`` ``` too)."""
-    out = html.escape(text, quote=False).replace("``", "`")
-    for pattern, replacement in INLINE:
-        out = pattern.sub(replacement, out)
-    return out
-
-
 def html_page(text: str, figures: dict[str, list[Path]], folder: Path) -> str:
-    """Self-contained HTML: the Markdown's headings, paragraphs, lists, tables and inline
-    marks rendered, figures embedded as data URIs."""
-    body: list[str] = []
-    in_table = False
-    block: list[str] = []
-    block_kind = ""
+    """Self-contained HTML: the Markdown rendered by markdown-it-py (CommonMark and tables,
+    raw HTML escaped), each figure embedded as a data URI."""
+    embedded = {str(paths[0].relative_to(folder)): paths[0] for paths in figures.values()}
+    renderer = MarkdownIt("commonmark", {"html": False}).enable("table")
 
-    def flush() -> None:
-        nonlocal block, block_kind
-        if block:
-            joined = inline(" ".join(block))
-            body.append(f"<li>{joined}</li>" if block_kind == "li" else f"<p>{joined}</p>")
-        block, block_kind = [], ""
-
-    in_list = False
-    for line in text.splitlines():
-        stripped = line.strip()
-        is_item = stripped.startswith("* ") or stripped.startswith("- ")
-        continues = bool(stripped) and line.startswith("  ") and block_kind == "li"
-        if continues:
-            block.append(stripped)
-            continue
-        flush()
-        if in_list and not is_item:
-            body.append("</ul>")
-            in_list = False
-        if line.startswith("|"):
-            cells = [c.strip() for c in line.strip("|").split("|")]
-            if set("".join(cells)) <= {"-"}:
-                continue
-            if not in_table:
-                body.append(
-                    "<table><tr>" + "".join(f"<th>{inline(c)}</th>" for c in cells) + "</tr>"
-                )
-                in_table = True
-            else:
-                body.append("<tr>" + "".join(f"<td>{inline(c)}</td>" for c in cells) + "</tr>")
-            continue
-        if in_table:
-            body.append("</table>")
-            in_table = False
-        if is_item:
-            if not in_list:
-                body.append("<ul>")
-                in_list = True
-            block, block_kind = [stripped[2:]], "li"
-        elif line.startswith("!["):
-            name = line[2 : line.index("]")]
-            png = figures[name][0]
-            data = base64.b64encode(png.read_bytes()).decode()
-            body.append(
-                f'<figure><img alt="{html.escape(name)}" src="data:image/png;base64,{data}"></figure>'
+    def image(self: Any, tokens: Any, index: int, options: Any, env: Any) -> str:
+        token = tokens[index]
+        png = embedded.get(str(token.attrGet("src")))
+        if png is not None:
+            token.attrSet(
+                "src", "data:image/png;base64," + base64.b64encode(png.read_bytes()).decode()
             )
-        elif line.startswith("### "):
-            body.append(f"<h3>{inline(line[4:])}</h3>")
-        elif line.startswith("## "):
-            body.append(f"<h2>{inline(line[3:])}</h2>")
-        elif line.startswith("# "):
-            body.append(f"<h1>{inline(line[2:])}</h1>")
-        elif stripped:
-            block, block_kind = [stripped], "p"
-    flush()
-    if in_list:
-        body.append("</ul>")
-    if in_table:
-        body.append("</table>")
-    style = (
-        "body{font:15px/1.45 system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#1a1a1a}"
-        "table{border-collapse:collapse;margin:1em 0;font-size:13px}td,th{border:1px solid #ccc;padding:3px 6px;vertical-align:top}"
-        "th{background:#f2f2f2}img{max-width:100%}code{background:#f3f3f3;padding:0 3px;border-radius:3px}"
-    )
-    return f'<!doctype html><html><head><meta charset="utf-8"><title>Kermitbot analysis</title><style>{style}</style></head><body>{"".join(body)}</body></html>'
+        return str(self.image(tokens, index, options, env))
+
+    renderer.add_render_rule("image", image)
+    body = renderer.render(text)
+    return f'<!doctype html><html><head><meta charset="utf-8"><title>Kermitbot analysis</title><style>{STYLE}</style></head><body>{body}</body></html>'
 
 
 def write_report(analysis: Analysis, folder: Path) -> dict[str, Path]:
