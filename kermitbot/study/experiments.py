@@ -58,6 +58,8 @@ def create_experiment(
     if len({c.run.task.behaviour for c in conditions}) != 1:
         # the instructions, before assignment, say what to teach
         raise ValueError("all conditions of an experiment must teach one behaviour")
+    if session.scalar(select(Experiment.id).where(Experiment.slug == slug)) is not None:
+        raise ValueError(f"experiment {slug!r} exists already; choose another slug")
     experiment = Experiment(
         slug=slug,
         name=name,

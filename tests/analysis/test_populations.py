@@ -11,7 +11,6 @@ from sqlalchemy import select
 
 from agent.trainers import CROWD
 from analysis.populations import fitted_from_db, population_named
-from kermitbot.cli.analysis import main as analysis_main
 from kermitbot.cli.main import main
 from kermitbot.simulation.study import simulate_experiment
 from kermitbot.study.database import Database, upgrade_schema
@@ -70,10 +69,10 @@ def test_simulate_and_fit_trainers_commands_use_the_fitted_population(
     slug = capsys.readouterr().out.strip().splitlines()[-1]
     assert slug == "sim-episodic-discount-fitted-pilot-s0"
     assert main([*args, "--population", "fitted:absent", "--db", pilot, "--quiet"]) == 2
-    assert "no experiment 'absent'" in capsys.readouterr().out
+    assert "no experiment 'absent'" in capsys.readouterr().err
 
 
-def test_analysis_power_writes_its_curve(
+def test_kermitbot_power_writes_its_curve(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "power"
@@ -82,12 +81,15 @@ def test_analysis_power_writes_its_curve(
         "--pair", "gamma-0", "gamma-1", "--pool", "12", "--n-min", "4", "--n-max", "8",
         "--n-step", "4", "--studies", "40", "--out", str(out), "--quiet",
     ]  # fmt: skip
-    assert analysis_main(argv) == 0
+    assert main(argv) == 0
     data = json.loads((out / "power.json").read_text())
     assert [p["n"] for p in data["points"]] == [4, 8]
     assert data["groups"] == ["gamma-0", "gamma-1"] and data["pool_sizes"][0] <= 12
     assert all(p["exact"] is not None for p in data["points"])
     assert (out / "power.png").stat().st_size > 1000
     assert "Participants per condition for power 0.8" in capsys.readouterr().out
-    assert analysis_main([*argv[:5], "--pair", "gamma-0", "nope", "--quiet"]) == 2
-    assert "no condition 'nope'" in capsys.readouterr().out
+    assert main([*argv[:5], "--pair", "gamma-0", "nope", "--quiet"]) == 2
+    assert (
+        "kermitbot power: preset 'episodic-discount' has no condition 'nope'"
+        in capsys.readouterr().err
+    )

@@ -202,9 +202,9 @@ def test_unknown_experiment_and_bad_export_are_clear_errors(
         )
         == 2
     )
-    assert "no experiment 'nope'" in capsys.readouterr().out
+    assert "analysis report: no experiment 'nope'" in capsys.readouterr().err
     assert analysis_main(["report", "--export", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
-    assert "not an export folder" in capsys.readouterr().out
+    assert "not an export folder" in capsys.readouterr().err
 
 
 def test_parquet_export_holds_the_same_rows_as_the_database(
@@ -248,4 +248,4 @@ def test_compare_command_writes_the_cross_experiment_tests(
         assert [r["name"] for r in csv.DictReader(handle)] == ["Fisher Success (5)"]
     assert "0.2890" in (out / "compare.md").read_text()
     assert analysis_main(["compare", "--db", sqlite_url, "--out", str(out)]) == 2
-    assert "--experiments" in capsys.readouterr().out
+    assert "--experiments" in capsys.readouterr().err

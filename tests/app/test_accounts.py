@@ -50,12 +50,12 @@ def test_create_user_and_the_errors_that_change_nothing(
     capsys: pytest.CaptureFixture[str],
 ) -> None:  # fmt: skip
     assert run(monkeypatch, settings, NEW_PASSWORD, "set-password", "nobody") == 2
-    assert "no admin 'nobody'; admins: admin" in capsys.readouterr().out
+    assert "no admin 'nobody'; admins: admin" in capsys.readouterr().err
     assert run(monkeypatch, settings, "short", "set-password", "admin") == 2
-    assert "at least 10 characters" in capsys.readouterr().out
+    assert "at least 10 characters" in capsys.readouterr().err
     log_in(client)  # the failed attempts left the password as it was
     assert run(monkeypatch, settings, NEW_PASSWORD, "create-user", "admin") == 2
-    assert "exists" in capsys.readouterr().out
+    assert "exists" in capsys.readouterr().err
     assert run(monkeypatch, settings, NEW_PASSWORD, "create-user", "second") == 0
     client.cookies.clear()
     response = client.post("/admin/login", data={"username": "second", "password": NEW_PASSWORD})

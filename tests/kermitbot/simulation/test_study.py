@@ -119,7 +119,7 @@ def test_duplicate_slug_is_refused_with_a_clear_error(
     ]
     assert main(args) == 0
     assert main(args) == 2
-    assert "exists already" in capsys.readouterr().out
+    assert "exists already" in capsys.readouterr().err
 
 
 def test_simulated_runs_replay_from_the_database_to_their_snapshot(database_url: str) -> None:
