@@ -4,10 +4,16 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
 from kermitbot.harness import databases
+
+if TYPE_CHECKING:
+    from fastapi.testclient import TestClient
+
+    from app.settings import Settings
 
 
 def fresh_postgres_url() -> Iterator[str]:
@@ -48,3 +54,22 @@ def module_database_url(
         yield f"sqlite:///{tmp_path_factory.mktemp('module') / 'kermitbot.db'}"
     else:
         yield from fresh_postgres_url()
+
+
+@pytest.fixture
+def settings(database_url: str) -> Settings:
+    """The app tests' settings (``tests/app/settings_for_tests.py``) on each database."""
+    from tests.app.settings_for_tests import make_settings
+
+    return make_settings(database_url)
+
+
+@pytest.fixture
+def client(settings: Settings) -> Iterator[TestClient]:
+    """The app in-process, started and stopped with the test."""
+    from fastapi.testclient import TestClient
+
+    from app.main import create_app
+
+    with TestClient(create_app(settings)) as test_client:
+        yield test_client

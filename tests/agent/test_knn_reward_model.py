@@ -15,7 +15,7 @@ from agent.engine import LearnerEngine, RunSpec, StopRule
 from agent.gridworld import Cell, TaskSpec
 from agent.learner import Learner
 from agent.reward_model import NearestNeighbourModel
-from tests.agent.test_teachability import goals_with_an_ideal_trainer
+from tests.agent.ideal_trainer import goals_with_an_ideal_trainer
 
 Sample = tuple[Cell, int, float]
 

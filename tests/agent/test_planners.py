@@ -13,8 +13,7 @@ from agent.gridworld import DOWN, LEFT, RIGHT, UP, Task, TaskSpec, make_task
 from agent.planners import RelativeValueIteration, UctValueIteration, ValueIteration
 from agent.planners.kernels import root_tries, uct_planning, uct_workspace
 from agent.planners.uct import UcbAtGammaOne, UcbConstant, scratch_workspace, ucb_constant_value
-
-from .conftest import tiny_task
+from tests.agent.tasks import tiny_task
 
 
 def uct(

@@ -11,30 +11,14 @@ from dataclasses import replace
 import pytest
 
 from agent.engine import LearnerEngine, RunSpec
-from agent.gridworld import ACTIONS, optimal_actions
+from agent.gridworld import ACTIONS
 from agent.presets import get_preset
 from agent.timing import STEP_S, seconds_to_next_step
+from tests.agent.ideal_trainer import REACTION_S, goals_with_an_ideal_trainer
 
-REACTION_S = 0.6
 """A press 0.6 s after a step is drawn credits the moments 0.2–0.45 s after it (the delay is
 Uniform(0.15, 0.40)), all inside the step's 0.8 s on screen: exactly the step reacted to."""
 SEEDS = (1, 2, 3, 4)
-
-
-def goals_with_an_ideal_trainer(spec: RunSpec, seed: int) -> int:
-    engine = LearnerEngine(spec, seed)
-    best = optimal_actions(engine.task)
-    now, seq = 0.0, 0
-    while engine.end_reason is None:
-        state = engine.position
-        step = engine.step_due(now)
-        engine.shown(step.step, now)
-        seq += 1
-        value = 1.0 if step.action in best[state] else -1.0
-        engine.feedback(seq, value, now + REACTION_S, step.step)
-        now += seconds_to_next_step(step.goal or step.pit)
-    engine.end(now)
-    return engine.goals
 
 
 def avi_cont(preset: str, credit: str = "full") -> RunSpec:

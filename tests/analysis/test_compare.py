@@ -15,7 +15,7 @@ from analysis.data import Tables
 from analysis.metrics import ParticipantMetrics
 from analysis.papers import CROSS_EXPERIMENT_TESTS
 from analysis.replication import condition_rows
-from tests.analysis.test_metrics import steps_for
+from tests.analysis.rows import steps_for
 
 EPISODE = 20
 

@@ -8,27 +8,10 @@ from typing import Any
 from agent.presets import AnalysisWindow, get_preset
 from analysis.data import Tables
 from analysis.metrics import participant_metrics, window_for
+from tests.analysis.rows import steps_for
 
 SPEC = get_preset("continuing-task").conditions[3].run.to_dict()
 WHOLE_RUN = AnalysisWindow(threshold=2, max_steps=None, max_episodes=None)
-
-
-def steps_for(run_id: int, episodes: list[tuple[int, str]]) -> list[dict[str, Any]]:
-    """Step rows: each episode (length, 'goal' | 'pit' | 'open')."""
-    rows: list[dict[str, Any]] = []
-    for episode, (length, end) in enumerate(episodes):
-        for k in range(length):
-            last = k == length - 1
-            goal, pit = last and end == "goal", last and end == "pit"
-            row = {
-                "run_id": run_id,
-                "index": len(rows),
-                "episode": episode,
-                "goal": goal,
-                "pit": pit,
-            }
-            rows.append({**row, "td_updates": 4800})
-    return rows
 
 
 def presses(

@@ -7,7 +7,7 @@ import pytest
 
 from agent.presets import get_preset
 from analysis.papers import PAPER_RESULTS
-from tests.analysis.test_stats import fisher_by_hand
+from tests.analysis.by_hand import fisher_by_hand
 
 
 def counts(preset: str, name: str) -> tuple[int, int]:

@@ -9,7 +9,7 @@ import pytest
 
 from analysis.metrics import ParticipantMetrics
 from analysis.power import fisher_power, power_curve
-from tests.analysis.test_stats import fisher_by_hand
+from tests.analysis.by_hand import fisher_by_hand
 
 
 def power_by_hand(p1: float, p2: float, n1: int, n2: int, alpha: float) -> float:

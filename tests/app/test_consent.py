@@ -12,6 +12,7 @@ from sqlalchemy import select
 
 from app.consent import FIELDS, Consent, edited, markdown
 from kermitbot.study.models import AuditEntry
+from tests.app.consent_pages import shown_consent
 
 from .factories import create_short_experiment, enter, log_in, participant, services
 
@@ -22,12 +23,6 @@ FILLED = {
     "consent_pay": "£2.50 on completion",
     "consent_retention": "Kept for 10 years; ask us to delete yours <script>alert(1)</script>",
 }
-
-
-def shown_consent(page: str) -> str:
-    """The consent text exactly as the page's HTML holds it."""
-    start = page.index('<div id="consent-shown">') + len('<div id="consent-shown">')
-    return page[start : page.index("</div>\n  ", page.rindex("consent-text"))]
 
 
 def test_markdown_is_rendered_and_html_in_it_is_shown_as_text() -> None:

@@ -15,10 +15,10 @@ from sqlalchemy import func, select
 
 from app.main import create_app
 from kermitbot.study.models import Feedback, Run, SessionEvent, Step
+from tests.app.live_helpers import wait_for_event
 from tests.app.settings_for_tests import make_settings
 
 from .factories import create_short_experiment, enter, participant, services, to_control
-from .test_live import wait_for_event
 from .ws_driver import Trainer
 
 json_values = st.recursive(

@@ -19,9 +19,9 @@ from sqlalchemy import select
 from kermitbot.study.files import ROOT
 from kermitbot.study.i18n import LANGUAGES, LOCALE_DIR, SOURCE_LANGUAGE
 from kermitbot.study.models import Experiment
+from tests.app.consent_pages import shown_consent
 
 from .factories import create_short_experiment, enter, log_in, participant, services, to_control
-from .test_consent import shown_consent
 
 PLACEHOLDER = re.compile(r"\{\w+\}|%\(\w+\)s")
 

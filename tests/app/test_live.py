@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import itertools
 import time
 from collections import deque
 from collections.abc import Callable
@@ -19,9 +18,11 @@ from agent.engine import LearnerEngine, RunSpec, StopRule
 from agent.gridworld import ACTIONS, Task, TaskSpec, make_task, optimal_actions
 from agent.presets import ConditionSpec
 from app.live.runs import rebuild
+from app.live.schedule import Moment, StepSchedule
 from app.main import create_app
 from app.settings import Settings
 from kermitbot.study.models import Assignment, Credit, Feedback, Run, SessionEvent, Step
+from tests.app.live_helpers import start, wait_for_event
 from tests.app.settings_for_tests import make_settings
 
 from .factories import (
@@ -30,17 +31,9 @@ from .factories import (
     participant,
     services,
     start_in_one_condition,
-    to_control,
 )
 from .log_checks import replay_stored
 from .ws_driver import Trainer
-
-
-def start(client: TestClient, pid: str = "p1", max_steps: int = 12) -> str:
-    create_short_experiment(client, max_steps=max_steps)
-    token = enter(client, "short", PROLIFIC_PID=pid, STUDY_ID="s", SESSION_ID="x")
-    to_control(client, token)
-    return token
 
 
 def test_whole_journey_is_recorded(client: TestClient) -> None:
@@ -315,14 +308,23 @@ def shortest_path_judge(task: Task) -> Callable[[dict[str, Any]], int]:
     return judge
 
 
-def test_after_the_water_the_robot_rests_then_restarts_as_in_the_study(database_url: str) -> None:
+def test_after_the_water_the_robot_rests_then_restarts_as_in_the_study(
+    database_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """After a move into the water: the page is told to draw the start after one period and the
-    pause, and the next move is sent two periods and the pause after it (``agent.timing``).
+    pause, and the schedule is given two periods and the pause until the next move
+    (``agent.timing``); after any other move, one period. The schedule keeps those intervals on
+    its own clock (``tests/app/test_schedule.py``, on a fake clock); here, what it is told."""
+    given: list[tuple[float, bool]] = []
+    sent = StepSchedule.sent
 
-    Sends are wall-clock times: a send late by a slow commit shortens its interval, and a
-    busy page puts the next choice off by a period (``app.live.schedule``). So the periods are
-    long enough for a loaded machine's few milliseconds not to matter, and the rest is
-    checked against what a wrong one would be (50 ms: no rest; 300: a period missing)."""
+    def recording(
+        self: StepSchedule, now: float, pauses: int, interval: float, last: bool
+    ) -> Moment:
+        given.append((interval, last))
+        return sent(self, now, pauses, interval, last)
+
+    monkeypatch.setattr(StepSchedule, "sent", recording)
     settings = make_settings(database_url, step_ms=50, episode_end_pause_ms=250)
     small = TaskSpec(map_name="practice")  # the water is 6 moves away: reached within steps
     greedy_on_reward = LearnerConfig(gamma=0.0)
@@ -334,17 +336,13 @@ def test_after_the_water_the_robot_rests_then_restarts_as_in_the_study(database_
             trainer.through_practice()
             trainer.train(judge=shortest_path_judge(make_task(small)))
     training = [m for m in trainer.steps if m["phase"] == "training"]
-    intervals = [
-        (later["server_time"] - m["server_time"]) * 1000
-        for m, later in itertools.pairwise(training)
-    ]
-    after_water = [i for m, i in zip(training, intervals, strict=False) if m["goal"]]
-    others = [i for m, i in zip(training, intervals, strict=False) if not m["goal"]]
-    assert after_water, "the agent never reached the water"
-    assert all(m["start_drawn_after_ms"] == 300 for m in training if m["goal"])
-    assert all(m["start_drawn_after_ms"] is None for m in training if not m["goal"])
-    assert abs(float(np.median(others)) - 50.0) < 3.0
-    assert abs(float(np.median(after_water)) - 350.0) < 25.0
+    intervals = [interval for interval, _ in given[-len(training) :]]
+    assert len(given) >= len(training) > 6  # practice's steps came first
+    assert any(m["goal"] for m in training), "the agent never reached the water"
+    for m, interval in zip(training, intervals, strict=True):
+        assert m["start_drawn_after_ms"] == (300 if m["goal"] else None)
+        assert interval == pytest.approx(0.35 if m["goal"] else 0.05)
+    assert [last for _, last in given[-len(training) :]] == [False] * (len(training) - 1) + [True]
 
 
 async def new_future() -> asyncio.Future[None]:
@@ -392,18 +390,6 @@ def test_a_restarted_server_rebuilds_the_run_from_the_log(settings: Settings) ->
         assert rebuilt is not None and isinstance(rebuilt.engine, LearnerEngine)
         assert rebuilt.engine.learner.model.to_dict() == learned
         assert rebuilt.engine.steps == steps_done
-
-
-def wait_for_event(client: TestClient, kind: str, timeout: float = 5.0) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        with services(client).db.session() as db:
-            if db.scalar(
-                select(func.count()).select_from(SessionEvent).where(SessionEvent.kind == kind)
-            ):
-                return
-        time.sleep(0.02)
-    raise AssertionError(f"no {kind!r} event recorded")
 
 
 def participant_id(client: TestClient, token: str) -> int:

@@ -3,44 +3,14 @@ never on a guess, and a run ends when the page says it stopped (or after a bound
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
-
 from fastapi.testclient import TestClient
 from sqlalchemy import select
-from starlette.testclient import WebSocketTestSession
 
-from agent.config import LearnerConfig
-from agent.engine import RunSpec, StopRule
-from agent.gridworld import TaskSpec
-from agent.presets import ConditionSpec
-from app.main import create_app
 from kermitbot.study.models import Credit, Feedback, Run, SessionEvent, Step
-from tests.app.settings_for_tests import make_settings
+from tests.app.live_helpers import T0, in_training
 
-from .factories import participant, services, start_in_one_condition
+from .factories import participant, services
 from .ws_driver import Trainer
-
-T0 = 1_700_000_000.0
-
-
-@contextmanager
-def in_training(
-    database_url: str, steps: int = 6, **settings: object
-) -> Iterator[tuple[TestClient, str, WebSocketTestSession, Trainer]]:
-    """A participant whose training (``steps`` steps, 200 ms apart) is announced, not begun."""
-    condition = ConditionSpec("vi", RunSpec(TaskSpec(), LearnerConfig(), StopRule(steps, None)))
-    options: dict[str, object] = {"step_ms": 200, "episode_end_pause_ms": 250, **settings}
-    with TestClient(create_app(make_settings(database_url, **options))) as client:
-        token = start_in_one_condition(client, "clock", condition)
-        with client.websocket_connect(f"/ws/{token}") as ws:
-            trainer = Trainer(ws)
-            trainer.drive_control()
-            trainer.train()  # practice
-            trainer.answer_stop = False
-            assert trainer.until("hello")["phase"] == "training"
-            ws.send_json({"type": "ready"})
-            yield client, token, ws, trainer
 
 
 def training_run(client: TestClient, token: str) -> Run:

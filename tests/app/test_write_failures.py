@@ -15,10 +15,10 @@ from agent.engine import LearnerEngine
 from app.live.recorder import DriverStatements, Rows
 from app.live.runs import FEEDBACK_INSERT, SHOWN_UPDATE, STEP_INSERT, rebuild
 from kermitbot.study.models import Credit, Feedback, Run, Step
+from tests.app.live_helpers import T0, in_training
 
 from .factories import participant, services
 from .log_checks import replayed_credits, stored_credits
-from .test_participant_clock import T0, in_training
 
 SEQ = 1000  # after the practice's presses
 

@@ -24,7 +24,7 @@ from kermitbot.study.models import (
     Step,
 )
 from tests.app.factories import services
-from tests.app.test_live import start
+from tests.app.live_helpers import start
 from tests.app.ws_driver import Trainer
 
 IDENTITY_COLUMNS = {
@@ -129,7 +129,9 @@ def test_simulated_runs_replay_from_the_database_to_their_snapshot(database_url:
     db = Database(database_url)
     simulate_experiment(db, "failure-state", 1, "crowd", seed=11, progress=False)
     with db.session() as session:
-        for run in session.scalars(select(Run)).all():
+        runs = session.scalars(select(Run)).all()
+        assert len(runs) == 4  # one training run for each of failure-state's four conditions
+        for run in runs:
             opened = rebuild(session, run)
             assert isinstance(opened.engine, LearnerEngine)
             finished = opened.engine.end(run.end_participant_time)
