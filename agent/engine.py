@@ -14,7 +14,7 @@ from typing import Any, Protocol
 
 from agent.config import LearnerConfig
 from agent.credit import FinishedStep
-from agent.events import EngineEvent, KeyPress, Paused, Resumed, Shown, StepDue
+from agent.events import EngineEvent, Paused, Press, Resumed, Shown, StepDue
 from agent.gridworld import Cell, Task, TaskSpec, make_task
 from agent.learner import Learner
 from agent.timing import StudyClock
@@ -200,7 +200,7 @@ class Engine(Protocol):
 
     def shown(self, step: int, participant_time: float) -> None: ...
 
-    def feedback(
+    def press(
         self, seq: int, value: float, participant_time: float, step_on_screen: int
     ) -> None: ...
 
@@ -314,10 +314,8 @@ class LearnerEngine:
     def shown(self, step: int, participant_time: float) -> None:
         self.learner.step_shown(step, participant_time)
 
-    def feedback(
-        self, seq: int, value: float, participant_time: float, step_on_screen: int
-    ) -> None:
-        self.learner.key_press(seq, value, participant_time, step_on_screen)
+    def press(self, seq: int, value: float, participant_time: float, step_on_screen: int) -> None:
+        self.learner.press(seq, value, participant_time, step_on_screen)
 
     def end(self, participant_end: float | None = None, reason: str | None = None) -> RunFinished:
         """Finish the run (the stop rule's reason, or ``reason`` when it is cut short)."""
@@ -335,8 +333,8 @@ class LearnerEngine:
         if isinstance(event, Shown):
             self.shown(event.step, event.time)
             return None
-        if isinstance(event, KeyPress):
-            self.feedback(event.seq, event.value, event.time, event.step_on_screen)
+        if isinstance(event, Press):
+            self.press(event.seq, event.value, event.time, event.step_on_screen)
             return None
         if isinstance(event, Paused):
             self.pause()
@@ -409,9 +407,7 @@ class ControlEngine:
     def shown(self, step: int, participant_time: float) -> None:
         raise self._learns_nothing()
 
-    def feedback(
-        self, seq: int, value: float, participant_time: float, step_on_screen: int
-    ) -> None:
+    def press(self, seq: int, value: float, participant_time: float, step_on_screen: int) -> None:
         raise self._learns_nothing()
 
     def move(self, action: int) -> StepTaken:

@@ -25,7 +25,7 @@ class Shown:
 
 
 @dataclass(frozen=True)
-class KeyPress:
+class Press:
     """A credited key went down at ``time`` with reward ``value``."""
 
     seq: int
@@ -60,4 +60,4 @@ class RunEnded:
     kind: str = "end"
 
 
-EngineEvent = StepDue | Shown | KeyPress | Paused | Resumed | RunEnded
+EngineEvent = StepDue | Shown | Press | Paused | Resumed | RunEnded

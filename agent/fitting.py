@@ -36,7 +36,7 @@ from scipy import special
 
 from agent.credit import GAMMA_DELAY_SCALE_S, GAMMA_DELAY_SHAPE
 from agent.engine import RunSpec
-from agent.events import KeyPress, Shown
+from agent.events import Press, Shown
 from agent.gridworld import Cell, Task, optimal_actions
 from agent.simulation import SimulatedSession
 from agent.timing import EPISODE_END_PAUSE_S, STEP_S
@@ -392,7 +392,7 @@ def log_of_simulation(
         for s in session.steps
         if s.step in shown
     ]
-    presses = [(e.time, e.value) for e in session.events if isinstance(e, KeyPress)]
+    presses = [(e.time, e.value) for e in session.events if isinstance(e, Press)]
     return TrainerLog(
         participant, session.engine.task, logged, presses, run, (session.step_s, session.pause_s)
     )

@@ -77,9 +77,7 @@ class Learner:
         """The browser drew step ``step`` at ``participant_time`` (seconds)."""
         self.credit.step_shown(step, participant_time)
 
-    def key_press(
-        self, seq: int, value: float, participant_time: float, step_on_screen: int
-    ) -> None:
+    def press(self, seq: int, value: float, participant_time: float, step_on_screen: int) -> None:
         """A credited key went down at ``participant_time`` (seconds) with reward ``value``."""
         self.credit.add_press(Press(seq, value, participant_time, step_on_screen))
 

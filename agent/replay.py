@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 from agent.credit import FinishedStep
 from agent.engine import LearnerEngine, RunFinished, RunSpec, StepTaken
-from agent.events import EngineEvent, KeyPress, Paused, Resumed, Shown, StepDue
+from agent.events import EngineEvent, Paused, Press, Resumed, Shown, StepDue
 
 if TYPE_CHECKING:
     from agent.gridworld import Task
@@ -25,7 +25,7 @@ def events_from_log(
     presses: Sequence[Mapping[str, Any]],
     pauses: Sequence[Mapping[str, Any]] = (),
 ) -> list[EngineEvent]:
-    """A run's logged rows (``steps`` and ``feedback``, as mappings of their columns) as
+    """A run's logged rows (``steps`` and ``presses``, as mappings of their columns) as
     engine events, in the order the live driver applied them (their ``ordinal`` columns).
     Auto-repeats and presses after the run ended have no ordinal: the learner never saw them.
 
@@ -41,7 +41,7 @@ def events_from_log(
             events.append((s["shown_ordinal"], 0, Shown(s["index"], s["shown_time"])))
     for f in presses:
         if f["ordinal"] is not None:
-            press = KeyPress(f["seq"], f["value"], f["participant_time"], f["step_on_screen"])
+            press = Press(f["seq"], f["value"], f["participant_time"], f["step_on_screen"])
             events.append((f["ordinal"], 0, press))
     chosen = sorted((s["server_time"], s["ordinal"]) for s in steps)
     for number, p in enumerate(pauses, start=1):
@@ -76,9 +76,9 @@ def drive_logged_moves(
         elif isinstance(event, Shown):
             for learner in learners:
                 learner.step_shown(event.step, event.time)
-        elif isinstance(event, KeyPress):
+        elif isinstance(event, Press):
             for learner in learners:
-                learner.key_press(event.seq, event.value, event.time, event.step_on_screen)
+                learner.press(event.seq, event.value, event.time, event.step_on_screen)
 
 
 def _steps_before_pauses(events: list[EngineEvent]) -> list[EngineEvent]:

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from agent.engine import LearnerEngine, RunFinished, RunSpec, StepTaken
-from agent.events import EngineEvent, KeyPress, Paused, Resumed, RunEnded, Shown, StepDue
+from agent.events import EngineEvent, Paused, Press, Resumed, RunEnded, Shown, StepDue
 from agent.timing import EPISODE_END_PAUSE_S, STEP_S, StudyClock, seconds_to_next_step
 from agent.trainers import SeenStep, SimulatedTrainer, TrainerProfile
 
@@ -89,7 +89,7 @@ def simulate_session(
         while pending and pending[0][0] < time:
             t, number, value = heapq.heappop(pending)
             on_screen = int(np.searchsorted(shown_times, t, side="right")) - 1
-            apply(KeyPress(number, value, t, on_screen))
+            apply(Press(number, value, t, on_screen))
 
     now = start_time
     while engine.end_reason is None:

@@ -41,8 +41,8 @@ from kermitbot.study.models import (
     Condition,
     Credit,
     Experiment,
-    Feedback,
     Participant,
+    Press,
     Refusal,
     Run,
     SessionEvent,
@@ -58,7 +58,7 @@ TABLES = (
     "assignments",
     "runs",
     "steps",
-    "feedback",
+    "presses",
     "credits",
     "session_events",
     "survey_answers",
@@ -94,7 +94,7 @@ class Tables:
 
     def run_logs(self) -> RunLogs:
         if self.logs is None:
-            self.logs = RunLogs.from_rows(self.rows["steps"], self.rows["feedback"])
+            self.logs = RunLogs.from_rows(self.rows["steps"], self.rows["presses"])
         return self.logs
 
     def run_rows(self, run_id: int) -> tuple[list[Row], list[Row]]:
@@ -103,7 +103,7 @@ class Tables:
             return self.fetch_run_rows(run_id)
         return (
             [s for s in self.rows["steps"] if s["run_id"] == run_id],
-            [f for f in self.rows["feedback"] if f["run_id"] == run_id],
+            [f for f in self.rows["presses"] if f["run_id"] == run_id],
         )
 
 
@@ -112,7 +112,7 @@ def table(name: str) -> Table:
     return found
 
 
-ANALYSIS_SKIPS = ("steps", "feedback", "credits")
+ANALYSIS_SKIPS = ("steps", "presses", "credits")
 """Tables an analysis load leaves out as rows: steps and presses come as columns
 (``analysis.logs``); credits are not analysed."""
 
@@ -152,13 +152,13 @@ def load_logs(db: Connection, runs: Any) -> RunLogs:
         row[0]: row[1:]
         for row in db.execute(
             select(
-                Feedback.run_id,
+                Press.run_id,
                 func.count(),
-                joined(engine, Feedback.step_on_screen, Feedback.value > 0),
-                joined(engine, Feedback.step_on_screen, Feedback.value < 0),
+                joined(engine, Press.step_on_screen, Press.value > 0),
+                joined(engine, Press.step_on_screen, Press.value < 0),
             )
-            .where(Feedback.run_id.in_(runs), Feedback.auto_repeat.is_(False))
-            .group_by(Feedback.run_id)
+            .where(Press.run_id.in_(runs), Press.auto_repeat.is_(False))
+            .group_by(Press.run_id)
         )
     }
     varied = [row[0] for row in steps if row[2] != row[3]]
@@ -202,9 +202,7 @@ def run_rows_from(source: str | Engine) -> Callable[[int], tuple[list[Row], list
                 ).mappings()
                 step_rows = [dict(r) for r in steps]
                 presses = db.execute(
-                    select(Feedback.__table__)
-                    .where(Feedback.run_id == run_id)
-                    .order_by(Feedback.seq)
+                    select(Press.__table__).where(Press.run_id == run_id).order_by(Press.seq)
                 ).mappings()
                 return step_rows, [dict(r) for r in presses]
         finally:
@@ -280,10 +278,10 @@ def load_from_db(source: str | Engine, slug: str, for_analysis: bool = False) ->
                     .where(Step.run_id.in_(runs))
                     .order_by(Step.run_id, Step.index)
                 ),
-                "feedback": (
-                    select(Feedback.__table__)
-                    .where(Feedback.run_id.in_(runs))
-                    .order_by(Feedback.run_id, Feedback.seq)
+                "presses": (
+                    select(Press.__table__)
+                    .where(Press.run_id.in_(runs))
+                    .order_by(Press.run_id, Press.seq)
                 ),
                 "credits": (
                     select(Credit.__table__).where(Credit.run_id.in_(runs)).order_by(Credit.id)
@@ -390,17 +388,29 @@ def write_export(tables: Tables, folder: Path) -> list[Path]:
     return written
 
 
+EXPORTED_BEFORE = {"presses": "feedback"}
+"""Tables an older export wrote under another name (schema revision 0007 renamed them)."""
+COLUMNS_EXPORTED_BEFORE = {"credits": {"feedback_seq": "press_seq"}}
+
+
 def load_from_export(folder: Path) -> Tables:
+    """An export folder (``write_export``), also one written before revision 0007."""
     if not (folder / "experiments.csv").exists():
         raise DataError(f"{folder} is not an export folder (no experiments.csv)")
     result: dict[str, list[Row]] = {}
     for name in TABLES:
         path = folder / f"{name}.csv"
+        if not path.exists() and name in EXPORTED_BEFORE:
+            path = folder / f"{EXPORTED_BEFORE[name]}.csv"
         if not path.exists():
-            raise DataError(f"export is missing {path.name}")
+            raise DataError(f"export is missing {name}.csv")
+        renamed = COLUMNS_EXPORTED_BEFORE.get(name, {})
         with path.open(newline="", encoding="utf-8") as handle:
             reader = csv.DictReader(handle)
-            result[name] = [{k: from_text(name, k, v) for k, v in row.items()} for row in reader]
+            result[name] = [
+                {renamed.get(k, k): from_text(name, renamed.get(k, k), v) for k, v in row.items()}
+                for row in reader
+            ]
     if len(result["experiments"]) != 1:
         raise DataError("an export holds exactly one experiment")
     return Tables(result)

@@ -4,7 +4,7 @@ Conventions (also in the report):
 
 * **Window**, declared with each preset (``agent.presets``). ``continuing-task``: the first
   5 episodes before step 301 (steps 0–299, cut after the 5th goal), as 000 did for
-  comparison with 001. Every other preset: the whole training run. Feedback counts and
+  comparison with 001. Every other preset: the whole training run. Press counts and
   rates use the presses made while a step in the window was on screen.
 * **Episodes finished**: goals reached in the window.
 * **Time to first goal**: steps up to and including the first goal. A run that never reaches

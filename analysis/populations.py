@@ -35,7 +35,7 @@ def trainer_logs(tables: Tables) -> list[TrainerLog]:
         if m.excluded is None and m.run_id is not None
     }
     steps = group_by(tables["steps"], "run_id")
-    presses = group_by([f for f in tables["feedback"] if not f["auto_repeat"]], "run_id")
+    presses = group_by([f for f in tables["presses"] if not f["auto_repeat"]], "run_id")
     logs = []
     for run in tables["runs"]:
         if run["id"] not in analysed:

@@ -52,9 +52,7 @@ def measure(config: LearnerConfig, spec: TaskSpec, steps: int, seed: int = 0) ->
         learner.step_shown(k, now + 0.01)
         if rng.random() < 0.5:
             seq += 1
-            learner.key_press(
-                seq, 1.0 if rng.random() < 0.7 else -1.0, now + rng.uniform(0, 0.8), k
-            )
+            learner.press(seq, 1.0 if rng.random() < 0.7 else -1.0, now + rng.uniform(0, 0.8), k)
         elapsed = time.perf_counter() - began
         if k >= 50:
             timings[k - 50] = elapsed * 1e6

@@ -40,7 +40,7 @@ from kermitbot.harness.latency_client import ScriptedParticipant, credits_by_the
 from kermitbot.harness.live_server import live_server
 from kermitbot.harness.tcp_proxy import TcpProxy
 from kermitbot.study.experiments import create_experiment
-from kermitbot.study.models import Credit, Feedback, Participant, Run, Step
+from kermitbot.study.models import Credit, Participant, Press, Run, Step
 
 SHARE_TOLERANCE = 1e-5  # float64 epoch seconds: see tests/app/test_latency.py
 
@@ -95,7 +95,7 @@ def measure(step_ms: int, latencies_ms: list[int], jitter_ms: int, steps: int) -
                 )
                 assert run is not None
                 rows = session.scalars(select(Step).where(Step.run_id == run.id)).all()
-                presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id))
+                presses = session.scalars(select(Press).where(Press.run_id == run.id))
                 _, outputs = replay_run(
                     RunSpec.from_dict(run.run_spec),
                     run.seed,
@@ -113,7 +113,7 @@ def measure(step_ms: int, latencies_ms: list[int], jitter_ms: int, steps: int) -
                 expected = credits_by_the_rule(log)
                 stored: dict[int, dict[int, float]] = {}
                 for c in session.scalars(select(Credit).where(Credit.run_id == run.id)):
-                    stored.setdefault(c.feedback_seq, {})[c.step_index] = c.share
+                    stored.setdefault(c.press_seq, {})[c.step_index] = c.share
                 equal = sum(
                     all(
                         abs(stored.get(seq, {}).get(k, 0.0) - expected.get((seq, k), 0.0))

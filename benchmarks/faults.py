@@ -4,7 +4,7 @@ fails under them, and every press and "shown" report the server acknowledged is 
 Faults, each on a fresh database with ``--bots`` bots (`kermitbot/clients/bots.py`) training runs of
 ``--steps`` steps at 100 ms:
 
-* ``feedback-fails``: every insert into ``feedback`` fails for ``--fail-s`` seconds (a trigger
+* ``presses-fail``: every insert into ``presses`` fails for ``--fail-s`` seconds (a trigger
   that raises, standing in for a full disk or a lock timeout);
 * ``steps-fail``: every insert into ``steps`` fails for ``--fail-s`` seconds;
 * ``long-lock``: another connection holds the database's write lock for ``--lock-s`` seconds
@@ -14,7 +14,7 @@ Faults, each on a fresh database with ``--bots`` bots (`kermitbot/clients/bots.p
 Printed per fault: presses and "shown" reports acknowledged to the bots, how many of them
 are stored, how many training runs finished with every step once, and the bots' reconnects.
 
-Run: ``python benchmarks/faults.py [--faults feedback-fails steps-fail long-lock sigkill]
+Run: ``python benchmarks/faults.py [--faults presses-fail steps-fail long-lock sigkill]
 [--postgres]``.
 """
 
@@ -50,16 +50,16 @@ from kermitbot.harness.live_server import (
     wait_for_port,
 )
 from kermitbot.study.experiments import create_experiment
-from kermitbot.study.models import Feedback, Participant, Run, Step
+from kermitbot.study.models import Participant, Press, Run, Step
 
-FAULTS = ("feedback-fails", "steps-fail", "long-lock", "sigkill")
+FAULTS = ("presses-fail", "steps-fail", "long-lock", "sigkill")
 SERVER = "postgresql+psycopg://postgres@127.0.0.1:5432"
 
 
 def sqlite_triggers(path: str) -> None:
     with sqlite3.connect(path) as db:
         db.execute("CREATE TABLE IF NOT EXISTS fault (target TEXT PRIMARY KEY)")
-        for table in ("feedback", "steps"):
+        for table in ("presses", "steps"):
             db.execute(
                 f"CREATE TRIGGER IF NOT EXISTS fail_{table} BEFORE INSERT ON {table} "
                 f"WHEN EXISTS (SELECT 1 FROM fault WHERE target = '{table}') "
@@ -78,7 +78,7 @@ def postgres_triggers(url: str) -> None:
                 "RAISE EXCEPTION 'injected fault'; END IF; RETURN NEW; END $$ LANGUAGE plpgsql"
             )
         )
-        for table in ("feedback", "steps"):
+        for table in ("presses", "steps"):
             db.execute(text(f"DROP TRIGGER IF EXISTS fail_{table} ON {table}"))
             db.execute(
                 text(
@@ -137,7 +137,7 @@ def stored(url: str, results: list[BotResult], steps: int) -> tuple[int, int, in
                 for r in session.scalars(select(Run).where(Run.participant_id == participant.id))
             }
             ids = [r.id for r in runs.values()]
-            presses = set(session.scalars(select(Feedback.seq).where(Feedback.run_id.in_(ids))))
+            presses = set(session.scalars(select(Press.seq).where(Press.run_id.in_(ids))))
             shown = {
                 (phase, index)
                 for phase, run in runs.items()
@@ -149,9 +149,7 @@ def stored(url: str, results: list[BotResult], steps: int) -> tuple[int, int, in
                 acknowledged += 1
                 kind, *rest = key.split(":")
                 found += (
-                    int(rest[0]) in presses
-                    if kind == "feedback"
-                    else (rest[0], int(rest[1])) in shown
+                    int(rest[0]) in presses if kind == "press" else (rest[0], int(rest[1])) in shown
                 )
             training = runs.get("training")
             if training is not None and training.end_reason == "steps":
@@ -196,7 +194,7 @@ def run_fault(fault: str, url: str, bots: int, steps: int, args: argparse.Namesp
     runner.start()
     time.sleep(args.warm_s)  # everyone in training
     inject: dict[str, Callable[[], None]] = {
-        "feedback-fails": lambda: fail_for(url, "feedback", args.fail_s),
+        "presses-fail": lambda: fail_for(url, "presses", args.fail_s),
         "steps-fail": lambda: fail_for(url, "steps", args.fail_s),
         "long-lock": lambda: hold_write_lock(url, args.lock_s),
         "sigkill": lambda: kill_and_restart(server, server_up, args.kills),

@@ -138,7 +138,7 @@ def main() -> None:
     for n in args.participants:
         r = one_run(n, args)
         e, s = r["step_interval_error_ms"], r["sent_interval_error_ms"]
-        a = r["feedback_to_commit_ms"]
+        a = r["press_to_commit_ms"]
         lost, failed = r["presses_lost"], r["failed_participants"]
         concurrent = r["training_when_measured"] == n
         meets = e["p99"] <= TARGET_P99_MS and lost == 0 and not failed and concurrent

@@ -31,8 +31,8 @@ from kermitbot.study.models import (
     Condition,
     Credit,
     Experiment,
-    Feedback,
     Participant,
+    Press,
     Run,
     SessionEvent,
     Step,
@@ -57,7 +57,7 @@ print(json.dumps({"load_s": loaded, "analyse_s": analysed - loaded, "total_s": t
     "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 """
 
-COPIED = (Participant, Assignment, Run, Step, Feedback, Credit, SessionEvent, SurveyAnswer)
+COPIED = (Participant, Assignment, Run, Step, Press, Credit, SessionEvent, SurveyAnswer)
 
 
 def copy_experiment(engine: Engine, source: str, slug: str, copies: int) -> int:
@@ -108,8 +108,8 @@ def copy_experiment(engine: Engine, source: str, slug: str, copies: int) -> int:
                 (Step, Step.run_id.in_(runs), {
                     "id": Step.id + offset(Step), "run_id": Step.run_id + offset(Run),
                 }),
-                (Feedback, Feedback.run_id.in_(runs), {
-                    "id": Feedback.id + offset(Feedback), "run_id": Feedback.run_id + offset(Run),
+                (Press, Press.run_id.in_(runs), {
+                    "id": Press.id + offset(Press), "run_id": Press.run_id + offset(Run),
                 }),
                 (Credit, Credit.run_id.in_(runs), {
                     "id": Credit.id + offset(Credit), "run_id": Credit.run_id + offset(Run),

@@ -129,7 +129,7 @@ def delete_participant(
         )
     experiment = db.get(Experiment, participant.experiment_id)
     runs = select(Run.id).where(Run.participant_id == participant_id)
-    for run_table in (TABLES["credits"], TABLES["feedback"], TABLES["steps"]):
+    for run_table in (TABLES["credits"], TABLES["presses"], TABLES["steps"]):
         db.execute(delete(run_table).where(run_table.c.run_id.in_(runs)))
     for name in ("session_events", "runs", "survey_answers", "assignments", "refusals"):
         table = TABLES[name]

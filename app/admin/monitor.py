@@ -70,7 +70,7 @@ def active_sessions(
             continue
         engine = live.run.engine
         steps = engine.steps
-        presses = len(live.run.feedback_seqs)
+        presses = len(live.run.press_seqs)
         result.append(
             {
                 "participant_id": pid,

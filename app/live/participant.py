@@ -34,9 +34,9 @@ from app.flow import LIVE_STAGES, event_rows, record_event, release_assignment
 from app.live.protocol import (
     ClockMsg,
     CloseCode,
-    FeedbackMsg,
     MoveMsg,
     PingMsg,
+    PressMsg,
     ProtocolError,
     Ready,
     ShownMsg,
@@ -49,8 +49,8 @@ from app.live.recorder import Recorder, Rows
 from app.live.runs import (
     OpenedRun,
     RunSettings,
-    feedback_rows,
     open_run,
+    press_rows,
     shown_rows,
     step_rows,
 )
@@ -267,7 +267,7 @@ class LiveParticipant:
         handlers: dict[type, Callable[[Any], Awaitable[None]]] = {
             Ready: self.on_ready,
             ShownMsg: self.on_shown,
-            FeedbackMsg: self.on_feedback,
+            PressMsg: self.on_press,
             ClockMsg: self.on_clock,
             StoppedMsg: self.on_stopped,
             MoveMsg: self.on_move,
@@ -334,7 +334,7 @@ class LiveParticipant:
             run.shown_steps.add(message.step)
         self.channel.acknowledge_shown(run.phase, message.step)
 
-    async def on_feedback(self, message: FeedbackMsg) -> None:
+    async def on_press(self, message: PressMsg) -> None:
         run = self.run_for(message.phase)
         if run is None or not run.engine.learns:
             raise ProtocolError(
@@ -342,7 +342,7 @@ class LiveParticipant:
             )
         if message.step >= run.engine.steps:
             raise ProtocolError("unknown-step", f"step {message.step} has not been sent")
-        if message.seq not in run.feedback_seqs:
+        if message.seq not in run.press_seqs:
             late = False
 
             def take() -> tuple[Rows, ...]:
@@ -352,10 +352,10 @@ class LiveParticipant:
                 ordinal = run.take_ordinal() if credited else None
                 if credited:
                     late = run.engine.too_late(message.t)  # see docs/protocol.md
-                    run.engine.feedback(message.seq, float(message.value), message.t, message.step)
+                    run.engine.press(message.seq, float(message.value), message.t, message.step)
                 elif live:  # an auto-repeat, not credited, vouches for the clock all the same
                     run.engine.report_clock(message.t)
-                return feedback_rows(
+                return press_rows(
                     run.run_id,
                     seq=message.seq,
                     value=float(message.value),
@@ -367,15 +367,13 @@ class LiveParticipant:
                     ordinal=ordinal,
                 )
 
-            rows = await run.commit_once(self.recorder, ("feedback", message.seq), take)
-            run.feedback_seqs.add(message.seq)
+            rows = await run.commit_once(self.recorder, ("press", message.seq), take)
+            run.press_seqs.add(message.seq)
             if late:
                 await self.event("late-press", message.t, seq=message.seq)
             credited = rows[0].rows[0]["ordinal"] is not None  # given to the learner
             self.channel.publish(
-                server_message(
-                    "feedback", value=message.value, step=message.step, credited=credited
-                )
+                server_message("press", value=message.value, step=message.step, credited=credited)
             )
         await self.channel.send(server_message("ack", seq=message.seq))
 

@@ -19,7 +19,10 @@ from agent.engine import Engine, StepTaken
 from agent.gridworld import ACTIONS, GridMap
 from agent.timing import seconds_to_start_drawn
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
+"""Sent in every server message; a client message that names another is from a page loaded
+before the server changed, which is sent to reload (``OLD_PAGE``). 2: a press is ``press``."""
+OLD_PAGE = "old-page"
 
 CLOCK_GUARD_S = 0.02
 """A page's clock report vouches for the time this long before it is sent: the browser
@@ -102,11 +105,11 @@ class ShownMsg(_Message):
     _t = field_validator("t")(_finite)
 
 
-class FeedbackMsg(_Message):
+class PressMsg(_Message):
     """A key went down: ``value`` +1 (the reward key) or −1 (the punish key), at participant
     time ``t``."""
 
-    type: Literal["feedback"]
+    type: Literal["press"]
     seq: int = Field(ge=0, le=10_000_000)
     value: Literal[1, -1]
     key: str = Field(max_length=16, pattern=r"^[^\x00-\x1f\x7f]*$")
@@ -169,7 +172,7 @@ class VisibilityMsg(_Message):
 
 
 ClientMessage = Annotated[
-    Ready | ShownMsg | FeedbackMsg | ClockMsg | StoppedMsg | MoveMsg | PingMsg | VisibilityMsg,
+    Ready | ShownMsg | PressMsg | ClockMsg | StoppedMsg | MoveMsg | PingMsg | VisibilityMsg,
     Field(discriminator="type"),
 ]
 _client_adapter: TypeAdapter[ClientMessage] = TypeAdapter(ClientMessage)
@@ -191,7 +194,11 @@ def parse_client_message(raw: str | bytes, max_bytes: int) -> ClientMessage:
         raise ProtocolError("bad-json", f"not JSON: {error}") from error
     if not isinstance(data, dict):
         raise ProtocolError("bad-message", "a message is a JSON object with a 'type'")
-    data.pop("v", None)
+    version = data.pop("v", PROTOCOL_VERSION)
+    if version != PROTOCOL_VERSION:
+        raise ProtocolError(
+            OLD_PAGE, f"the page speaks protocol {version!r}, this server {PROTOCOL_VERSION}"
+        )
     try:
         return _client_adapter.validate_python(data)
     except ValidationError as error:

@@ -35,13 +35,13 @@ from kermitbot.study.models import (
     Condition,
     Credit,
     Experiment,
-    Feedback,
     Participant,
+    Press,
     Run,
     Step,
     utcnow,
 )
-from kermitbot.study.rows import credit_rows, feedback_row, step_row
+from kermitbot.study.rows import credit_rows, press_row, step_row
 
 
 @dataclass
@@ -54,7 +54,7 @@ class OpenedRun:
     next_ordinal: int
     shown_steps: set[int]
     """Steps whose "shown" report is committed."""
-    feedback_seqs: set[int]
+    press_seqs: set[int]
     """Presses committed."""
     last_step: StepTaken | None
     unsaved: dict[tuple[str, int], tuple[Rows, ...]] = field(default_factory=dict)
@@ -68,8 +68,8 @@ class OpenedRun:
     def next_seq(self) -> int:
         """The page's next press number: after every press given to the learner, committed
         or not yet."""
-        unsaved = [n for kind, n in self.unsaved if kind == "feedback"]
-        return max([*self.feedback_seqs, *unsaved], default=0) + 1
+        unsaved = [n for kind, n in self.unsaved if kind == "press"]
+        return max([*self.press_seqs, *unsaved], default=0) + 1
 
     def closing(
         self, participant_id: int, reason: str, end_time: float | None, *, advance_stage: bool
@@ -201,11 +201,11 @@ def rebuild(session: Session, run: Run, *, new: bool = False) -> OpenedRun:
     """The replay driver: the logged events of ``run``, in their original order (a ``new``
     run, created in this transaction, has none to read)."""
     steps: Sequence[Step] = ()
-    presses: Sequence[Feedback] = ()
+    presses: Sequence[Press] = ()
     if not new:
         by_index = select(Step).where(Step.run_id == run.id).order_by(Step.index)
         steps = session.scalars(by_index).all()
-        presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id)).all()
+        presses = session.scalars(select(Press).where(Press.run_id == run.id)).all()
     engine: LearnerEngine | ControlEngine
     outputs: list[StepTaken | RunFinished] = []
     spec = load_run_spec(run.run_spec)
@@ -226,7 +226,7 @@ def rebuild(session: Session, run: Run, *, new: bool = False) -> OpenedRun:
         engine=engine,
         next_ordinal=max(ordinals, default=-1) + 1,
         shown_steps={s.index for s in steps if s.shown_time is not None},
-        feedback_seqs={f.seq for f in presses},
+        press_seqs={f.seq for f in presses},
         last_step=taken[-1] if taken else None,
     )
 
@@ -235,7 +235,7 @@ def rebuild(session: Session, run: Run, *, new: bool = False) -> OpenedRun:
 # Run.steps and Run.goals are written once, when the run closes: the step rows are the log.
 STEP_INSERT = insert(Step).inline()  # inline: no RETURNING of ids nobody reads
 CREDIT_INSERT = insert(Credit).inline()
-FEEDBACK_INSERT = insert(Feedback).inline()
+PRESS_INSERT = insert(Press).inline()
 SHOWN_UPDATE = (
     update(Step)
     .where(
@@ -269,9 +269,9 @@ def shown_rows(run_id: int, step: int, time_shown: float, ordinal: int) -> tuple
     return (Rows(SHOWN_UPDATE, [row], order=1),)
 
 
-def feedback_rows(run_id: int, **fields: Any) -> tuple[Rows, ...]:
-    row = feedback_row(run_id, server_time=time.time(), **fields)
-    return (Rows(FEEDBACK_INSERT, [row]),)
+def press_rows(run_id: int, **fields: Any) -> tuple[Rows, ...]:
+    row = press_row(run_id, server_time=time.time(), **fields)
+    return (Rows(PRESS_INSERT, [row]),)
 
 
 def close_run(

@@ -24,7 +24,7 @@ from app.live.ticker import Ticker, start_eagerly
 
 log = logging.getLogger(__name__)
 
-WATCHED = ("hello", "step", "run_end")  # what an admin's live view is sent (and "feedback")
+WATCHED = ("hello", "step", "run_end")  # what an admin's live view is sent (and "press")
 SHOWN_ACK_WAIT = 1.5
 """Step periods a "shown" acknowledgement waits for a message to ride on (the next step is
 due within one)."""

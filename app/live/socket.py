@@ -10,7 +10,13 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from sqlalchemy import select
 
 from app.leases import LeaseHeldError
-from app.live.protocol import CloseCode, ProtocolError, parse_client_message, server_message
+from app.live.protocol import (
+    OLD_PAGE,
+    CloseCode,
+    ProtocolError,
+    parse_client_message,
+    server_message,
+)
 from app.origins import origin_allowed
 from app.services import Services, Token
 from kermitbot.study.models import Participant
@@ -73,6 +79,8 @@ async def participant_socket(websocket: WebSocket, token: Token) -> None:
             except ProtocolError as error:
                 text = raw if isinstance(raw, str) else raw[:300].decode(errors="replace")
                 await session.reject(error.code, error.message, text)
+                if error.code == OLD_PAGE:  # any page follows a redirect: to its own, reloaded
+                    await session.channel.send(server_message("redirect", url=f"/p/{token}"))
             except Exception:  # not the message's fault: say so, keep the socket and the run
                 log.exception("message of participant %s failed", participant.id)
                 await session.channel.send(

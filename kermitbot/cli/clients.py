@@ -44,7 +44,7 @@ def loadtest(args: argparse.Namespace) -> int:
         args.ramp,
         args.settle,
     )
-    e, a = report["step_interval_error_ms"], report["feedback_to_commit_ms"]
+    e, a = report["step_interval_error_ms"], report["press_to_commit_ms"]
     intervals = report["step_intervals"]
     print(
         f"{args.participants} participants arriving over {report['ramp_s']:g} s, then "
@@ -61,7 +61,7 @@ def loadtest(args: argparse.Namespace) -> int:
         f"  as sent by the server: p50 {e['p50']:.1f} ms, p99 {e['p99']:.1f} ms, "
         f"max {e['max']:.1f} ms"
     )
-    print(f"feedback to commit (ack): p50 {a['p50']:.1f} ms, p99 {a['p99']:.1f} ms")
+    print(f"press to commit (ack): p50 {a['p50']:.1f} ms, p99 {a['p99']:.1f} ms")
     print(
         f"presses sent {report['presses_sent']}, lost {report['presses_lost']}, "
         f"duplicated {report['presses_duplicated']}"

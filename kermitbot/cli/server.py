@@ -64,7 +64,7 @@ def demo(args: argparse.Namespace) -> int:
         learner.step_shown(step, now)
         value = 1.0 if decision.action in good[state] else -1.0
         # 0.6 s after the move is drawn: with the 0.15–0.40 s delay, all credit is this move's
-        learner.key_press(step, value, now + 0.6, step)
+        learner.press(step, value, now + 0.6, step)
         reached = int(task.env_next[state, decision.action]) == task.goal
         goals += reached
         if reached or step % 50 == 0:

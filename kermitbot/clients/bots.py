@@ -40,7 +40,7 @@ class BotResult:
     presses: int = 0
     reconnects: int = 0
     acknowledged: set[str] = field(default_factory=set)
-    """Outbox keys (feedback:SEQ, shown:PHASE:STEP) the server acknowledged: all must be stored."""
+    """Outbox keys (press:SEQ, shown:PHASE:STEP) the server acknowledged: all must be stored."""
     error: str | None = None
 
 
@@ -256,7 +256,7 @@ class Bot:
         self.result.presses += 1
         assert self.phase is not None
         await self.send_reliably(
-            client.feedback(self.seq, int(value), time.time(), self.on_screen, self.phase)
+            client.press(self.seq, int(value), time.time(), self.on_screen, self.phase)
         )
 
     async def http(

@@ -198,7 +198,7 @@ async def participant(
                     seq += 1
                     pending[seq] = time.monotonic()
                     timed[seq] = pending[seq] >= window.measure_from
-                    press = client.feedback(seq, 1, t + 0.3, message["step"], message["phase"])
+                    press = client.press(seq, 1, t + 0.3, message["step"], message["phase"])
                     await ws.send(_text(press))
                     out.sent += 1
             elif kind == "stop":
@@ -362,7 +362,7 @@ def run_loadtest(
         "stolen_cpu_percent": 100.0
         * (machine_after[1] - machine_before[1])
         / max(1, machine_after[0] - machine_before[0]),
-        "feedback_to_commit_ms": {
+        "press_to_commit_ms": {
             "p50": float(np.percentile(acks, 50)),
             "p99": float(np.percentile(acks, 99)),
         },

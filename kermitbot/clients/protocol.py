@@ -21,9 +21,9 @@ __all__ = [
     "Inbox",
     "Outbox",
     "clock",
-    "feedback",
     "move",
     "ping",
+    "press",
     "ready",
     "reconnects_after",
     "shown",
@@ -50,13 +50,13 @@ def shown(step: int, t: float, phase: str) -> Message:
     return _message("shown", step=step, t=t, phase=phase)
 
 
-def feedback(
+def press(
     seq: int, value: int, t: float, step: int, phase: str, *, repeat: bool = False
 ) -> Message:
     keys = PressKeys()  # the study's, as a US keyboard types them
     key, code = (keys.reward_label, keys.reward) if value > 0 else (keys.punish_label, keys.punish)
     return _message(
-        "feedback",
+        "press",
         seq=seq,
         value=value,
         key=key,
@@ -119,8 +119,8 @@ def outbox_key(message: Message) -> str:
     """Which report a message is, as the page's outbox keys it: a report sent again (after
     a reconnection) replaces its earlier copy."""
     kind = message["type"]
-    if kind == "feedback":
-        return f"feedback:{message['seq']}"
+    if kind == "press":
+        return f"press:{message['seq']}"
     if kind == "shown":
         return f"shown:{message['phase']}:{message['step']}"
     if kind == "stopped":
@@ -150,7 +150,7 @@ class Outbox:
         its ``acks``)."""
         keys = [f"shown:{a.get('phase')}:{a.get('shown')}" for a in message.get("acks", ())]
         if message["type"] == "ack" and "seq" in message:
-            keys.append(f"feedback:{message['seq']}")
+            keys.append(f"press:{message['seq']}")
         for key in keys:
             if self.waiting.pop(key, None) is not None:
                 self.acknowledged.add(key)

@@ -130,7 +130,7 @@ class ScriptedParticipant:
         self.seq += 1
         t = time.time()
         self.logs[phase].presses[self.seq] = (t, value)
-        self.send(client.feedback(self.seq, value, t, step, phase))
+        self.send(client.press(self.seq, value, t, step, phase))
 
     def _report_clock(self, phase: str) -> None:
         if phase not in self.stopped and phase == self.phase:

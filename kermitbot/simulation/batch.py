@@ -21,7 +21,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from agent.engine import RunSpec
-from agent.events import KeyPress
+from agent.events import Press
 from agent.posttraining import has_positive_circuit
 from agent.simulation import simulate_session
 from agent.trainers import Population, TrainerProfile
@@ -77,9 +77,7 @@ def run_job(job: SessionJob) -> SessionOutcome:
         goals=tuple(s.goal for s in result.steps),
         pits=tuple(s.pit for s in result.steps),
         td_updates=tuple(s.td_updates for s in result.steps),
-        presses=tuple(
-            (e.value, e.step_on_screen) for e in result.events if isinstance(e, KeyPress)
-        ),
+        presses=tuple((e.value, e.step_on_screen) for e in result.events if isinstance(e, Press)),
         end_reason=finished.reason,
         positive_circuit=has_positive_circuit(engine.task, engine.learner.reward_table()),
     )

@@ -29,7 +29,8 @@ from sqlalchemy.orm import Session
 
 from agent.behaviours import TargetBehaviour
 from agent.engine import RunSpec
-from agent.events import KeyPress, RunEnded, Shown, StepDue
+from agent.events import Press as PressEvent
+from agent.events import RunEnded, Shown, StepDue
 from agent.presets import AnalysisWindow, get_preset
 from agent.simulation import SimulatedSession, simulate_session
 from agent.timing import StudyClock
@@ -43,14 +44,14 @@ from kermitbot.study.models import (
     Condition,
     Credit,
     Experiment,
-    Feedback,
     Participant,
+    Press,
     Run,
     SessionEvent,
     Step,
 )
 from kermitbot.study.press_keys import PressKeys
-from kermitbot.study.rows import credit_rows, feedback_row, step_row
+from kermitbot.study.rows import credit_rows, press_row, step_row
 
 SIMULATION_EPOCH = datetime(2026, 1, 1, tzinfo=UTC)
 NETWORK_DELAY = 0.02  # virtual seconds from a press to the server, for server_time columns
@@ -281,7 +282,7 @@ def write_session(
     steps, presses = logged_rows(run.id, result)
     session.execute(insert(Step), steps)
     if presses:
-        session.execute(insert(Feedback), presses)
+        session.execute(insert(Press), presses)
     finished_steps = (*(f for s in result.steps for f in s.finished), *finished.finished)
     credits = credit_rows(run.id, finished_steps)
     if credits:
@@ -304,7 +305,7 @@ def write_session(
 def logged_rows(
     run_id: int, result: SimulatedSession
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """Step and feedback rows with the ordinals a live server would have given them."""
+    """Step and press rows with the ordinals a live server would have given them."""
     steps: list[dict[str, Any]] = []
     presses: list[dict[str, Any]] = []
     ordinal = 0
@@ -320,9 +321,9 @@ def logged_rows(
                 shown_server_time=event.time + NETWORK_DELAY,
                 shown_ordinal=ordinal,
             )
-        elif isinstance(event, KeyPress):
+        elif isinstance(event, PressEvent):
             presses.append(
-                feedback_row(
+                press_row(
                     run_id,
                     seq=event.seq,
                     value=event.value,

@@ -209,8 +209,8 @@ class Step(Base):
     __table_args__ = (UniqueConstraint("run_id", "index"),)
 
 
-class Feedback(Base):
-    __tablename__ = "feedback"
+class Press(Base):
+    __tablename__ = "presses"
     id: Mapped[int] = mapped_column(primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id"))
     seq: Mapped[int] = mapped_column(Integer)
@@ -236,7 +236,7 @@ class Credit(Base):
     __tablename__ = "credits"
     id: Mapped[int] = mapped_column(primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id"))
-    feedback_seq: Mapped[int] = mapped_column(Integer)
+    press_seq: Mapped[int] = mapped_column(Integer)
     step_index: Mapped[int] = mapped_column(Integer)
     share: Mapped[float] = mapped_column(Double)
     __table_args__ = (Index("ix_credits_run_step", "run_id", "step_index"),)

@@ -12,7 +12,7 @@ from agent.engine import StepTaken
 
 def credit_rows(run_id: int, finished: tuple[FinishedStep, ...]) -> list[dict[str, Any]]:
     return [
-        {"run_id": run_id, "feedback_seq": seq, "step_index": f.step, "share": share}
+        {"run_id": run_id, "press_seq": seq, "step_index": f.step, "share": share}
         for f in finished
         for seq, share in f.credits
     ]
@@ -37,7 +37,7 @@ def step_row(run_id: int, step: StepTaken, ordinal: int, server_time: float) -> 
     }
 
 
-def feedback_row(
+def press_row(
     run_id: int,
     *,
     seq: int,

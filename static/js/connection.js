@@ -1,6 +1,6 @@
 // A reconnecting websocket: derives ws/wss from the page's location, retries with backoff,
 // reports its state for the page to show, and keeps an outbox of messages the server must
-// acknowledge (feedback by seq, "shown" by step). What is not acknowledged is sent again
+// acknowledge (a press by seq, "shown" by step). What is not acknowledged is sent again
 // after every reconnect and whenever it has waited resend_after_ms, paced at resend_per_s so
 // that a long outage's backlog never meets the server's rate limit all at once.
 // The protocol's constants, as the server renders them into the page (app/live/protocol.py).
@@ -79,7 +79,7 @@ export class Connection {
   }
 
   acknowledge(ack) {
-    if (ack.seq !== undefined) this.outbox.delete(`feedback:${ack.seq}`);
+    if (ack.seq !== undefined) this.outbox.delete(`press:${ack.seq}`);
     if (ack.shown !== undefined) this.outbox.delete(`shown:${ack.phase}:${ack.shown}`);
   }
 

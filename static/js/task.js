@@ -150,7 +150,7 @@ function onHello(message) {
   const phase = PHASES[message.phase];
   phaseName.textContent = phase.name;
   controlHelp.hidden = message.phase !== "control";
-  for (const key of document.querySelectorAll("[data-feedback-key]")) key.hidden = message.phase === "control";
+  for (const key of document.querySelectorAll("[data-press-key]")) key.hidden = message.phase === "control";
   showCounts(message.goals, message.steps_left);
   if (message.started) {
     overlay.hidden = true;
@@ -233,13 +233,13 @@ function showPress(kind) {
   clearTimeout(pressShown);
   flash.className = `flash ${kind}`;
   grid.acknowledge(kind);
-  for (const key of document.querySelectorAll("[data-feedback-key]")) {
+  for (const key of document.querySelectorAll("[data-press-key]")) {
     key.classList.toggle("pressed", key.classList.contains(kind));
   }
   pressShown = setTimeout(() => {
     flash.className = "flash";
     grid.acknowledge(null);
-    for (const key of document.querySelectorAll("[data-feedback-key]")) key.classList.remove("pressed");
+    for (const key of document.querySelectorAll("[data-press-key]")) key.classList.remove("pressed");
   }, PRESS_SHOWN_MS);
 }
 
@@ -271,8 +271,8 @@ document.addEventListener("keydown", (event) => {
   if (state.phase === "control" || !overlay.hidden || state.step < 0 || state.stopped.has(state.phase)) return;
   state.seq += 1;
   const seq = state.seq;
-  connection.sendReliably(`feedback:${seq}`, {
-    type: "feedback", seq, value, key: event.key, code: event.code || null, t, step: state.step, repeat: event.repeat, phase: state.phase,
+  connection.sendReliably(`press:${seq}`, {
+    type: "press", seq, value, key: event.key, code: event.code || null, t, step: state.step, repeat: event.repeat, phase: state.phase,
   });
   if (!event.repeat) showPress(value > 0 ? "reward" : "punish");
 });

@@ -30,7 +30,7 @@ function connect() {
     } else if (m.type === "step") {
       grid.show(m.cell, m.prev, m.action);
       counts.textContent = `step ${m.step} · water ${m.goals}` + (m.steps_left != null ? ` · ${m.steps_left} left` : "");
-    } else if (m.type === "feedback") {
+    } else if (m.type === "press") {
       const item = document.createElement("li");
       const key = m.value > 0 ? root.dataset.rewardKey : root.dataset.punishKey;
       item.textContent = `${m.value > 0 ? "reward" : "punish"} ${key} on step ${m.step}${m.credited ? "" : " (not credited)"}`;

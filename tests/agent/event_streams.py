@@ -12,7 +12,7 @@ import numpy as np
 
 from agent.config import LearnerConfig
 from agent.credit import FinishedStep
-from agent.events import KeyPress, RunEnded, Shown
+from agent.events import Press, RunEnded, Shown
 from agent.gridworld import Task
 from agent.learner import Decision, Learner
 
@@ -24,7 +24,7 @@ class ActionDue:
     kind: str = "act"
 
 
-LearnerEvent = Shown | KeyPress | ActionDue | RunEnded
+LearnerEvent = Shown | Press | ActionDue | RunEnded
 
 
 def event_to_dict(event: LearnerEvent) -> dict[str, Any]:
@@ -34,7 +34,7 @@ def event_to_dict(event: LearnerEvent) -> dict[str, Any]:
 def event_from_dict(data: dict[str, Any]) -> LearnerEvent:
     kinds: dict[str, type[LearnerEvent]] = {
         "shown": Shown,
-        "press": KeyPress,
+        "press": Press,
         "act": ActionDue,
         "end": RunEnded,
     }
@@ -55,8 +55,8 @@ class Transcript:
 def apply(learner: Learner, event: LearnerEvent, transcript: Transcript) -> None:
     if isinstance(event, Shown):
         learner.step_shown(event.step, event.time)
-    elif isinstance(event, KeyPress):
-        learner.key_press(event.seq, event.value, event.time, event.step_on_screen)
+    elif isinstance(event, Press):
+        learner.press(event.seq, event.value, event.time, event.step_on_screen)
     elif isinstance(event, ActionDue):
         decision = learner.act(event.state, event.now)
         transcript.decisions.append(decision)
@@ -108,7 +108,7 @@ def drive(
         for _ in range(int(rng.poisson(0.7))):
             seq += 1
             value = 1.0 if rng.random() < 0.7 else -1.0
-            press = KeyPress(seq, value, shown_at + float(rng.uniform(0.0, duration)), step)
+            press = Press(seq, value, shown_at + float(rng.uniform(0.0, duration)), step)
             if rng.random() < 0.15:
                 held.append(press)
             else:

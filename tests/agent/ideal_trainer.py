@@ -18,7 +18,7 @@ def goals_with_an_ideal_trainer(spec: RunSpec, seed: int) -> int:
         engine.shown(step.step, now)
         seq += 1
         value = 1.0 if step.action in best[state] else -1.0
-        engine.feedback(seq, value, now + REACTION_S, step.step)
+        engine.press(seq, value, now + REACTION_S, step.step)
         now += seconds_to_next_step(step.goal or step.pit)
     engine.end(now)
     return engine.goals

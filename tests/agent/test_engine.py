@@ -12,7 +12,7 @@ from agent.engine import (
     StepTaken,
     StopRule,
 )
-from agent.events import EngineEvent, KeyPress, RunEnded, Shown, StepDue
+from agent.events import EngineEvent, Press, RunEnded, Shown, StepDue
 from agent.gridworld import DOWN, LEFT, RIGHT, UP, TaskSpec
 from agent.replay import replay_run
 
@@ -82,8 +82,8 @@ def scripted_events(engine: LearnerEngine, n: int, seed: int) -> list[EngineEven
             seq += 1
             value = 1.0 if good.get(state) == out.action else -1.0
             t = now + 0.02 + float(rng.uniform(0.15, 0.6))
-            log.append(KeyPress(seq, value, t, out.step))
-            engine.feedback(seq, value, t, out.step)
+            log.append(Press(seq, value, t, out.step))
+            engine.press(seq, value, t, out.step)
         now += 0.8
         if out.end_reason:
             break

@@ -95,7 +95,7 @@ def test_learns_only_from_credited_steps_and_restores_exactly() -> None:
         step = engine.step_due(now)
         engine.shown(step.step, now)
         if k % 3 == 0:  # a press on every third step only
-            engine.feedback(k, 1.0, now + 0.6, step.step)
+            engine.press(k, 1.0, now + 0.6, step.step)
         now += 0.8
     learner = engine.learner
     # 28 steps are finished by the last one's time (the linear model learns 28 samples);
@@ -107,7 +107,7 @@ def test_learns_only_from_credited_steps_and_restores_exactly() -> None:
         step = linear.step_due(now)
         linear.shown(step.step, now)
         if k % 3 == 0:
-            linear.feedback(k, 1.0, now + 0.6, step.step)
+            linear.press(k, 1.0, now + 0.6, step.step)
         now += 0.8
     assert linear.learner.model.updates == 28
     restored = Learner.restore(learner.snapshot())

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from agent.config import DelayConfig, LearnerConfig
-from agent.events import KeyPress, Shown
+from agent.events import Press, Shown
 from agent.gridworld import Task, TaskSpec, make_task
 from agent.learner import Learner
 
@@ -93,7 +93,7 @@ def test_feedback_changes_the_next_choice(loop_maze: Task) -> None:
     s = loop_maze.start
     d = learner.act(s, 0.0)
     learner.step_shown(0, 0.0)
-    learner.key_press(1, -1.0, 0.5, 0)  # punish step 0's action
+    learner.press(1, -1.0, 0.5, 0)  # punish step 0's action
     learner.act(loop_maze.position_after(s, d.action), 0.8)
     learner.step_shown(1, 0.8)
     learner.act(s, 1.3)  # step 0 finished (0.8 + 0.4 ≤ 1.3): its label was -1
@@ -123,7 +123,7 @@ def test_end_of_run_finishes_every_pending_step(loop_maze: Task) -> None:
 
 
 def test_event_dicts_round_trip_and_unknown_kinds_are_refused() -> None:
-    for event in (Shown(1, 2.0), KeyPress(3, -1.0, 2.5, 1), ActionDue(4, None)):
+    for event in (Shown(1, 2.0), Press(3, -1.0, 2.5, 1), ActionDue(4, None)):
         assert event_from_dict(event_to_dict(event)) == event
     with pytest.raises(ValueError):
         event_from_dict({"kind": "teleport"})
@@ -158,8 +158,8 @@ def test_planning_left_pending_while_presses_arrive_equals_planning_at_once(name
             decisions.append(deferred.act(event.state, event.now, plan=False))
         elif isinstance(event, Shown):
             deferred.step_shown(event.step, event.time)
-        elif isinstance(event, KeyPress):
-            deferred.key_press(event.seq, event.value, event.time, event.step_on_screen)
+        elif isinstance(event, Press):
+            deferred.press(event.seq, event.value, event.time, event.step_on_screen)
         else:
             deferred.run_pending_plan()
             deferred.finish(event.time)
@@ -172,7 +172,7 @@ def test_a_pending_plan_must_run_before_the_learner_is_asked_anything_else(
 ) -> None:
     learner = Learner(loop_maze, LearnerConfig(algorithm="avi"), seed=1)
     learner.act(loop_maze.start, 0.0, plan=False)
-    learner.key_press(1, 1.0, 0.5, 0)  # presses may arrive meanwhile
+    learner.press(1, 1.0, 0.5, 0)  # presses may arrive meanwhile
     for ask in (
         lambda: learner.act(loop_maze.start, 0.8),
         lambda: learner.finish(1.0),

@@ -155,7 +155,7 @@ def drive_scripted_run(variant: str, config: LearnerConfig) -> tuple[Learner, li
         while seq < len(presses) and presses[seq][0] < shown:
             time, value, on_screen = presses[seq]
             seq += 1
-            learner.key_press(seq, value, time, on_screen)
+            learner.press(seq, value, time, on_screen)
         decision = learner.act(task.state_of((x, y)), shown, forced=CODE_TO_OURS[code_action])
         assert decision.step == index
         finished += decision.finished

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from agent.events import KeyPress, Paused, Resumed, Shown, StepDue
+from agent.events import Paused, Press, Resumed, Shown, StepDue
 from agent.replay import events_from_log
 
 
@@ -46,7 +46,7 @@ def test_without_pauses_events_follow_their_ordinals() -> None:
     assert kinds(events) == [
         "due", "shown0", "due", "shown1", "press1", "due", "shown2", "due", "shown3",
     ]  # fmt: skip
-    assert events[4] == KeyPress(1, 1.0, 101.7, 1)
+    assert events[4] == Press(1, 1.0, 101.7, 1)
     assert events[0] == StepDue(100.0) and events[1] == Shown(0, 100.5)
 
 

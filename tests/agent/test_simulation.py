@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agent.events import KeyPress, RunEnded, Shown, StepDue
+from agent.events import Press, RunEnded, Shown, StepDue
 from agent.presets import get_preset
 from agent.replay import replay_run
 from agent.simulation import simulate_session
@@ -51,7 +51,7 @@ def test_events_come_in_a_live_servers_order() -> None:
         elif isinstance(event, Shown):
             shown[event.step] = event.time
             assert 0.004 <= event.time - last_time <= 0.030
-        elif isinstance(event, KeyPress):
+        elif isinstance(event, Press):
             # delivered before the next step is due, naming the step on screen at the time
             assert event.time < last_time + interval + 1e-9
             assert shown[event.step_on_screen] <= event.time
@@ -86,7 +86,7 @@ def test_a_participant_who_leaves_pauses_the_run() -> None:
     interval = seconds_to_next_step(session.steps[20].goal or session.steps[20].pit)
     assert resumed.time is not None and due[21] == resumed.time + interval
     # a hidden page takes no keys; presses on either side of the absence are kept
-    presses = [e.time for e in session.events if isinstance(e, KeyPress)]
+    presses = [e.time for e in session.events if isinstance(e, Press)]
     assert not [t for t in presses if paused.time <= t < resumed.time]
     # the replay sees the same timeline and ends where the simulation did
     engine, outputs = replay_run(spec, 8, session.events)

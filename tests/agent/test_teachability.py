@@ -62,7 +62,7 @@ def test_as_run_credit_loses_the_ideal_trainers_punishment_of_the_pit() -> None:
         assert task.env_next[above_pit, down] == task.pit
         learner.act(above_pit, 10.0, forced=down)
         learner.step_shown(0, 10.0)
-        learner.key_press(1, -1.0, 10.0 + REACTION_S, 0)
+        learner.press(1, -1.0, 10.0 + REACTION_S, 0)
         after_pit = 10.0 + seconds_to_next_step(True)
         learner.act(task.start, after_pit, forced=0)
         learner.step_shown(1, after_pit)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from agent.credit import FinishedStep
-from agent.events import KeyPress, StepDue
+from agent.events import Press, StepDue
 from agent.presets import get_preset
 from agent.simulation import simulate_session
 from agent.timing import STEP_S, seconds_to_next_step, seconds_to_start_drawn
@@ -28,7 +28,7 @@ def test_the_move_into_the_water_stays_on_screen_2_6_s_and_the_start_shows_at_1_
 
 def goal_moves_of(
     credit: str,
-) -> tuple[list[FinishedStep], list[KeyPress], list[FinishedStep]]:
+) -> tuple[list[FinishedStep], list[Press], list[FinishedStep]]:
     """A simulated continuing session's moves into the water, finished, its presses, and
     every step it finished."""
     spec = get_preset("local-bias").conditions[0].run
@@ -48,7 +48,7 @@ def goal_moves_of(
     for goal in goals:
         assert goal.start is not None and goal.end is not None
         assert goal.end - goal.start == pytest.approx(2.6, abs=0.03)  # display latency
-    presses = [e for e in session.events if isinstance(e, KeyPress)]
+    presses = [e for e in session.events if isinstance(e, Press)]
     return goals, presses, list(finished.values())
 
 

@@ -35,7 +35,7 @@ def experiment(slug: str, preset: str, condition: str, runs: list[list[tuple[int
         "experiments": [{"id": 1, "slug": slug, "name": slug, "preset": preset}],
         "conditions": [{"id": 1, "name": condition, "algorithm": "vi", "gamma": 0.99,
                         "episodic": False, "pit": False, "max_goals": 10}],
-        "participants": [], "runs": [], "steps": [], "feedback": [],
+        "participants": [], "runs": [], "steps": [], "presses": [],
     }  # fmt: skip
     for i, episodes in enumerate(runs, start=1):
         rows["participants"].append(
@@ -47,7 +47,7 @@ def experiment(slug: str, preset: str, condition: str, runs: list[list[tuple[int
         )  # fmt: skip
         steps = steps_for(i, episodes)
         rows["steps"] += steps
-        rows["feedback"] += [
+        rows["presses"] += [
             {"run_id": i, "seq": k, "value": 1.0, "step_on_screen": k, "auto_repeat": False}
             for k in range(len(steps))
         ]

@@ -39,7 +39,7 @@ def test_database_aggregates_equal_the_logs_rows(database_url: str) -> None:
     rows = load_from_db(database_url, slug)
     summarised = load_from_db(database_url, slug, for_analysis=True)
     assert "steps" not in summarised.rows and "credits" not in summarised.rows
-    expected = RunLogs.from_rows(rows["steps"], rows["feedback"])
+    expected = RunLogs.from_rows(rows["steps"], rows["presses"])
     runs = [r["id"] for r in rows["runs"]]
     assert runs
     for run in runs:
@@ -54,4 +54,4 @@ def test_database_aggregates_equal_the_logs_rows(database_url: str) -> None:
     assert any(varied)  # and runs whose median comes from the histogram
     steps, presses = summarised.run_rows(runs[0])
     assert [s["index"] for s in steps] == list(range(len(steps)))
-    assert presses == [f for f in rows["feedback"] if f["run_id"] == runs[0]]
+    assert presses == [f for f in rows["presses"] if f["run_id"] == runs[0]]

@@ -51,7 +51,7 @@ def tables(
         "participants": [],
         "runs": [],
         "steps": [],
-        "feedback": [],
+        "presses": [],
     }
     for i, (extra, episodes, feedback, end_reason) in enumerate(participants, start=1):
         rows["participants"].append(
@@ -68,7 +68,7 @@ def tables(
                 }
             )
             rows["steps"] += steps_for(i, episodes)
-            rows["feedback"] += [{**f, "run_id": i} for f in feedback]
+            rows["presses"] += [{**f, "run_id": i} for f in feedback]
     return Tables(rows)
 
 

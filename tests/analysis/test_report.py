@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 
+from analysis.data import load_from_db, load_from_export
 from kermitbot.cli.analysis import main as analysis_main
 from kermitbot.simulation.study import simulate_experiment
 from kermitbot.study.database import Database, upgrade_schema
@@ -161,7 +162,7 @@ def test_report_from_an_export_equals_the_report_from_the_database(
     )
     assert {p.name for p in export.iterdir()} >= {
         "steps.csv",
-        "feedback.csv",
+        "presses.csv",
         "credits.csv",
         "runs.csv",
     }
@@ -190,6 +191,12 @@ def test_report_from_an_export_equals_the_report_from_the_database(
     assert (from_db / "participants.csv").read_text() == (
         from_export / "participants.csv"
     ).read_text()
+    # an export written before schema revision 0007 (feedback.csv, credits.feedback_seq)
+    (export / "presses.csv").rename(export / "feedback.csv")
+    credits = (export / "credits.csv").read_text()
+    assert credits.startswith("id,run_id,press_seq,")
+    (export / "credits.csv").write_text(credits.replace("press_seq", "feedback_seq", 1))
+    assert load_from_export(export).rows == load_from_db(database_url, slug).rows
 
 
 def test_unknown_experiment_and_bad_export_are_clear_errors(

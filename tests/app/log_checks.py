@@ -10,13 +10,13 @@ from agent.engine import LearnerEngine, RunFinished, StepTaken
 from agent.replay import credits_of, replay_log
 from app.live.runs import as_row, rebuild
 from kermitbot.clients.bots import BotResult
-from kermitbot.study.models import Credit, Feedback, Participant, Run, SessionEvent, Step
+from kermitbot.study.models import Credit, Participant, Press, Run, SessionEvent, Step
 
 
 def stored_credits(session: Session, run: Run) -> dict[tuple[int, int], float]:
     """{(press seq, step): share} as the live server stored them."""
     rows = session.scalars(select(Credit).where(Credit.run_id == run.id))
-    return {(c.feedback_seq, c.step_index): c.share for c in rows}
+    return {(c.press_seq, c.step_index): c.share for c in rows}
 
 
 def replay_stored(
@@ -25,7 +25,7 @@ def replay_stored(
     """A fresh replay of a finished run from its logged rows, its pauses included
     (``agent.replay.replay_log``)."""
     steps = session.scalars(select(Step).where(Step.run_id == run.id).order_by(Step.index))
-    presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id))
+    presses = session.scalars(select(Press).where(Press.run_id == run.id))
     pauses = session.scalars(
         select(SessionEvent)
         .where(SessionEvent.run_id == run.id, SessionEvent.kind.in_(("pause", "resume")))
@@ -52,7 +52,7 @@ def assert_nothing_lost(session: Session, result: BotResult, training_steps: int
     stored_presses = {
         f.seq
         for f in session.scalars(
-            select(Feedback).where(Feedback.run_id.in_([r.id for r in runs.values()]))
+            select(Press).where(Press.run_id.in_([r.id for r in runs.values()]))
         )
     }
     shown = {
@@ -64,7 +64,7 @@ def assert_nothing_lost(session: Session, result: BotResult, training_steps: int
     }
     for key in result.acknowledged:  # nothing acknowledged is missing
         kind, *rest = key.split(":")
-        if kind == "feedback":
+        if kind == "press":
             assert int(rest[0]) in stored_presses, key
         else:
             assert (rest[0], int(rest[1])) in shown, key

@@ -21,8 +21,8 @@ from kermitbot.study.models import (
     AuditEntry,
     Condition,
     Experiment,
-    Feedback,
     Participant,
+    Press,
     Run,
     Step,
 )
@@ -296,7 +296,7 @@ def test_watching_a_session_live(client: TestClient) -> None:
             step = trainer.until("step")
             ws.send_json(
                 {
-                    "type": "feedback",
+                    "type": "press",
                     "seq": 500,
                     "value": 1,
                     "key": "/",
@@ -306,9 +306,9 @@ def test_watching_a_session_live(client: TestClient) -> None:
                 }
             )
             seen = [watch.receive_json()]
-            while not (seen[-1]["type"] == "feedback" and seen[-1]["credited"]) and len(seen) < 100:
+            while not (seen[-1]["type"] == "press" and seen[-1]["credited"]) and len(seen) < 100:
                 seen.append(watch.receive_json())  # (a late report of the practice may come first)
-            assert {m["type"] for m in seen} == {"step", "feedback"}
+            assert {m["type"] for m in seen} == {"step", "press"}
             press = seen[-1]
             assert press["value"] == 1 and press["credited"] is True
         assert hello["phase"] == "training"
@@ -325,7 +325,7 @@ def test_exports_report_and_deleting_a_participant(client: TestClient) -> None:
         trainer.train()
     bundle = zipfile.ZipFile(io.BytesIO(client.get("/admin/experiments/short/export.zip").content))
     names = set(bundle.namelist())
-    assert {"short/steps.csv", "short/feedback.csv", "short/participants.csv"} <= names
+    assert {"short/steps.csv", "short/presses.csv", "short/participants.csv"} <= names
     steps_csv = bundle.read("short/steps.csv").decode().splitlines()
     assert len(steps_csv) == 1 + 38 + 4 + 8  # header + control + practice + training
     data = json.loads(client.get("/admin/experiments/short/export.json").content)
@@ -348,7 +348,7 @@ def test_exports_report_and_deleting_a_participant(client: TestClient) -> None:
     assert client.post(f"/admin/participants/{pid}/delete", data={"csrf": csrf}).status_code == 200
     with services(client).db.session() as db:
         assert db.get(Participant, pid) is None
-        for model in (Run, Step, Feedback):
+        for model in (Run, Step, Press):
             assert db.scalar(select(func.count()).select_from(model)) == 0
         entry = db.scalar(select(AuditEntry).where(AuditEntry.action == "participant-deleted"))
         assert entry is not None and entry.detail == {"participant_id": pid}

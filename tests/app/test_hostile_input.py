@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from sqlalchemy import func, select
 
 from app.main import create_app
-from kermitbot.study.models import Feedback, Run, SessionEvent, Step
+from kermitbot.study.models import Press, Run, SessionEvent, Step
 from tests.app.live_helpers import wait_for_event
 from tests.app.settings_for_tests import make_settings
 
@@ -29,7 +29,7 @@ json_values = st.recursive(
     max_leaves=12,
 )
 message_like = st.fixed_dictionaries(
-    {"type": st.sampled_from(["feedback", "shown", "move", "ping", "visibility", "ready", "nope"])},
+    {"type": st.sampled_from(["press", "shown", "move", "ping", "visibility", "ready", "nope"])},
     optional={
         "seq": json_values, "value": json_values, "key": json_values, "t": json_values,
         "step": json_values, "repeat": json_values, "phase": json_values, "action": json_values,
@@ -69,14 +69,14 @@ def test_a_flood_of_presses_is_throttled_recorded_and_not_credited(sqlite_url: s
             ws.send_json({"type": "ready"})
             step = trainer.until("step")
             for seq in range(1000, 3000):
-                press = {"type": "feedback", "seq": seq, "value": 1, "key": "/", "t": 5.0}
+                press = {"type": "press", "seq": seq, "value": 1, "key": "/", "t": 5.0}
                 ws.send_json({**press, "step": step["step"], "phase": "training"})
             assert trainer.until("error")["code"] == "rate-limited"
         with services(client).db.session() as db:
-            flood = Feedback.seq >= 1000
-            stored = db.scalar(select(func.count()).select_from(Feedback).where(flood))
+            flood = Press.seq >= 1000
+            stored = db.scalar(select(func.count()).select_from(Press).where(flood))
             first, last = db.execute(
-                select(func.min(Feedback.server_time), func.max(Feedback.server_time)).where(flood)
+                select(func.min(Press.server_time), func.max(Press.server_time)).where(flood)
             ).one()
             # The server reads the flood after the client has sent it, so bound what it let
             # through by its own clock: the burst plus what the bucket refilled meanwhile.
@@ -146,7 +146,7 @@ def test_values_the_database_cannot_store_are_refused_and_the_socket_stays(
         trainer.until("hello")
         ws.send_json({"type": "ready"})
         step = trainer.until("step")
-        press = {"type": "feedback", "seq": 900_001, "value": 1, "t": 2.0, "step": step["step"]}
+        press = {"type": "press", "seq": 900_001, "value": 1, "t": 2.0, "step": step["step"]}
         ws.send_json({**press, "key": "\x00"})
         assert trainer.until("error")["code"] == "invalid"
         ws.send_json({**press, "key": "/"})  # the same socket goes on working
@@ -155,7 +155,7 @@ def test_values_the_database_cannot_store_are_refused_and_the_socket_stays(
     with services(client).db.session() as db:
         mine = select(Run.id).where(Run.participant_id == participant(db, token).id)
         keys = db.scalars(
-            select(Feedback.key).where(Feedback.seq == 900_001, Feedback.run_id.in_(mine))
+            select(Press.key).where(Press.seq == 900_001, Press.run_id.in_(mine))
         ).all()
         assert keys == ["/"]
 
@@ -164,15 +164,15 @@ def row_counts(client: TestClient) -> dict[str, int]:
     with services(client).db.session() as db:
         return {
             table.__tablename__: db.scalar(select(func.count()).select_from(table)) or 0
-            for table in (Run, Step, Feedback, SessionEvent)
+            for table in (Run, Step, Press, SessionEvent)
         }
 
 
 def feedback_by_participant(client: TestClient) -> dict[int, int]:
     with services(client).db.session() as db:
         rows = db.execute(
-            select(Run.participant_id, func.count(Feedback.id))
-            .join(Feedback, Feedback.run_id == Run.id)
+            select(Run.participant_id, func.count(Press.id))
+            .join(Press, Press.run_id == Run.id)
             .group_by(Run.participant_id)
         ).all()
     return {pid: count for pid, count in rows}

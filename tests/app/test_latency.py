@@ -20,7 +20,7 @@ from kermitbot.harness.latency_client import ClientLog, ScriptedParticipant, cre
 from kermitbot.harness.live_server import live_server
 from kermitbot.harness.tcp_proxy import tcp_proxy
 from kermitbot.study.experiments import create_experiment
-from kermitbot.study.models import Feedback, Participant, Run, SessionEvent, Step
+from kermitbot.study.models import Participant, Press, Run, SessionEvent, Step
 from tests.app.log_checks import replayed_credits, stored_credits
 
 LATENCY_S, JITTER_S = 0.15, 0.06
@@ -37,7 +37,7 @@ def check_run(session: Session, name: str, phase: str, log: ClientLog) -> None:
     assert run.end_participant_time == log.stopped  # the run ended when the page stopped
     shown = session.execute(select(Step.index, Step.shown_time).where(Step.run_id == run.id))
     assert {index: t for index, t in shown} == log.shown
-    presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id)).all()
+    presses = session.scalars(select(Press).where(Press.run_id == run.id)).all()
     assert {f.seq: (f.participant_time, f.value) for f in presses} == log.presses
     assert all(f.ordinal is not None for f in presses)  # every press reached the learner
     # Times are epoch seconds (float64 steps of 0.24 µs), so two correct computations of a

@@ -17,11 +17,12 @@ from agent.config import LearnerConfig
 from agent.engine import LearnerEngine, RunSpec, StopRule
 from agent.gridworld import ACTIONS, Task, TaskSpec, make_task, optimal_actions
 from agent.presets import ConditionSpec
+from app.live.protocol import PROTOCOL_VERSION
 from app.live.runs import rebuild
 from app.live.schedule import Moment, StepSchedule
 from app.main import create_app
 from app.settings import Settings
-from kermitbot.study.models import Assignment, Credit, Feedback, Run, SessionEvent, Step
+from kermitbot.study.models import Assignment, Credit, Press, Run, SessionEvent, Step
 from tests.app.live_helpers import start, wait_for_event
 from tests.app.settings_for_tests import make_settings
 
@@ -65,14 +66,12 @@ def test_whole_journey_is_recorded(client: TestClient) -> None:
         steps = db.scalars(select(Step).where(Step.run_id == train.id).order_by(Step.index)).all()
         assert [s.index for s in steps] == list(range(12))
         assert all(s.shown_time is not None for s in steps)
-        presses = db.scalars(select(Feedback).where(Feedback.run_id == train.id)).all()
+        presses = db.scalars(select(Press).where(Press.run_id == train.id)).all()
         assert len(presses) == 6 and all(f.participant_time > 1e9 for f in presses)
         full_credit = 0
         for press in presses:
             shares = db.scalars(
-                select(Credit.share).where(
-                    Credit.run_id == train.id, Credit.feedback_seq == press.seq
-                )
+                select(Credit.share).where(Credit.run_id == train.id, Credit.press_seq == press.seq)
             ).all()
             if press.ordinal is None:
                 # This fake trainer's clock runs 80 times faster than the server's 10 ms steps;
@@ -132,7 +131,7 @@ def test_bad_messages_get_error_replies_are_recorded_and_the_run_goes_on(
         assert trainer.until("error")["code"] == "too-large"
         ws.send_bytes(b'{"type": 7}')
         assert trainer.until("error")["code"] == "invalid"
-        ws.send_json({"type": "feedback", "seq": 1, "value": 1, "key": "/", "t": 1.0, "step": 0})
+        ws.send_json({"type": "press", "seq": 1, "value": 1, "key": "/", "t": 1.0, "step": 0})
         assert trainer.until("error")["code"] == "out-of-phase"  # no learning while driving
         ws.send_json({"type": "move", "action": "left"})
         assert trainer.until("error")["code"] == "paused"  # Start not pressed yet
@@ -154,6 +153,19 @@ def test_bad_messages_get_error_replies_are_recorded_and_the_run_goes_on(
         ]
 
 
+def test_a_page_of_the_earlier_protocol_is_sent_to_reload_itself(client: TestClient) -> None:
+    token = start(client)
+    with client.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        assert trainer.until("hello")["v"] == PROTOCOL_VERSION == 2
+        old = {"v": 1, "type": "feedback", "seq": 1, "value": 1, "key": "/", "t": 1.0, "step": 0}
+        ws.send_json(old)
+        assert trainer.until("error")["code"] == "old-page"
+        assert trainer.until("redirect")["url"] == f"/p/{token}"  # the page, loaded afresh
+        ws.send_json({"v": PROTOCOL_VERSION, "type": "ping", "id": 1, "t": 2.0})
+        assert trainer.until("pong")["id"] == 1  # the socket and the session go on
+
+
 def test_duplicate_and_auto_repeat_presses(client: TestClient) -> None:
     token = start(client, max_steps=6)
     with client.websocket_connect(f"/ws/{token}") as ws:
@@ -164,7 +176,7 @@ def test_duplicate_and_auto_repeat_presses(client: TestClient) -> None:
         ws.send_json({"type": "ready"})
         step = trainer.until("step")
         press = {
-            "type": "feedback",
+            "type": "press",
             "seq": 900,
             "value": 1,
             "key": "/",
@@ -181,14 +193,14 @@ def test_duplicate_and_auto_repeat_presses(client: TestClient) -> None:
         trainer.until("run_end")
     with services(client).db.session() as db:
         rows = db.scalars(
-            select(Feedback).join(Run).where(Run.phase == "training").order_by(Feedback.seq)
+            select(Press).join(Run).where(Run.phase == "training").order_by(Press.seq)
         ).all()
         assert [(f.seq, f.auto_repeat, f.ordinal is None) for f in rows] == [
             (900, False, False),
             (901, True, True),
         ]
         repeat_credit = db.scalar(
-            select(func.count()).select_from(Credit).where(Credit.feedback_seq == 901)
+            select(func.count()).select_from(Credit).where(Credit.press_seq == 901)
         )
         assert repeat_credit == 0
 
@@ -457,7 +469,11 @@ def test_unknown_token_and_finished_participant_sockets(client: TestClient) -> N
     create_short_experiment(client)
     token = enter(client, "short", PROLIFIC_PID="early")
     with client.websocket_connect(f"/ws/{token}") as ws:
-        assert ws.receive_json() == {"v": 1, "type": "redirect", "url": f"/p/{token}"}
+        assert ws.receive_json() == {
+            "v": PROTOCOL_VERSION,
+            "type": "redirect",
+            "url": f"/p/{token}",
+        }
 
 
 def test_late_reports_of_the_previous_phase_land_in_its_own_run(client: TestClient) -> None:
@@ -473,7 +489,7 @@ def test_late_reports_of_the_previous_phase_land_in_its_own_run(client: TestClie
         late = steps[-1]
         ws.send_json({"type": "shown", "step": late["step"], "t": 9.0, "phase": "practice"})
         press = {
-            "type": "feedback",
+            "type": "press",
             "seq": 77,
             "value": -1,
             "key": "z",
@@ -490,7 +506,7 @@ def test_late_reports_of_the_previous_phase_land_in_its_own_run(client: TestClie
         assert practice is not None
         step = db.scalar(select(Step).where(Step.run_id == practice.id, Step.index == late["step"]))
         assert step is not None and step.shown_time == 9.0
-        kept = db.scalar(select(Feedback).where(Feedback.seq == 77))
+        kept = db.scalar(select(Press).where(Press.seq == 77))
         assert (
             kept is not None and kept.run_id == practice.id and kept.ordinal is None
         )  # not credited

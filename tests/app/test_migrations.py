@@ -18,7 +18,7 @@ def test_the_upgraded_schema_is_the_models_schema(database_url: str) -> None:
         with engine.connect() as connection:
             context = MigrationContext.configure(connection, opts={"compare_type": True})
             differences = compare_metadata(context, Base.metadata)
-            assert inspect(connection).has_table("feedback")
+            assert inspect(connection).has_table("presses")
     finally:
         engine.dispose()
     assert differences == []

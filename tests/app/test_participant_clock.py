@@ -6,7 +6,7 @@ from __future__ import annotations
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
-from kermitbot.study.models import Credit, Feedback, Run, SessionEvent, Step
+from kermitbot.study.models import Credit, Press, Run, SessionEvent, Step
 from tests.app.live_helpers import T0, in_training
 
 from .factories import participant, services
@@ -35,7 +35,7 @@ def test_steps_finish_on_a_clock_report_and_never_on_a_guess(database_url: str) 
         ws.send_json({"type": "shown", "step": 0, "t": T0, "phase": "training"})
         assert trainer.until("step")["step"] == 1
         ws.send_json({"type": "shown", "step": 1, "t": T0 + 0.8, "phase": "training"})
-        press = {"type": "feedback", "seq": 1, "value": 1, "key": "/", "step": 1}
+        press = {"type": "press", "seq": 1, "value": 1, "key": "/", "step": 1}
         ws.send_json({**press, "t": T0 + 1.0, "phase": "training"})
         ws.send_json({"type": "clock", "t": T0 + 1.25, "phase": "training"})
         while trainer.until("step")["step"] < 5:
@@ -67,21 +67,21 @@ def test_a_press_between_stop_and_stopped_is_credited_and_the_run_ends_at_stoppe
             ws.send_json({"type": "shown", "step": k, "t": T0 + 0.8 * k, "phase": "training"})
         assert trainer.until("stop")["phase"] == "training"
         # the trainer celebrates just as the run ends: the press is on the wire meanwhile
-        press = {"type": "feedback", "seq": 1, "value": 1, "key": "/", "step": 2}
+        press = {"type": "press", "seq": 1, "value": 1, "key": "/", "step": 2}
         ws.send_json({**press, "t": T0 + 2.3, "phase": "training"})
         ws.send_json({"type": "stopped", "t": T0 + 2.35, "phase": "training"})
         end = trainer.until("run_end")
         assert end["phase"] == "training" and end["reason"] == "steps"
         run = training_run(client, token)
         with services(client).db.session() as session:
-            stored = session.scalar(select(Feedback).where(Feedback.run_id == run.id))
+            stored = session.scalar(select(Press).where(Press.run_id == run.id))
             assert stored is not None and stored.ordinal is not None  # given to the learner
             credits = session.scalars(select(Credit).where(Credit.run_id == run.id)).all()
         kinds = event_kinds(client)
     assert run.end_participant_time == T0 + 2.35
     # by hand: [T0 + 1.9, T0 + 2.15] ∩ step 1 [T0 + 0.8, T0 + 1.6) is empty; ∩ step 2
     # [T0 + 1.6, T0 + 2.35) is all of it
-    assert [(c.feedback_seq, c.step_index) for c in credits] == [(1, 2)]
+    assert [(c.press_seq, c.step_index) for c in credits] == [(1, 2)]
     assert abs(credits[0].share - 1.0) < 1e-6
     assert "stop-unconfirmed" not in kinds
 
@@ -136,7 +136,7 @@ def test_a_press_stamped_before_a_finished_step_is_recorded_as_late(database_url
         ws.send_json({"type": "clock", "t": T0 + 1.3, "phase": "training"})
         trainer.until("step")  # chosen after the report: step 0 is finished
         trainer.until("step")
-        press = {"type": "feedback", "seq": 1, "value": 1, "key": "/", "step": 0}
+        press = {"type": "press", "seq": 1, "value": 1, "key": "/", "step": 0}
         ws.send_json({**press, "t": T0 + 0.5, "phase": "training"})  # a frozen page's press
         while "seq" not in (ack := trainer.until("ack")):
             pass

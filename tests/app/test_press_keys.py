@@ -7,7 +7,7 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
-from kermitbot.study.models import Experiment, Feedback, Participant
+from kermitbot.study.models import Experiment, Participant, Press
 from kermitbot.study.press_keys import PressKeys, keys_of
 
 from .factories import create_short_experiment, enter, log_in, services, to_control
@@ -65,5 +65,5 @@ def test_a_press_is_stored_with_the_key_typed_and_the_physical_key(client: TestC
         trainer.through_practice()
         trainer.train(max_steps=4, press_every=1)
     with services(client).db.session() as db:
-        stored = {(f.key, f.code, f.value) for f in db.scalars(select(Feedback))}
+        stored = {(f.key, f.code, f.value) for f in db.scalars(select(Press))}
     assert stored <= {("/", "Slash", 1.0), ("z", "KeyZ", -1.0)} and stored

@@ -2,14 +2,14 @@ from __future__ import annotations
 
 import pytest
 
-from app.live.protocol import FeedbackMsg, ProtocolError, ShownMsg, parse_client_message
+from app.live.protocol import PressMsg, ProtocolError, ShownMsg, parse_client_message
 
 
 def test_valid_messages_parse_and_integer_times_are_accepted() -> None:
     msg = parse_client_message(
-        '{"v":1,"type":"feedback","seq":3,"value":-1,"key":"z","t":1700000000,"step":4}', 4096
+        '{"v":2,"type":"press","seq":3,"value":-1,"key":"z","t":1700000000,"step":4}', 4096
     )
-    assert isinstance(msg, FeedbackMsg) and msg.value == -1 and msg.t == 1700000000
+    assert isinstance(msg, PressMsg) and msg.value == -1 and msg.t == 1700000000
     assert isinstance(parse_client_message('{"type":"shown","step":0,"t":1.5}', 4096), ShownMsg)
 
 
@@ -19,13 +19,16 @@ def test_valid_messages_parse_and_integer_times_are_accepted() -> None:
         ("not json", "bad-json"),
         ("[1, 2]", "bad-message"),
         ('{"type":"teleport"}', "invalid"),
-        ('{"type":"feedback","seq":1,"value":5,"key":"/","t":1,"step":0}', "invalid"),
-        ('{"type":"feedback","seq":"1","value":1,"key":"/","t":1,"step":0}', "invalid"),
+        ('{"type":"press","seq":1,"value":5,"key":"/","t":1,"step":0}', "invalid"),
+        ('{"type":"press","seq":"1","value":1,"key":"/","t":1,"step":0}', "invalid"),
         ('{"type":"shown","step":-3,"t":1}', "invalid"),
         ('{"type":"shown","step":1,"t":1,"extra":true}', "invalid"),
         ('{"type":"ping","id":1,"t":NaN}', "bad-json"),  # NaN is not JSON
         ('{"type":"ping","id":1,"t":1e999}', "bad-json"),  # nor is infinity
         ('{"type":"ready"' + " " * 5000 + "}", "too-large"),
+        # a page loaded before protocol 2, whose presses were "feedback"
+        ('{"v":1,"type":"feedback","seq":1,"value":1,"key":"/","t":1,"step":0}', "old-page"),
+        ('{"v":"2","type":"ready"}', "old-page"),
     ],
 )
 def test_bad_messages_are_refused_with_a_code(raw: str, code: str) -> None:

@@ -13,8 +13,8 @@ from sqlalchemy.exc import OperationalError
 
 from agent.engine import LearnerEngine
 from app.live.recorder import DriverStatements, Rows
-from app.live.runs import FEEDBACK_INSERT, SHOWN_UPDATE, STEP_INSERT, rebuild
-from kermitbot.study.models import Credit, Feedback, Run, Step
+from app.live.runs import PRESS_INSERT, SHOWN_UPDATE, STEP_INSERT, rebuild
+from kermitbot.study.models import Credit, Press, Run, Step
 from tests.app.live_helpers import T0, in_training
 
 from .factories import participant, services
@@ -30,7 +30,7 @@ class FailingWrites:
     def __init__(
         self,
         monkeypatch: pytest.MonkeyPatch,
-        statements: Sequence[object] = (FEEDBACK_INSERT, SHOWN_UPDATE),
+        statements: Sequence[object] = (PRESS_INSERT, SHOWN_UPDATE),
     ) -> None:
         self.on = False
         self.failed = 0
@@ -54,7 +54,7 @@ def test_a_failed_press_or_report_is_stored_once_when_sent_again(
 ) -> None:
     failing = FailingWrites(monkeypatch)
     with in_training(database_url, steps=4) as (client, token, ws, trainer):
-        press = {"type": "feedback", "value": 1, "key": "/", "phase": "training"}
+        press = {"type": "press", "value": 1, "key": "/", "phase": "training"}
         assert trainer.until("step")["step"] == 0
         ws.send_json({"type": "shown", "step": 0, "t": T0, "phase": "training"})
         assert trainer.until("step")["step"] == 1
@@ -80,7 +80,7 @@ def test_a_failed_press_or_report_is_stored_once_when_sent_again(
                 select(Run).where(Run.participant_id == p.id, Run.phase == "training")
             )
             assert run is not None
-            presses = session.scalars(select(Feedback).where(Feedback.run_id == run.id)).all()
+            presses = session.scalars(select(Press).where(Press.run_id == run.id)).all()
             assert [(f.seq, f.ordinal is not None) for f in presses] == [(SEQ, True)]
             rows = session.execute(select(Step.index, Step.shown_time).where(Step.run_id == run.id))
             shown_times = {index: t for index, t in rows}

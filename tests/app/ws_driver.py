@@ -123,7 +123,7 @@ class Trainer:
                     value = judge(message)
                 self.seq += 1
                 self.ws.send_json(
-                    client.feedback(self.seq, value, shown + 0.5, message["step"], phase)
+                    client.press(self.seq, value, shown + 0.5, message["step"], phase)
                 )
             if max_steps is not None and count >= max_steps:
                 return message

@@ -11,7 +11,7 @@ from sqlalchemy import select
 
 from kermitbot.harness.browser import drive_to_the_water_twice, launch
 from kermitbot.study.database import Database
-from kermitbot.study.models import Experiment, Feedback, Participant, Refusal, Run
+from kermitbot.study.models import Experiment, Participant, Press, Refusal, Run
 from tests.e2e.study_server import StudyServer
 
 pytestmark = pytest.mark.browser
@@ -84,7 +84,7 @@ def test_a_german_participant_on_a_german_layout(server: StudyServer) -> None:
     with db.session() as session:
         practice = session.scalar(select(Run).where(Run.phase == "practice"))
         assert practice is not None
-        presses = session.scalars(select(Feedback).where(Feedback.run_id == practice.id)).all()
+        presses = session.scalars(select(Press).where(Press.run_id == practice.id)).all()
         assert [(f.key, f.code, f.value) for f in presses] == [
             ("-", "Slash", 1.0),
             ("y", "KeyZ", -1.0),

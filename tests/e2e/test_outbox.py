@@ -73,7 +73,7 @@ def test_the_outbox_is_sent_again_paced(page_url: str) -> None:
             """() => {
               window.socket.readyState = 3;
               for (let seq = 1; seq <= 40; seq++)
-                window.connection.sendReliably(`feedback:${seq}`, {type: "feedback", seq});
+                window.connection.sendReliably(`press:${seq}`, {type: "press", seq});
             }"""
         )
         assert page.evaluate("window.sent.length") == 0
@@ -101,7 +101,7 @@ def test_the_outbox_is_sent_again_paced(page_url: str) -> None:
               window.sent = [];
               for (let seq = 1; seq <= 40; seq++)
                 window.socket.emit("message", {data: JSON.stringify({type: "ack", seq})});
-              window.connection.sendReliably("feedback:99", {type: "feedback", seq: 99});
+              window.connection.sendReliably("press:99", {type: "press", seq: 99});
             }"""
         )
         page.wait_for_timeout(1000 * RESEND_AFTER_S * 1.6 + 500)

@@ -11,8 +11,8 @@ from kermitbot.harness.browser import ARROWS, launch
 from kermitbot.study.database import Database
 from kermitbot.study.models import (
     Credit,
-    Feedback,
     Participant,
+    Press,
     Run,
     SessionEvent,
     Step,
@@ -92,7 +92,7 @@ def test_participant_completes_the_study_in_chromium(server: StudyServer) -> Non
         shown = [s.shown_time for s in steps if s.shown_time is not None]
         assert len(shown) == TRAINING_STEPS
         assert all(started - 5 < t < time.time() + 5 for t in shown)  # the browser's clock
-        logged = session.scalars(select(Feedback).where(Feedback.run_id == training.id)).all()
+        logged = session.scalars(select(Press).where(Press.run_id == training.id)).all()
         assert len(logged) >= 5 and {f.value for f in logged} == {1.0, -1.0}
         assert {f.key for f in logged} == {"/", "z"}
         assert all(started - 5 < f.participant_time < time.time() + 5 for f in logged)
@@ -105,9 +105,7 @@ def test_participant_completes_the_study_in_chromium(server: StudyServer) -> Non
         reported = set(shown) | {f.participant_time for f in logged}
         assert any(s.participant_now not in reported for s in steps if s.participant_now)
         credited = session.scalar(
-            select(func.count(func.distinct(Credit.feedback_seq))).where(
-                Credit.run_id == training.id
-            )
+            select(func.count(func.distinct(Credit.press_seq))).where(Credit.run_id == training.id)
         )
         assert credited is not None and credited >= len(logged) - 2
         assert session.scalar(select(func.count()).select_from(SurveyAnswer)) == 3

@@ -77,7 +77,7 @@ def visible_ids(page: Any, ids: list[str]) -> set[str]:
 
 
 def visible_feedback_keys(page: Any) -> int:
-    keys = page.locator("[data-feedback-key]")
+    keys = page.locator("[data-press-key]")
     return sum(keys.nth(i).is_visible() for i in range(keys.count()))
 
 

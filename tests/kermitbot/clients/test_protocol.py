@@ -11,8 +11,8 @@ from pydantic import BaseModel
 from app.live.protocol import (
     ClientMessage,
     CloseCode,
-    FeedbackMsg,
     PingMsg,
+    PressMsg,
     ShownMsg,
     parse_client_message,
 )
@@ -23,8 +23,8 @@ BUILT = [
     client.ready(),
     client.move("left"),
     client.shown(3, 12.5, "training"),
-    client.feedback(7, -1, 13.0, 3, "practice"),
-    client.feedback(8, 1, 13.2, 3, "practice", repeat=True),
+    client.press(7, -1, 13.0, 3, "practice"),
+    client.press(8, 1, 13.2, 3, "practice", repeat=True),
     client.clock(14.0, "training"),
     client.stopped(15.0, "training"),
     client.ping(1, 16.0, rtt_ms=42.0),
@@ -49,8 +49,8 @@ def _models() -> tuple[type[BaseModel], ...]:
 
 
 def test_the_fields_are_the_ones_named() -> None:
-    press = parse_client_message(orjson.dumps(client.feedback(7, -1, 13.0, 3, "practice")), 4096)
-    assert isinstance(press, FeedbackMsg)
+    press = parse_client_message(orjson.dumps(client.press(7, -1, 13.0, 3, "practice")), 4096)
+    assert isinstance(press, PressMsg)
     assert (press.seq, press.value, press.key, press.t, press.step, press.phase) == (
         7,
         -1,
@@ -82,14 +82,14 @@ def test_the_inbox_keeps_acknowledgements_errors_and_stops() -> None:
 def test_the_outbox_keeps_reports_until_acknowledged() -> None:
     outbox = Outbox()
     outbox.put(client.shown(2, 1.0, "training"))
-    outbox.put(client.feedback(5, 1, 1.2, 2, "training"))
+    outbox.put(client.press(5, 1, 1.2, 2, "training"))
     outbox.put(client.shown(2, 1.0, "training"))  # sent again: one copy kept
     outbox.put(client.stopped(3.0, "training"))
-    assert [m["type"] for m in outbox] == ["shown", "feedback", "stopped"]
+    assert [m["type"] for m in outbox] == ["shown", "press", "stopped"]
     outbox.take({"type": "ack", "seq": 5})
     outbox.take({"type": "step", "acks": [{"shown": 2, "phase": "training"}]})
     assert [m["type"] for m in outbox] == ["stopped"]
-    assert outbox.acknowledged == {"feedback:5", "shown:training:2"}
+    assert outbox.acknowledged == {"press:5", "shown:training:2"}
     outbox.run_ended("training")
     assert len(outbox) == 0
     with pytest.raises(ValueError, match="not kept"):

@@ -17,8 +17,8 @@ from kermitbot.study.models import (
     Base,
     Credit,
     Experiment,
-    Feedback,
     Participant,
+    Press,
     Run,
     SessionEvent,
     Step,
@@ -101,7 +101,7 @@ def test_same_arguments_write_identical_rows_on_one_process_or_two(tmp_path: Any
         assert main([*args, "--db", url, "--quiet", "--workers", workers]) == 0
     first, second = (dump(u) for u in urls)
     assert first == second
-    assert len(first["steps"]) > 1000 and len(first["feedback"]) > 50
+    assert len(first["steps"]) > 1000 and len(first["presses"]) > 50
 
 
 def test_duplicate_slug_is_refused_with_a_clear_error(
@@ -170,7 +170,7 @@ def test_simulated_rows_have_the_shape_of_live_rows(client: TestClient) -> None:
         )
         sim_run = session.scalar(select(Run).where(Run.participant_id == sim_p.id))
         assert live_run is not None and sim_run is not None
-        for model in (Step, Feedback, Credit, SessionEvent):
+        for model in (Step, Press, Credit, SessionEvent):
             live_rows = session.scalars(select(model).where(model.run_id == live_run.id)).all()
             sim_rows = session.scalars(select(model).where(model.run_id == sim_run.id)).all()
             assert live_rows and sim_rows
