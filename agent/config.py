@@ -6,7 +6,7 @@ papers' numbers came from it; where the papers describe something else, that is 
 and named on the field. ``docs/references.md`` tables every such parameter.
 
 A configuration stored before a choice existed loads with the behaviour it ran with
-(``LEGACY_CHOICES``), so stored runs replay as they ran.
+(``agent.stored``), so stored runs replay as they ran.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from agent.features import RBF_EXPS, RbfExp, RbfWidth, rbf_width_value
 from agent.planners.uct import UCB_AT_GAMMA_ONE, UcbAtGammaOne, UcbConstant, ucb_constant_value
 from agent.planners.value_iteration import SWEEP_ORDERS, SweepOrder
 from agent.reward_model import REWARD_MODELS, RewardModelKind
+from agent.stored import learner_settings
 
 Algorithm = Literal["vi", "avi", "rvi"]
 ALGORITHMS: tuple[str, ...] = get_args(Algorithm)
@@ -182,25 +183,10 @@ class LearnerConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> LearnerConfig:
-        values = {**LEGACY_CHOICES, **data}
+        values = learner_settings(data)
         values["delay"] = DelayConfig(**values.get("delay", {}))
-        if values.get("avi_updates_per_step") is not None:
-            # stored before the budget was counted in trajectories: the budget it ran with
-            values.setdefault("avi_trajectories_per_step", None)
         known = set(cls.__dataclass_fields__)
         unknown = set(values) - known
         if unknown:
             raise ValueError(f"unknown learner settings: {sorted(unknown)}")
         return cls(**values)
-
-
-LEGACY_CHOICES: dict[str, Any] = {
-    "rbf_exp": "exact",
-    "vi_sweep_interval_s": None,
-    "vi_sweep_order": "rows",
-    "episode_end_credit": "full",
-    "avi_plan_from": "next",
-    "ucb_at_gamma_1": "least-tried",
-}
-"""What a configuration stored before each choice existed ran with: its value for a stored
-configuration that does not name it (every stored configuration names ``tie_tolerance``)."""

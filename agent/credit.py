@@ -43,6 +43,8 @@ from typing import Literal, Protocol
 
 from scipy.special import gammainc
 
+from agent.stored import credit_snapshot
+
 UNIFORM_DELAY_S = (0.15, 0.40)
 """The papers' and the authors' code's reaction delays, seconds (creditDelay 0.15, windowSize
 0.25): the default credit window."""
@@ -323,6 +325,7 @@ class CreditAssigner:
 
     @classmethod
     def from_dict(cls, data: dict[str, object]) -> CreditAssigner:
+        data = credit_snapshot(data)
         delay_data = data["delay"]
         steps = data["steps"]
         presses = data["presses"]
@@ -333,7 +336,7 @@ class CreditAssigner:
         until = data["finished_until"]
         last = data["last_finished_step"]
         assert isinstance(last, int)
-        loss = data.get("episode_end_loss")  # absent: stored before any press was lost
+        loss = data["episode_end_loss"]
         return cls(
             delay=delay_from_dict(delay_data),
             steps=[

@@ -17,6 +17,7 @@ from agent.credit import FinishedStep
 from agent.events import EngineEvent, Paused, Press, Resumed, Shown, StepDue
 from agent.gridworld import Cell, Task, TaskSpec, make_task
 from agent.learner import Learner
+from agent.stored import CONTROL_MAX_STEPS, control_spec
 from agent.timing import StudyClock
 
 END_GOALS = "goals"
@@ -85,7 +86,7 @@ class ControlSpec:
 
     task: TaskSpec
     goals_needed: int
-    max_steps: int = 500
+    max_steps: int = CONTROL_MAX_STEPS
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -97,11 +98,8 @@ class ControlSpec:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ControlSpec:
-        return cls(
-            TaskSpec.from_dict(data["task"]),
-            int(data["goals_needed"]),
-            int(data.get("max_steps", 500)),  # stored before it was recorded: the fixed 500
-        )
+        data = control_spec(data)
+        return cls(TaskSpec.from_dict(data["task"]), int(data["goals_needed"]), data["max_steps"])
 
 
 def load_run_spec(data: dict[str, Any]) -> RunSpec | ControlSpec:

@@ -13,6 +13,7 @@ from agent.planners.base import Planner
 from agent.planners.relative_value_iteration import RelativeValueIteration
 from agent.planners.uct import UctValueIteration
 from agent.planners.value_iteration import ValueIteration
+from agent.stored import planner_snapshot
 
 if TYPE_CHECKING:
     from agent.config import LearnerConfig
@@ -74,7 +75,7 @@ def planner_from_dict(task: Task, data: dict[str, Any]) -> Planner:
     entry = PLANNERS.get(str(data.get("kind")))
     if entry is None:
         raise ValueError(f"unknown planner kind {data.get('kind')!r}")
-    planner: Planner = entry.planner.from_dict(task, data)
+    planner: Planner = entry.planner.from_dict(task, planner_snapshot(data))
     return planner
 
 

@@ -168,11 +168,11 @@ class UctValueIteration:
         planner = cls(
             task,
             data["gamma"],
-            data.get("trajectories_per_step"),
+            data["trajectories_per_step"],
             data["depth"],
             data["ucb_constant"],
-            updates_per_step=data.get("updates_per_step"),
-            at_gamma_one=data.get("at_gamma_one", "least-tried"),  # absent: stored before
+            updates_per_step=data["updates_per_step"],
+            at_gamma_one=data["at_gamma_one"],
         )
         planner.Q = as_float_array(data["Q"])
         return planner

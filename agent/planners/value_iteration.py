@@ -107,8 +107,8 @@ class ValueIteration:
             task,
             data["gamma"],
             data["sweeps_per_step"],
-            sweep_interval_s=data.get("sweep_interval_s"),  # absent: stored when counted
-            order=data.get("order", "rows"),
+            sweep_interval_s=data["sweep_interval_s"],
+            order=data["order"],
         )
         planner.V = as_float_array(data["V"])
         return planner

@@ -7,9 +7,10 @@ import dataclasses
 import pytest
 from fastapi.testclient import TestClient
 
-from agent.config import LEGACY_CHOICES, LearnerConfig
+from agent.config import LearnerConfig
 from agent.engine import StopRule
 from agent.gridworld import TaskSpec
+from agent.stored import LEGACY_CHOICES
 from app.admin.condition_form import COLUMNS, LEARNER_COLUMNS, NOT_IN_FORM, read_condition
 from tests.app.factories import log_in
 
