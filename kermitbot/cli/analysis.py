@@ -1,5 +1,5 @@
-"""The ``analysis`` command: a study's data analysed (``report``), compared with another
-study's (``compare``) or exported (``export``)."""
+"""The analysis command: a study's data analysed (report), compared with another study's
+(compare) or exported (export)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""The ``kermitbot`` command: run the study server, set a study up, simulate trainers, drive
-a running server. (``analysis`` reads a study's data: ``kermitbot.cli.analysis``.)"""
+"""The kermitbot command: run the study server, set a study up, simulate trainers, drive a
+running server. (The analysis command reads a study's data.)"""
 
 from __future__ import annotations
 
