@@ -113,6 +113,14 @@ def admin(args: argparse.Namespace) -> int:
     return 0
 
 
+def backup(args: argparse.Namespace) -> int:
+    """Copy the study's database while the server runs (SQLite; PostgreSQL: says how)."""
+    from kermitbot.study.backup import backup as back_up
+
+    print(back_up(database_url(args), Path(args.out)))
+    return 0
+
+
 def add_map_and_behaviour(p: argparse.ArgumentParser) -> None:
     p.add_argument("--map", help="a map file of your own (default: the preset's map)")
     p.add_argument("--behaviour", help="a target behaviour file (agent/behaviours.py's format)")
@@ -142,3 +150,7 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     )
     add_db(p)
     p.set_defaults(run=admin)
+    p = commands.add_parser("backup", help=backup.__doc__)
+    p.add_argument("out", help="the new file to write (never overwritten)")
+    add_db(p)
+    p.set_defaults(run=backup)
