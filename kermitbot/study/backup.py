@@ -15,7 +15,7 @@ import os
 import sqlite3
 from pathlib import Path
 
-from sqlalchemy.engine import make_url
+from sqlalchemy.engine import URL, make_url
 
 
 class BackupError(ValueError):
@@ -23,9 +23,11 @@ class BackupError(ValueError):
 
 
 def pg_dump_command(url: str, out: Path) -> str:
-    """The ``pg_dump`` call that backs up the PostgreSQL database at ``url`` into ``out``."""
-    plain = make_url(url).set(drivername="postgresql").render_as_string(hide_password=False)
-    return f"pg_dump --format=custom --file {out} '{plain}'"
+    """The ``pg_dump`` call that backs up the PostgreSQL database at ``url`` into ``out``
+    (without the password, which ``pg_dump`` reads from ``PGPASSWORD`` or ``~/.pgpass``)."""
+    given = make_url(url)
+    plain = URL.create("postgresql", given.username, None, given.host, given.port, given.database)
+    return f"pg_dump --format=custom --file {out} '{plain.render_as_string()}'"
 
 
 def backup(url: str, out: Path) -> Path:

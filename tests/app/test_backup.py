@@ -127,4 +127,5 @@ def test_a_backup_never_overwrites_and_postgres_is_pointed_to_pg_dump(
     assert main(["backup", str(tmp_path / "pg.dump"), "--db", pg]) == 2
     said = capsys.readouterr().err
     assert pg_dump_command(pg, tmp_path / "pg.dump") in said
-    assert "'postgresql://kermit:secret@db.example.org:5432/study'" in said
+    assert "'postgresql://kermit@db.example.org:5432/study'" in said
+    assert "secret" not in said  # a password is never printed
