@@ -42,14 +42,15 @@ def backup(url: str, out: Path) -> Path:
         or not parsed.database
         or parsed.database == ":memory:"
     ):
-        raise BackupError(f"only a SQLite file or PostgreSQL can be backed up, not {url!r}")
+        shown = parsed.render_as_string()  # its password, if any, hidden
+        raise BackupError(f"only a SQLite file or PostgreSQL can be backed up, not {shown}")
     source = Path(parsed.database)
     if not source.is_file():
         raise BackupError(f"no database file at {source}")
     if out.exists():
         raise BackupError(f"{out} exists already: choose a new file (a backup never overwrites)")
     partial = out.with_name(f".{out.name}.partial")
-    reader = sqlite3.connect(f"file:{source}?mode=ro", uri=True)
+    reader = sqlite3.connect(f"{source.resolve().as_uri()}?mode=ro", uri=True)
     try:
         writer = sqlite3.connect(partial)
         try:
