@@ -407,10 +407,8 @@ def load_from_export(folder: Path) -> Tables:
         renamed = COLUMNS_EXPORTED_BEFORE.get(name, {})
         with path.open(newline="", encoding="utf-8") as handle:
             reader = csv.DictReader(handle)
-            result[name] = [
-                {renamed.get(k, k): from_text(name, renamed.get(k, k), v) for k, v in row.items()}
-                for row in reader
-            ]
+            reader.fieldnames = [renamed.get(k, k) for k in reader.fieldnames or ()]
+            result[name] = [{k: from_text(name, k, v) for k, v in row.items()} for row in reader]
     if len(result["experiments"]) != 1:
         raise DataError("an export holds exactly one experiment")
     return Tables(result)

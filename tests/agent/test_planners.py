@@ -16,6 +16,12 @@ from agent.planners.uct import UcbAtGammaOne, UcbConstant, scratch_workspace, uc
 from tests.agent.tasks import tiny_task
 
 
+def counted_vi(task: Task, gamma: float, sweeps: int) -> ValueIteration:
+    """VI-TAMER's planner with a count of row-by-row sweeps a step: what these references
+    compare with."""
+    return ValueIteration(task, gamma, sweeps, sweep_interval_s=None, order="rows")
+
+
 def uct(
     task: Task,
     gamma: float,
@@ -62,7 +68,7 @@ def greedy(
 def test_vi_converges_to_the_bellman_solution_of_its_greedy_policy(episodic: bool) -> None:
     task = tiny_task(episodic)
     H = np.random.default_rng(1).normal(size=(task.n_states, 4))
-    planner = ValueIteration(task, 0.9, 2000, sweep_interval_s=None, order="rows")
+    planner = counted_vi(task, 0.9, 2000)
     planner.plan(H, task.start, H)
     policy = tuple(greedy(planner, H, s) for s in range(task.n_states))
     np.testing.assert_allclose(planner.V, policy_values(task, H, 0.9, policy), atol=1e-9)
@@ -72,7 +78,7 @@ def test_vi_converges_to_the_bellman_solution_of_its_greedy_policy(episodic: boo
 def test_vi_policy_is_optimal_by_brute_force_over_all_policies(episodic: bool) -> None:
     task = tiny_task(episodic)
     H = np.random.default_rng(2).normal(size=(task.n_states, 4))
-    planner = ValueIteration(task, 0.8, 2000, sweep_interval_s=None, order="rows")
+    planner = counted_vi(task, 0.8, 2000)
     planner.plan(H, task.start, H)
     best = np.max(
         [policy_values(task, H, 0.8, p) for p in itertools.product(range(4), repeat=task.n_states)],
@@ -86,7 +92,7 @@ def test_vi_sweeps_are_in_place() -> None:
     task = tiny_task(episodic=True)
     H = np.zeros((task.n_states, 4))
     H[task.state_of((1, 0)), RIGHT] = 1.0
-    planner = ValueIteration(task, 0.5, 1, sweep_interval_s=None, order="rows")
+    planner = counted_vi(task, 0.5, 1)
     planner.plan(H, task.start, H)
     # (1,0) comes after (0,0) in sweep order, so one sweep reaches (1,0) only ...
     assert planner.V[task.state_of((1, 0))] == 1.0
@@ -120,7 +126,7 @@ def test_positive_circuit_keeps_episodic_gamma_1_from_the_goal() -> None:
     assert (
         goals_reached(
             episodic,
-            ValueIteration(episodic, 1.0, 40, sweep_interval_s=None, order="rows"),
+            counted_vi(episodic, 1.0, 40),
             H,
             1000,
         )
@@ -130,7 +136,7 @@ def test_positive_circuit_keeps_episodic_gamma_1_from_the_goal() -> None:
 
 def test_gamma_0_follows_h_greedily() -> None:
     episodic, _, H = loop_maze_reward(goal_reward=0.5)
-    planner = ValueIteration(episodic, 0.0, 40, sweep_interval_s=None, order="rows")
+    planner = counted_vi(episodic, 0.0, 40)
     planner.plan(H, episodic.start, H)
     assert greedy(planner, H, episodic.state_of((2, 5))) == RIGHT
     assert greedy(planner, H, episodic.state_of((3, 5))) == LEFT
@@ -142,7 +148,7 @@ def test_continuing_task_reaches_goal_when_it_pays_more_per_step_than_the_loop()
     assert (
         goals_reached(
             continuing,
-            ValueIteration(continuing, 0.99, 40, sweep_interval_s=None, order="rows"),
+            counted_vi(continuing, 0.99, 40),
             H,
             400,
         )
@@ -152,7 +158,7 @@ def test_continuing_task_reaches_goal_when_it_pays_more_per_step_than_the_loop()
     assert (
         goals_reached(
             continuing,
-            ValueIteration(continuing, 0.99, 40, sweep_interval_s=None, order="rows"),
+            counted_vi(continuing, 0.99, 40),
             H,
             400,
         )
@@ -162,7 +168,7 @@ def test_continuing_task_reaches_goal_when_it_pays_more_per_step_than_the_loop()
 
 def test_gamma_1_values_grow_but_stay_finite_over_a_long_session() -> None:
     episodic, _, H = loop_maze_reward(goal_reward=0.5)
-    planner = ValueIteration(episodic, 1.0, 40, sweep_interval_s=None, order="rows")
+    planner = counted_vi(episodic, 1.0, 40)
     for _ in range(450):
         planner.plan(H * 10, episodic.start, H)
     assert np.isfinite(planner.V).all() and planner.V.max() > 1000
@@ -171,7 +177,7 @@ def test_gamma_1_values_grow_but_stay_finite_over_a_long_session() -> None:
 def test_avi_with_a_large_budget_matches_vi_at_the_root() -> None:
     task = tiny_task(episodic=True)
     H = np.random.default_rng(4).normal(size=(task.n_states, 4))
-    vi = ValueIteration(task, 0.9, 2000, sweep_interval_s=None, order="rows")
+    vi = counted_vi(task, 0.9, 2000)
     vi.plan(H, task.start, H)
     avi = uct(task, 0.9, 125, ucb_constant="paper")
     priority = np.random.default_rng(5).random(H.shape)
