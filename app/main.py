@@ -23,6 +23,8 @@ from app.collector import CollectorPolicy
 from app.live import socket
 from app.live.manager import SessionManager
 from app.live.recorder import Recorder
+from app.metrics import ServerMetrics
+from app.routes import metrics as metrics_routes
 from app.routes import pages
 from app.security import BodyLimit, SecurityHeaders
 from app.server_keys import ensure_server_keys
@@ -72,11 +74,12 @@ def create_app(
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         await asyncio.to_thread(warm_up)
         db = prepare_database(settings)
-        recorder = Recorder(db, settings.group_commit_ms / 1000)
+        metrics = ServerMetrics()
+        recorder = Recorder(db, settings.group_commit_ms / 1000, metrics)
         await recorder.start()
-        manager = SessionManager(settings, recorder, seat)
+        manager = SessionManager(settings, recorder, seat, metrics)
         await manager.start()
-        app.state.services = Services(settings, db, recorder, manager)
+        app.state.services = Services(settings, db, recorder, manager, metrics)
         app.state.report_jobs = ReportJobs()
         collector = CollectorPolicy(settings.gc_full_every_s) if server_process else None
         switch_interval = sys.getswitchinterval()
@@ -102,6 +105,7 @@ def create_app(
     app.add_middleware(SecurityHeaders)
     app.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
     app.include_router(pages.router)
+    app.include_router(metrics_routes.router)
     app.include_router(socket.router)
     app.include_router(admin_routes.router)
 

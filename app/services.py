@@ -11,6 +11,7 @@ from sqlalchemy.orm import Session
 
 from app.live.manager import SessionManager
 from app.live.recorder import Recorder
+from app.metrics import ServerMetrics
 from app.settings import Settings
 from kermitbot.study.database import Database
 
@@ -21,6 +22,7 @@ class Services:
     db: Database
     recorder: Recorder
     sessions: SessionManager
+    metrics: ServerMetrics
 
 
 def get_services(request: Request) -> Services:

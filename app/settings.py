@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import os
 from functools import lru_cache
+from ipaddress import IPv4Network, IPv6Network, ip_network
+from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from agent.timing import EPISODE_END_PAUSE_S, STEP_S
@@ -97,6 +99,22 @@ class Settings(BaseSettings):
     login_window_s: float = Field(default=900.0, gt=0)
     demo_study: bool = True
     """On first start with an empty database, create the ``demo`` study."""
+    metrics_allow: str = ""
+    """Addresses and networks (comma-separated, e.g. ``10.0.0.5,192.168.1.0/24``) that may
+    read ``/metrics`` without logging in, as the server sees them: behind a proxy, the
+    forwarded address. Empty: only a logged-in admin may (``docs/deployment.md``, Metrics)."""
+    log_format: Literal["text", "json"] = "text"
+    """``json``: the server logs one JSON object a line (for a log collector)."""
+
+    @field_validator("metrics_allow")
+    @classmethod
+    def _addresses(cls, value: str) -> str:
+        networks_of(value)  # a mistake is told at start, not at the first scrape
+        return value
+
+    @property
+    def metrics_networks(self) -> list[IPv4Network | IPv6Network]:
+        return networks_of(self.metrics_allow)
 
     @property
     def base_url(self) -> str:
@@ -112,6 +130,14 @@ class Settings(BaseSettings):
             "which only this machine can open. Set it to the address participants reach "
             "(docs/deployment.md) before recruiting."
         )
+
+
+def networks_of(addresses: str) -> list[IPv4Network | IPv6Network]:
+    """``10.0.0.5, 192.168.1.0/24`` as networks (an address is a network of one)."""
+    try:
+        return [ip_network(a.strip(), strict=False) for a in addresses.split(",") if a.strip()]
+    except ValueError as error:
+        raise ValueError(f"not an address or network: {error}") from None
 
 
 @lru_cache

@@ -22,7 +22,7 @@ from app.admin.auth import (
     open_session,
     verify_login,
 )
-from app.admin.common import back, client_ip
+from app.admin.common import back, client_ip, database_writes
 from app.routes.pages import templates
 from app.services import ServicesDep, SessionDep
 from kermitbot.study.models import AdminSession, AdminUser, utcnow
@@ -52,6 +52,7 @@ def login(
     allowed = login_allowed(db, ip, username, settings.login_attempts, settings.login_window_s)
     db.commit()  # counted before the password is checked: parallel guesses count too
     if not allowed:
+        services.metrics.refused("login-throttled")
         audit(db, None, "login-throttled", ip=ip, username=username)
         db.commit()
         return templates.TemplateResponse(
@@ -131,6 +132,8 @@ def not_logged_in(request: Request) -> Response:
         return JSONResponse({"detail": "log in as an admin first"}, status_code=401)
     return back(f"/admin/login?next={quote(request.url.path)}")
 
+
+templates.env.globals["database_writes"] = database_writes  # every admin page says it
 
 router = APIRouter()
 for part in (session_routes, experiments.router, data.router, watch.router):

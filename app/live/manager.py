@@ -29,6 +29,7 @@ from app.live.protocol import step_message
 from app.live.recorder import Recorder
 from app.live.runs import OpenedRun
 from app.live.ticker import Ticker
+from app.metrics import ServerMetrics
 from app.settings import Settings
 
 log = logging.getLogger(__name__)
@@ -61,9 +62,17 @@ class SessionManager:
     database (``app.leases``) so that processes sharing the database never drive one
     session twice."""
 
-    def __init__(self, settings: Settings, recorder: Recorder, seat: str | None = None) -> None:
+    def __init__(
+        self,
+        settings: Settings,
+        recorder: Recorder,
+        seat: str | None = None,
+        metrics: ServerMetrics | None = None,
+    ) -> None:
         self.settings = settings
         self.recorder = recorder
+        self.metrics = metrics or ServerMetrics()
+        self.metrics.watch(self)
         self.seat = seat
         """Where this process listens (``leases.seat_of``), if it is a server process."""
         self.owner = leases.new_owner_id(seat)

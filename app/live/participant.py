@@ -277,6 +277,7 @@ class LiveParticipant:
         await handlers[type(message)](message)
 
     async def reject(self, code: str, message: str, raw: str | None = None) -> None:
+        self.manager.metrics.refused(code)
         await self.event("protocol-error", code=code, message=message, raw=(raw or "")[:300])
         await self.channel.send(server_message("error", code=code, message=message))
 

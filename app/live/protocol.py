@@ -50,6 +50,7 @@ class CloseCode(IntEnum):
     NOT_LOGGED_IN = 4401  # an admin's watch socket without a live admin session
     FORBIDDEN_ORIGIN = 4403  # the page is not of this server
     UNKNOWN_PARTICIPANT = 4404
+    TRY_AGAIN = 1013  # the database is away for a moment (WebSocket's own "try again later")
 
 
 FINAL_CLOSE_CODES = (
@@ -210,6 +211,12 @@ def parse_client_message(raw: str | bytes, max_bytes: int) -> ClientMessage:
 
 def server_message(kind: str, **fields: Any) -> dict[str, Any]:
     return {"v": PROTOCOL_VERSION, "type": kind, **fields}
+
+
+def saving_message() -> dict[str, Any]:
+    """The database has not taken what the page sent, or the next step, yet: the page shows
+    "Saving…" until its next step, and sends again what was not acknowledged."""
+    return server_message("error", code="saving", message="saving is slow; please wait")
 
 
 def grid_description(grid: GridMap, pit: bool) -> dict[str, Any]:

@@ -38,6 +38,8 @@ from typing import Any
 from sqlalchemy import Connection, Dialect, Executable, Insert
 from sqlalchemy.orm import Session
 
+from app.live.write_health import WriteHealth
+from app.metrics import ServerMetrics
 from kermitbot.study.database import Database
 
 log = logging.getLogger(__name__)
@@ -132,8 +134,12 @@ def gather_rows(entries: Sequence[Entry]) -> list[tuple[Rows, list[dict[str, Any
 
 
 class Recorder:
-    def __init__(self, db: Database, group_window_s: float = 0.002) -> None:
+    def __init__(
+        self, db: Database, group_window_s: float = 0.002, metrics: ServerMetrics | None = None
+    ) -> None:
         self.db = db
+        self.metrics = metrics or ServerMetrics()
+        self.health = WriteHealth()
         self.group_window_s = group_window_s
         self._driver = DriverStatements(db.engine.dialect)
         self._rows: list[tuple[Entry, asyncio.Future[Any]]] = []
@@ -245,13 +251,27 @@ class Recorder:
         began = time.perf_counter()
         try:
             self._commit_on_held_connection(gather_rows(entries))
-            self.commit_ms.append((time.perf_counter() - began) * 1000)
-            self.commits += 1
+            self._committed(began)
             self.ops_written += len(entries)
             return [(True, None)] * len(entries)
-        except Exception:
-            log.exception("group commit of %d entries failed; retrying one by one", len(entries))
+        except Exception as error:
+            self._group_failed(error, len(entries))
         return self._each_alone(entries)
+
+    def _committed(self, began: float) -> None:
+        seconds = time.perf_counter() - began
+        self.commit_ms.append(seconds * 1000)
+        self.metrics.commit.observe(seconds)
+        self.commits += 1
+        self.health.succeeded()
+
+    def _group_failed(self, error: Exception, entries: int) -> None:
+        if self.health.current is None:  # the first of an outage, with its traceback
+            log.warning(
+                "group commit of %d entries failed; retrying one by one", entries, exc_info=error
+            )
+        self.metrics.write_retries.labels(kind="group").inc()
+        self.health.failed(error)
 
     def _commit_on_held_connection(self, batches: list[tuple[Rows, list[dict[str, Any]]]]) -> None:
         """One transaction on the lane's held connection: a group pays for no pool checkout,
@@ -283,11 +303,11 @@ class Recorder:
                     values.append(op(session))
                     if time.perf_counter() - began > self.op_budget_s:
                         break
-            self.commits += 1
+            self._committed(began)
             self.ops_written += len(taken)
             return [(True, v) for v in values]
-        except Exception:
-            log.exception("group commit of %d ops failed; retrying one by one", len(taken))
+        except Exception as error:
+            self._group_failed(error, len(taken))
         return self._each_alone(taken)
 
     def _each_alone(self, entries: list[Entry]) -> list[tuple[bool, Any]]:
@@ -296,10 +316,13 @@ class Recorder:
             try:
                 results.append((True, self._run_alone(entry)))
             except Exception as error:  # reported to the entry's own writer
+                self.metrics.write_failures.inc()
+                self.health.failed(error)
                 results.append((False, error))
         return results
 
     def _run_alone(self, entry: Entry) -> Any:
+        began = time.perf_counter()
         if isinstance(entry, tuple):
             with self.db.engine.begin() as connection:
                 self._driver.execute(connection, gather_rows([entry]))
@@ -307,7 +330,7 @@ class Recorder:
         else:
             with self.db.transaction() as session:
                 value = entry(session)
-        self.commits += 1
+        self._committed(began)
         self.ops_written += 1
         return value
 

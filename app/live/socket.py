@@ -8,6 +8,7 @@ import logging
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from sqlalchemy import select
+from sqlalchemy.exc import DBAPIError
 
 from app.leases import LeaseHeldError
 from app.live.protocol import (
@@ -15,8 +16,10 @@ from app.live.protocol import (
     CloseCode,
     ProtocolError,
     parse_client_message,
+    saving_message,
     server_message,
 )
+from app.live.write_health import reason_of
 from app.origins import origin_allowed
 from app.services import Services, Token
 from kermitbot.study.models import Participant
@@ -28,14 +31,21 @@ router = APIRouter()
 @router.websocket("/ws/{token}")
 async def participant_socket(websocket: WebSocket, token: Token) -> None:
     services: Services = websocket.app.state.services
+    refused = services.metrics.refused
     if not origin_allowed(websocket, services.settings):
         log.warning("websocket refused: origin %s", websocket.headers.get("origin"))
+        refused("forbidden-origin")
         await websocket.close(code=CloseCode.FORBIDDEN_ORIGIN)
         return
-    with services.db.session() as db:
-        participant = db.scalar(select(Participant).where(Participant.token == token))
+    try:
+        with services.db.session() as db:
+            participant = db.scalar(select(Participant).where(Participant.token == token))
+    except DBAPIError as error:
+        await database_away(websocket, services, error)
+        return
     await websocket.accept()
     if participant is None:
+        refused("unknown-participant")
         await websocket.send_json(
             server_message("error", code="unknown-participant", message="unknown link")
         )
@@ -43,9 +53,14 @@ async def participant_socket(websocket: WebSocket, token: Token) -> None:
         return
     try:
         session = await services.sessions.session_for(participant.id, token)
+    except DBAPIError as error:
+        await websocket.send_json(saving_message())
+        await database_away(websocket, services, error)
+        return
     except LeaseHeldError as held:
         # Another server process drives this session (or did until it died, and its lease
         # has yet to lapse): the page reconnects by itself and lands on one that may take it.
+        refused("elsewhere")
         await websocket.send_json(
             server_message(
                 "error",
@@ -81,6 +96,9 @@ async def participant_socket(websocket: WebSocket, token: Token) -> None:
                 await session.reject(error.code, error.message, text)
                 if error.code == OLD_PAGE:  # any page follows a redirect: to its own, reloaded
                     await session.channel.send(server_message("redirect", url=f"/p/{token}"))
+            except DBAPIError as error:  # the database is away: the page sends it again
+                log.warning("message of participant %s not stored: %s", participant.id, error)
+                await session.channel.send(saving_message())
             except Exception:  # not the message's fault: say so, keep the socket and the run
                 log.exception("message of participant %s failed", participant.id)
                 await session.channel.send(
@@ -92,3 +110,10 @@ async def participant_socket(websocket: WebSocket, token: Token) -> None:
         log.exception("websocket of participant %s failed", participant.id)
     finally:
         await session.detach(websocket)
+
+
+async def database_away(websocket: WebSocket, services: Services, error: DBAPIError) -> None:
+    """The session cannot be looked up or opened now: the page tries again by itself."""
+    log.warning("websocket closed, to be tried again: the database is away (%s)", reason_of(error))
+    services.metrics.refused("database-away")
+    await websocket.close(code=CloseCode.TRY_AGAIN)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from agent.engine import StepTaken
-from app.live.protocol import ProtocolError, StoppedMsg, server_message
+from app.live.protocol import ProtocolError, StoppedMsg, saving_message, server_message
 from app.live.recorder import Rows
 from app.live.runs import OpenedRun, step_rows
 from app.live.schedule import Choice, Do, Moment, ScheduleState, StepSchedule
@@ -134,6 +134,7 @@ class Stepper:
         # loop. The step's ordinal is taken now, so the replay applies every press and report
         # that reaches the learner during the planning after this step, as it happened.
         off_loop = engine.plans_off_loop
+        began = time.perf_counter()
         try:
             ordinal = run.take_ordinal()
             # the latest time the page vouched for: steps finish on it, never on a guess
@@ -141,11 +142,14 @@ class Stepper:
         except Exception as error:
             self._step_failed(error)
             return
+        metrics = self.manager.metrics
+        if not off_loop:
+            metrics.planning.observe(time.perf_counter() - began)
         if not off_loop:
             self._commit_step(generation, run, step, ordinal, None)
             return
         planning = asyncio.get_running_loop().run_in_executor(
-            self.manager.planners, engine.run_pending_plan
+            self.manager.planners, metrics.timed_planning(engine.run_pending_plan)
         )
         self.planning = planning
         planning.add_done_callback(
@@ -204,7 +208,9 @@ class Stepper:
         run = self._run()
         manager = self.manager
         now = time.monotonic()
-        manager.step_lateness_ms.append((now - self.schedule.next_due) * 1000)
+        lateness = now - self.schedule.next_due
+        manager.step_lateness_ms.append(lateness * 1000)
+        manager.metrics.step_lateness.observe(lateness)
         self.session.channel.send_nowait(manager.step_message(step, run.phase))
         last = run.engine.end_reason is not None  # the last step gets its interval too
         pauses = self.session.pauses
@@ -263,10 +269,9 @@ class Stepper:
             pending.attempts,
             exc_info=pending.committed.exception(),
         )
+        self.manager.metrics.write_retries.labels(kind="step").inc()
         if pending.attempts == 1:
-            self.session.channel.send_nowait(
-                server_message("error", code="saving", message="saving is slow; please wait")
-            )
+            self.session.channel.send_nowait(saving_message())
         delay = min(STEP_RETRY_FIRST_S * 2 ** (pending.attempts - 1), STEP_RETRY_MAX_S)
         self.manager.ticker.call_at(time.monotonic() + delay, self._write_step_again, generation)
 

@@ -207,6 +207,7 @@ def enter(request: Request, slug: Slug, db: SessionDep, services: ServicesDep) -
     )
     db.commit()
     if entry.participant is None:
+        services.metrics.refused(entry.refusal or "unknown")
         return message_page(request, entry.refusal or "unknown", 200, experiment)
     response = to_stage(entry.participant.token)
     response.set_cookie(

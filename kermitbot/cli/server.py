@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import logging
+import logging.config
+from typing import Any
 
 from agent.config import ALGORITHMS, LearnerConfig
 from agent.gridworld import ACTIONS, TaskSpec, make_task, optimal_actions
@@ -15,8 +17,10 @@ from kermitbot.cli.common import add_db
 def serve(args: argparse.Namespace) -> int:
     """Run the study server (SQLite by default, with a ready demo study)."""
     import uvicorn
+    from uvicorn.config import LOGGING_CONFIG
 
     from app.leases import seat_of
+    from app.log_format import json_logging
     from app.main import create_app, prepare_database
     from app.settings import Settings
 
@@ -26,25 +30,34 @@ def serve(args: argparse.Namespace) -> int:
         if v
     }
     settings = Settings(**overrides)
-    # the app's own loggers (uvicorn configures only its own), at the same level
-    logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s: %(name)s: %(message)s")
+    log_config: dict[str, Any] | None = None
+    if settings.log_format == "json":
+        log_config = json_logging(args.log_level)
+        logging.config.dictConfig(log_config)
+    else:  # the app's own loggers (uvicorn configures only its own), at the same level
+        logging.basicConfig(
+            level=args.log_level.upper(), format="%(levelname)s: %(name)s: %(message)s"
+        )
     db = prepare_database(settings)
     db.dispose()
-    print(f"Kermitbot study server on {settings.base_url}")
-    print(f"Admin: {settings.base_url}/admin")
+    # where to reach the server and the first admin's password: printed, or logged as JSON
+    say = logging.getLogger("kermitbot.serve").warning if log_config else print
+    say(f"Kermitbot study server on {settings.base_url}")
+    say(f"Admin: {settings.base_url}/admin")
     if settings.local_links_notice:
-        print(settings.local_links_notice)
+        say(settings.local_links_notice)
     for notice in db.notices:
-        print(notice)
-    print(
+        say(notice)
+    say(
         f"Demo study participant link: {settings.base_url}/study/demo?PROLIFIC_PID=demo-participant"
     )
-    print(f"(or without a platform id: {settings.base_url}/study/demo)")
+    say(f"(or without a platform id: {settings.base_url}/study/demo)")
     uvicorn.run(
         create_app(settings, server_process=True, seat=seat_of(settings.port)),
         host=settings.host,
         port=settings.port,
         log_level=args.log_level,
+        log_config=log_config or LOGGING_CONFIG,
         # messages are a few hundred bytes: compressing each costs more CPU than it saves
         ws_per_message_deflate=False,
         # a frame larger than the protocol allows is refused as it is read, never buffered

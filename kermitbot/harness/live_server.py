@@ -72,16 +72,19 @@ def wait_for_port(process: subprocess.Popen[bytes], port: int, timeout: float = 
     raise ServerDidNotStartError(f"server did not start:\n{output_of(process)}")
 
 
-def stop_server(process: subprocess.Popen[bytes]) -> None:
+def stop_server(process: subprocess.Popen[bytes]) -> str:
+    """Stop the server (SIGTERM, then SIGKILL after 10 s); returns everything it printed."""
     process.terminate()
     try:
         process.wait(timeout=10)
     except subprocess.TimeoutExpired:
         process.kill()
         process.wait()
+    printed = output_of(process)
     log = LOGS.pop(process.pid, None)
     if log is not None:
         log.close()
+    return printed
 
 
 @contextmanager

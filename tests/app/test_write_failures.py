@@ -61,9 +61,9 @@ def test_a_failed_press_or_report_is_stored_once_when_sent_again(
         failing.on = True
         shown = {"type": "shown", "step": 1, "t": T0 + 0.8, "phase": "training"}
         ws.send_json(shown)
-        assert trainer.until("error")["code"] == "server"
+        assert trainer.until("error")["code"] == "saving"
         ws.send_json({**press, "seq": SEQ, "t": T0 + 1.0, "step": 1})
-        assert trainer.until("error")["code"] == "server"
+        assert trainer.until("error")["code"] == "saving"
         assert failing.failed >= 2 and SEQ not in trainer.inbox.acked
         failing.on = False
         # the page's outbox sends both again (after a reconnection; here on the same socket)
