@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
+from websockets.typing import Origin
 
 from kermitbot.harness.live_server import (
     free_port,
@@ -26,7 +27,7 @@ def test_json_logs_are_one_object_a_line(tmp_path: Path) -> None:
         wait_for_port(process, port)
         # a page of another site: refused, and the app logs a warning saying so
         with pytest.raises(InvalidStatus):
-            connect(f"ws://127.0.0.1:{port}/ws/anyone", origin="https://elsewhere.example")
+            connect(f"ws://127.0.0.1:{port}/ws/anyone", origin=Origin("https://elsewhere.example"))
     finally:
         printed = stop_server(process)
     lines = [line for line in printed.splitlines() if line.strip()]
