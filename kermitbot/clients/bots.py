@@ -14,6 +14,7 @@ import contextlib
 import json
 import re
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -41,6 +42,8 @@ class BotResult:
     reconnects: int = 0
     acknowledged: set[str] = field(default_factory=set)
     """Outbox keys (press:SEQ, shown:PHASE:STEP) the server acknowledged: all must be stored."""
+    told: Counter[str] = field(default_factory=Counter)
+    """The codes of the server's ``error`` messages, and how often each came (``saving``…)."""
     error: str | None = None
 
 
@@ -124,8 +127,12 @@ class Bot:
             try:
                 async with websockets.connect(url, max_size=2**20, open_timeout=5) as ws:
                     self.ws = ws
-                    if await self.converse(ws):
-                        return
+                    resending = asyncio.create_task(self.resend_overdue(ws))
+                    try:
+                        if await self.converse(ws):
+                            return
+                    finally:
+                        resending.cancel()
             except (
                 OSError,
                 TimeoutError,
@@ -167,8 +174,20 @@ class Bot:
                     for job in list(self.pending):
                         job.cancel()
                     return True
-            elif kind == "error" and message["code"] in ("abandoned", "replaced"):
-                raise RuntimeError(message["message"])
+            elif kind == "error":
+                self.result.told[message["code"]] += 1
+                if message["code"] in ("abandoned", "replaced"):
+                    raise RuntimeError(message["message"])
+
+    async def resend_overdue(self, ws: Any) -> None:
+        """As the page does, every half ``RESEND_AFTER_S``: what has waited that long for its
+        acknowledgement is sent again, paced."""
+        with contextlib.suppress(websockets.ConnectionClosed):
+            while True:
+                await asyncio.sleep(client.RESEND_AFTER_S / 2)
+                for queued in self.outbox.overdue(time.monotonic()):
+                    await self.send(ws, queued)
+                    await asyncio.sleep(1 / client.RESEND_PER_S)
 
     async def on_hello(self, ws: Any, message: dict[str, Any]) -> None:
         self.greeted = True

@@ -6,16 +6,24 @@ close codes and the version are the server's own (``app.live.protocol``), as the
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
 from agent.gridworld import GridMap, Task, TaskSpec, make_task
-from app.live.protocol import FINAL_CLOSE_CODES, PROTOCOL_VERSION, RESEND_PER_S, CloseCode
+from app.live.protocol import (
+    FINAL_CLOSE_CODES,
+    PROTOCOL_VERSION,
+    RESEND_AFTER_S,
+    RESEND_PER_S,
+    CloseCode,
+)
 from kermitbot.study.press_keys import PressKeys
 
 __all__ = [
     "FINAL_CLOSE_CODES",
+    "RESEND_AFTER_S",
     "RESEND_PER_S",
     "CloseCode",
     "Inbox",
@@ -137,10 +145,23 @@ class Outbox:
     acknowledged: set[str] = field(default_factory=set)
     """The keys of every report the server acknowledged."""
     waiting: dict[str, Message] = field(default_factory=dict)
+    sent_at: dict[str, float] = field(default_factory=dict)
+    """When each waiting report was last sent (``time.monotonic``)."""
 
     def put(self, message: Message) -> Message:
-        self.waiting[outbox_key(message)] = message
+        key = outbox_key(message)
+        self.waiting[key] = message
+        self.sent_at[key] = time.monotonic()
         return message
+
+    def overdue(self, now: float, after_s: float = RESEND_AFTER_S) -> list[Message]:
+        """The reports sent at least ``after_s`` ago and still not acknowledged, as sent
+        again now (the page resends them so, without waiting for a reconnection: a report
+        the database could not take is answered "saving", never acknowledged)."""
+        due = [k for k in self.waiting if now - self.sent_at.get(k, now) >= after_s]
+        for key in due:
+            self.sent_at[key] = now
+        return [self.waiting[k] for k in due]
 
     def get(self, key: str) -> Message | None:
         return self.waiting.get(key)
@@ -153,10 +174,12 @@ class Outbox:
             keys.append(f"press:{message['seq']}")
         for key in keys:
             if self.waiting.pop(key, None) is not None:
+                self.sent_at.pop(key, None)
                 self.acknowledged.add(key)
 
     def run_ended(self, phase: str) -> None:
         self.waiting.pop(f"stopped:{phase}", None)
+        self.sent_at.pop(f"stopped:{phase}", None)
 
     def __iter__(self) -> Iterator[Message]:
         return iter(list(self.waiting.values()))
