@@ -15,6 +15,7 @@ from argon2 import PasswordHasher
 from argon2.exceptions import InvalidHashError, VerificationError
 from fastapi import Depends, HTTPException, Request
 from sqlalchemy import delete, func, select
+from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session
 
 from app.attempt_limits import allow, throttle_key
@@ -101,7 +102,10 @@ def live_session(db: Session, secret: str) -> tuple[AdminSession, AdminUser] | N
         return None
     if now - found.last_seen_at > SEEN_EVERY_S:  # one write a minute, not one a request
         found.last_seen_at = now
-        db.commit()
+        try:
+            db.commit()
+        except OperationalError:  # the disk is full or the database away: the pages, which
+            db.rollback()  # say so, are still shown
     return found, user
 
 
