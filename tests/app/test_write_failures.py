@@ -8,14 +8,20 @@ from collections.abc import Sequence
 from typing import Any
 
 import pytest
+from fastapi.testclient import TestClient
 from sqlalchemy import Connection, select
 from sqlalchemy.exc import OperationalError
+from starlette.websockets import WebSocketDisconnect
 
 from agent.engine import LearnerEngine
+from app.live.manager import SessionManager
+from app.live.protocol import FINAL_CLOSE_CODES, CloseCode
 from app.live.recorder import DriverStatements, Rows
 from app.live.runs import PRESS_INSERT, SHOWN_UPDATE, STEP_INSERT, rebuild
+from app.main import create_app
 from kermitbot.study.models import Credit, Press, Run, Step
-from tests.app.live_helpers import T0, in_training
+from tests.app.live_helpers import T0, in_training, start
+from tests.app.settings_for_tests import make_settings
 
 from .factories import participant, services
 from .log_checks import replayed_credits, stored_credits
@@ -128,3 +134,26 @@ def test_a_step_whose_write_fails_is_written_again_and_the_run_goes_on(
             opened.engine.end(run.end_participant_time)
             assert run.final_snapshot is not None
             assert opened.engine.snapshot()["weights"] == run.final_snapshot["weights"]
+
+
+def test_a_session_the_database_cannot_open_now_is_tried_again_by_the_page(
+    database_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    away = OperationalError("injected", {}, Exception("connection refused"))
+
+    async def session_for(*_: object) -> None:
+        raise away
+
+    with TestClient(create_app(make_settings(database_url))) as client:
+        token = start(client)
+        monkeypatch.setattr(SessionManager, "session_for", session_for)
+        with client.websocket_connect(f"/ws/{token}") as ws:
+            assert ws.receive_json()["code"] == "saving"
+            with pytest.raises(WebSocketDisconnect) as closed:
+                ws.receive_json()
+        # a close code after which the page reconnects by itself (not a final one)
+        assert closed.value.code == CloseCode.TRY_AGAIN
+        assert CloseCode.TRY_AGAIN not in FINAL_CLOSE_CODES
+        monkeypatch.undo()
+        with client.websocket_connect(f"/ws/{token}") as ws:
+            assert ws.receive_json()["type"] == "hello"
