@@ -27,16 +27,18 @@ from kermitbot.study.models import SessionLease
 
 def new_owner_id(seat: str | None = None) -> str:
     """This process's name in the leases: host, pid and a random part (pids are reused);
-    a server process listening on a port begins with its seat, ``host:port/``
+    a server process listening on a port begins with its seat, ``host:address:port/``
     (``seat_of``)."""
     process = f"{os.getpid()}:{secrets.token_hex(4)}"
     return f"{seat}/{process}" if seat else f"{socket.gethostname()[:60]}:{process}"
 
 
-def seat_of(port: int) -> str:
-    """Where a server process listens: one process at a time on a host's port, so a process
-    that starts there succeeds whichever was there before."""
-    return f"{socket.gethostname()[:60]}:{port}"
+def seat_of(address: str, port: int) -> str:
+    """Where a server process listens: one process at a time on a machine's address and
+    port, so a process that starts there succeeds whichever was there before. The address
+    counts as well as the machine's name: hosts that share a name (containers, network
+    namespaces) are told apart by the address each listens on."""
+    return f"{socket.gethostname()[:30]}:{address[:39]}:{port}"  # fits the lease's owner
 
 
 def take_over_seat(session: Session, owner: str, seat: str) -> int:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -14,6 +15,14 @@ if TYPE_CHECKING:
     from fastapi.testclient import TestClient
 
     from app.settings import Settings
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    if item.get_closest_marker("hosts") and os.geteuid() != 0:
+        pytest.fail(
+            "this test makes hosts of its own (network namespaces, a mount, a PostgreSQL "
+            "cluster): run it as root, or leave it out with -m 'not hosts'"
+        )
 
 
 def fresh_postgres_url() -> Iterator[str]:

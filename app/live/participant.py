@@ -143,9 +143,14 @@ class LiveParticipant:
 
     def opened(self, run: OpenedRun | None) -> None:
         """Take over ``run`` (just opened by ``open_in``): paused until the page says it is
-        ready."""
+        ready. A run rebuilt part-way (another process drove it, or this one before it was
+        restarted) was started by its participant already: their page goes on with it at
+        once, as after a reconnection to the same process, without asking again."""
         self.run = run
-        self.pause_reasons.add(NOT_STARTED)
+        if run is None or run.last_step is None:
+            self.pause_reasons.add(NOT_STARTED)
+        else:
+            self.pause_reasons.discard(NOT_STARTED)
         self._engine_follows_pause()
 
     def hello(self) -> dict[str, Any]:

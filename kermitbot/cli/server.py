@@ -53,7 +53,7 @@ def serve(args: argparse.Namespace) -> int:
     )
     say(f"(or without a platform id: {settings.base_url}/study/demo)")
     uvicorn.run(
-        create_app(settings, server_process=True, seat=seat_of(settings.port)),
+        create_app(settings, server_process=True, seat=seat_of(settings.host, settings.port)),
         host=settings.host,
         port=settings.port,
         log_level=args.log_level,

@@ -8,7 +8,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from typing import Any
 
@@ -26,15 +26,36 @@ def free_port() -> int:
 
 def start_server(database_url: str, port: int, **env: str) -> subprocess.Popen[bytes]:
     """``kermitbot serve`` in a new process, settings given as KERMITBOT_* variables."""
+    return launch_server(database_url, port, env)
+
+
+def launch_server(
+    database_url: str,
+    port: int,
+    env: Mapping[str, str],
+    host: str = "127.0.0.1",
+    launcher: Sequence[str] = (),
+    environment: Mapping[str, str] | None = None,
+) -> subprocess.Popen[bytes]:
+    """``kermitbot serve`` on ``host:port``, settings ``env`` given as KERMITBOT_* variables;
+    ``launcher``: what runs it on another host (``harness.hosts``); ``environment``: other
+    variables (uvicorn's ``FORWARDED_ALLOW_IPS``)."""
     # every test client and load generator comes from the loopback address: one address
     defaults = {"newcomers_per_address": "1000000"}
     settings = {**defaults, **env}
-    variables = {**os.environ, **{f"KERMITBOT_{k.upper()}": v for k, v in settings.items()}}
+    variables = {
+        **os.environ,
+        **(environment or {}),
+        **{f"KERMITBOT_{k.upper()}": v for k, v in settings.items()},
+    }
     command = [
+        *launcher,
         sys.executable,
         "-m",
         "kermitbot",
         "serve",
+        "--host",
+        host,
         "--port",
         str(port),
         "--db",
@@ -60,11 +81,13 @@ def output_of(process: subprocess.Popen[bytes]) -> str:
     return str(log.read().decode(errors="replace"))
 
 
-def wait_for_port(process: subprocess.Popen[bytes], port: int, timeout: float = 30.0) -> None:
+def wait_for_port(
+    process: subprocess.Popen[bytes], port: int, timeout: float = 30.0, host: str = "127.0.0.1"
+) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and process.poll() is None:
         try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+            with socket.create_connection((host, port), timeout=0.2):
                 return
         except OSError:
             time.sleep(0.05)

@@ -11,7 +11,7 @@ import shutil
 import subprocess
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +43,8 @@ class PostgresCluster:
     folder: Path
     port: int
     host: str = "127.0.0.1"
+    launcher: tuple[str, ...] = ()
+    """What runs its commands on another host (``harness.hosts``)."""
 
     @property
     def data(self) -> Path:
@@ -60,6 +62,7 @@ class PostgresCluster:
         command = [str(binaries() / program), *arguments]
         if os.geteuid() == 0:
             command = ["runuser", "-u", "postgres", "--", *command]
+        command = [*self.launcher, *command]
         done = subprocess.run(command, capture_output=True, text=True, cwd=self.folder)
         if done.returncode != 0:
             server_log = self.log.read_text(errors="replace") if self.log.exists() else ""
@@ -68,6 +71,9 @@ class PostgresCluster:
 
     def init(self) -> None:
         self._run("initdb", "-D", str(self.data), "-A", "trust", "-U", "postgres", "--no-sync")
+        # initdb trusts local connections only; a test's other hosts share its network
+        with (self.data / "pg_hba.conf").open("a") as rules:
+            rules.write("host all all samenet trust\n")
 
     def start(self) -> None:
         options = f"-p {self.port} -c listen_addresses={self.host} -k {self.folder}"
@@ -84,10 +90,12 @@ class PostgresCluster:
 
 
 @contextmanager
-def temporary_cluster(port: int, host: str = "127.0.0.1") -> Iterator[PostgresCluster]:
+def temporary_cluster(
+    port: int, host: str = "127.0.0.1", launcher: Sequence[str] = ()
+) -> Iterator[PostgresCluster]:
     """A new cluster listening on ``host:port``, removed afterwards (stopped if still up)."""
     folder = Path(tempfile.mkdtemp(prefix="kermitbot-pg-"))
-    cluster = PostgresCluster(folder, port, host)
+    cluster = PostgresCluster(folder, port, host, tuple(launcher))
     try:
         if os.geteuid() == 0:
             shutil.chown(folder, "postgres", "postgres")

@@ -159,3 +159,11 @@ def test_a_restarted_process_takes_over_its_seats_leases_at_once(client: TestCli
         assert leases.acquire(session, ids[0], successor, TTL, NOW + 1) == 2  # at once
         for held in ids[1:]:  # other seats' leases still hold
             assert isinstance(leases.acquire(session, held, successor, TTL, NOW + 1), Exception)
+
+
+def test_processes_on_one_port_of_two_addresses_have_seats_of_their_own() -> None:
+    # hosts that share a machine's name (network namespaces, containers) differ in address
+    assert leases.seat_of("10.0.0.11", 8000) != leases.seat_of("10.0.0.12", 8000)
+    assert leases.seat_of("10.0.0.11", 8000) != leases.seat_of("10.0.0.11", 8001)
+    longest = leases.new_owner_id(leases.seat_of("f" * 39 + ":ffff", 65535))
+    assert len(longest) <= SessionLease.__table__.c.owner.type.length  # type: ignore[attr-defined]

@@ -205,6 +205,31 @@ def test_duplicate_and_auto_repeat_presses(client: TestClient) -> None:
         assert repeat_credit == 0
 
 
+def test_a_run_rebuilt_by_another_process_goes_on_without_asking_to_start_again(
+    database_url: str,
+) -> None:
+    settings = make_settings(database_url, step_ms=20)
+    with TestClient(create_app(settings)) as first:
+        token = start(first, max_steps=40)
+        with first.websocket_connect(f"/ws/{token}") as ws:
+            trainer = Trainer(ws)
+            trainer.through_practice()
+            trainer.train(max_steps=5)
+        wait_for_event(first, "disconnect")
+        with services(first).db.session() as db:
+            before = db.scalar(
+                select(func.max(Step.index)).join(Run).where(Run.phase == "training")
+            )
+    with TestClient(create_app(settings)) as second:  # another process, same database
+        with second.websocket_connect(f"/ws/{token}") as ws:
+            trainer = Trainer(ws)
+            hello = trainer.until("hello")
+            assert hello["phase"] == "training" and hello["started"] is True
+            assert hello["last_step"]["step"] == before
+            ws.send_json({"type": "ready"})  # what the page sends on a started run's hello
+            assert trainer.until("step")["step"] == before + 1
+
+
 def test_disconnect_pauses_and_reconnect_resumes_at_the_same_step(client: TestClient) -> None:
     token = start(client, max_steps=40)
     with client.websocket_connect(f"/ws/{token}") as ws:
