@@ -220,14 +220,14 @@ def test_a_run_rebuilt_by_another_process_goes_on_without_asking_to_start_again(
             before = db.scalar(
                 select(func.max(Step.index)).join(Run).where(Run.phase == "training")
             )
-    with TestClient(create_app(settings)) as second:  # another process, same database
-        with second.websocket_connect(f"/ws/{token}") as ws:
-            trainer = Trainer(ws)
-            hello = trainer.until("hello")
-            assert hello["phase"] == "training" and hello["started"] is True
-            assert hello["last_step"]["step"] == before
-            ws.send_json({"type": "ready"})  # what the page sends on a started run's hello
-            assert trainer.until("step")["step"] == before + 1
+    second = TestClient(create_app(settings))  # another process, same database
+    with second, second.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        hello = trainer.until("hello")
+        assert hello["phase"] == "training" and hello["started"] is True
+        assert hello["last_step"]["step"] == before
+        ws.send_json({"type": "ready"})  # what the page sends on a started run's hello
+        assert trainer.until("step")["step"] == before + 1
 
 
 def test_disconnect_pauses_and_reconnect_resumes_at_the_same_step(client: TestClient) -> None:

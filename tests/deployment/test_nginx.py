@@ -308,7 +308,8 @@ def test_a_participant_over_https_goes_on_through_nginx_when_their_server_dies(
         )
         assert run is not None and run.end_reason == "steps"
         steps = session.execute(select(Step.index, Step.shown_time).where(Step.run_id == run.id))
-        assert {index: t for index, t in steps} == page_log.shown  # every step once, at the page's time
+        # every step once, shown at the time the page says
+        assert {index: t for index, t in steps} == page_log.shown
         presses = {
             p.seq: (p.participant_time, p.value)
             for p in session.scalars(select(Press).where(Press.run_id == run.id))
