@@ -220,6 +220,7 @@ def test_a_run_rebuilt_by_another_process_goes_on_without_asking_to_start_again(
             before = db.scalar(
                 select(func.max(Step.index)).join(Run).where(Run.phase == "training")
             )
+    assert before is not None
     second = TestClient(create_app(settings))  # another process, same database
     with second, second.websocket_connect(f"/ws/{token}") as ws:
         trainer = Trainer(ws)
