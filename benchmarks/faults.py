@@ -14,8 +14,14 @@ Faults, each on a fresh database with ``--bots`` bots (`kermitbot/clients/bots.p
 Printed per fault: presses and "shown" reports acknowledged to the bots, how many of them
 are stored, how many training runs finished with every step once, and the bots' reconnects.
 
+``--soak CYCLES``: the long mode instead. ``--bots`` participants train at once, all the
+time (as one finishes, a new one starts in its place), while the server is killed (SIGKILL)
+and restarted ``CYCLES`` times, ``--soak-up-s`` seconds after it is back each time. Printed:
+participants finished, acknowledged against stored, duplicated rows, runs with every step
+once, and the longest a participant waited for a step.
+
 Run: ``python benchmarks/faults.py [--faults presses-fail steps-fail long-lock sigkill]
-[--postgres]``.
+[--postgres]``, or ``python benchmarks/faults.py --soak 200 --bots 100 [--postgres]``.
 """
 
 from __future__ import annotations
@@ -41,7 +47,7 @@ from agent.gridworld import TaskSpec
 from agent.presets import ConditionSpec
 from app.main import prepare_database
 from app.settings import Settings
-from kermitbot.clients.bots import BotResult, run_bots
+from kermitbot.clients.bots import Bot, BotResult, run_bots
 from kermitbot.harness.live_server import (
     free_port,
     output_of,
@@ -230,6 +236,104 @@ def kill_and_restart(server: list[object], server_up: Callable[[], object], kill
         time.sleep(3.0)
 
 
+def duplicates(url: str) -> int:
+    """Rows stored twice: a step index or a press number twice in one run (the schema's
+    unique keys forbid both; counted, not assumed)."""
+    engine = create_engine(url)
+    with engine.connect() as db:
+        found = 0
+        for table, key in (("steps", "index"), ("presses", "seq")):
+            column = f'"{key}"'
+            found += db.execute(
+                text(
+                    f"SELECT COUNT(*) FROM (SELECT run_id, {column} FROM {table} "
+                    f"GROUP BY run_id, {column} HAVING COUNT(*) > 1) AS twice"
+                )
+            ).scalar_one()
+    engine.dispose()
+    return found
+
+
+def soak(url: str, args: argparse.Namespace) -> str:
+    """``args.bots`` participants at all times while the server is killed ``args.soak``
+    times; the line of figures."""
+    condition = ConditionSpec(
+        "vi", RunSpec(TaskSpec(), LearnerConfig(gamma=0.99), StopRule(args.steps, None))
+    )
+    db = prepare_database(Settings(database_url=url))
+    with db.transaction() as session:
+        create_experiment(
+            session,
+            "soak",
+            [condition],
+            name="Soak",
+            completion_code="OK",
+            target_per_condition=1_000_000,
+        )
+    db.dispose()
+    port = free_port()
+    env = {"step_ms": str(args.step_ms), "practice_steps": "5"}
+
+    def server_up() -> object:
+        process = start_server(url, port, **env)
+        wait_for_port(process, port, timeout=60)
+        return process
+
+    server = [server_up()]
+    base = f"http://127.0.0.1:{port}"
+    results: list[BotResult] = []
+    stop = threading.Event()
+
+    async def crowd() -> None:
+        async def lane(lane_index: int) -> None:
+            await asyncio.sleep(lane_index * 0.05)
+            started = 0
+            while not stop.is_set():
+                index = lane_index * 100_000 + started
+                bot = Bot(base, "soak", index, "crowd", seed=7, reconnect_for=300)
+                results.append(await bot.run())
+                started += 1
+
+        await asyncio.gather(*(lane(i) for i in range(args.bots)))
+
+    runner = threading.Thread(target=lambda: asyncio.run(crowd()))
+    runner.start()
+    began = time.monotonic()
+    time.sleep(args.warm_s)
+    restarts: list[float] = []
+    for cycle in range(args.soak):
+        process = server[0]
+        process.kill()  # type: ignore[attr-defined]
+        stop_server(process)  # type: ignore[arg-type]
+        down = time.monotonic()
+        server[0] = server_up()
+        restarts.append(time.monotonic() - down)
+        if (cycle + 1) % 10 == 0:
+            print(
+                f"  {cycle + 1} kills, {len(results)} participants finished, "
+                f"{time.monotonic() - began:.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+        time.sleep(args.soak_up_s)
+    stop.set()
+    runner.join(timeout=900)
+    stop_server(server[0])  # type: ignore[arg-type]
+    acknowledged, found, complete = stored(url, results, args.steps)
+    finished = sum(r.completed for r in results)
+    errors = [r.error for r in results if r.error]
+    longest = max((r.longest_wait_s for r in results), default=0.0)
+    restarts.sort()
+    return (
+        f"{args.soak} kills in {time.monotonic() - began:.0f} s | {len(results)} participants, "
+        f"{finished} finished, {len(errors)} errors | acknowledged {acknowledged}, stored "
+        f"{found}, lost {acknowledged - found} | duplicated rows {duplicates(url)} | "
+        f"{complete} training runs with every step once | longest wait for a step "
+        f"{longest:.1f} s | restart median {restarts[len(restarts) // 2]:.1f} s, "
+        f"longest {restarts[-1]:.1f} s" + (f"\nfirst errors: {errors[:3]}" if errors else "")
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--faults", nargs="+", choices=FAULTS, default=list(FAULTS))
@@ -240,7 +344,19 @@ def main() -> None:
     parser.add_argument("--fail-s", type=float, default=3.0)
     parser.add_argument("--lock-s", type=float, default=35.0)
     parser.add_argument("--kills", type=int, default=3)
+    parser.add_argument("--soak", type=int, metavar="CYCLES", help="the long mode (above)")
+    parser.add_argument("--soak-up-s", type=float, default=3.0)
+    parser.add_argument("--step-ms", type=int, default=100, help="the soak's step period")
     args = parser.parse_args()
+    if args.soak:
+        with tempfile.TemporaryDirectory() as folder:
+            url = fresh_postgres() if args.postgres else f"sqlite:///{Path(folder) / 's.db'}"
+            print(
+                f"{'PostgreSQL' if args.postgres else 'SQLite'}, soak: {args.bots} participants "
+                f"at a time, {args.steps}-step training runs at {args.step_ms} ms"
+            )
+            print(soak(url, args), flush=True)
+        return
     print(
         f"{'PostgreSQL' if args.postgres else 'SQLite'}, {args.bots} bots, "
         f"{args.steps}-step training runs at 100 ms"

@@ -14,6 +14,9 @@ from dataclasses import dataclass
 log = logging.getLogger(__name__)
 
 REASON_CHARS = 240
+QUIET_S = 2.0
+"""An outage ends at the first write that succeeds this long after the last failure: on a
+full disk small writes may succeed between failing ones, and one success is not a recovery."""
 
 
 @dataclass
@@ -24,6 +27,7 @@ class Outage:
     """Unix time of the first failed write."""
     reason: str
     """The database's own words for the latest failure."""
+    last_failure: float
     failures: int = 1
     ended: float | None = None
 
@@ -61,8 +65,9 @@ class WriteHealth:
 
     def _failed(self, reason: str) -> None:
         outage = self.current
+        now = self.clock()
         if outage is None:
-            self.outages.append(Outage(self.clock(), reason))
+            self.outages.append(Outage(now, reason, now))
             log.error(
                 "database writes are failing (%s); participants see 'Saving…', and what they "
                 "send is kept until the database takes it",
@@ -71,17 +76,18 @@ class WriteHealth:
             return
         outage.failures += 1
         outage.reason = reason
+        outage.last_failure = now
 
     def succeeded(self) -> None:
         if self.current is None:  # the common case, without taking the lock
             return
         with self._lock:
-            outage = self.current
-            if outage is not None:
-                self._ended(outage)
+            outage, now = self.current, self.clock()
+            if outage is not None and now - outage.last_failure >= QUIET_S:
+                self._ended(outage, now)
 
-    def _ended(self, outage: Outage) -> None:
-        outage.ended = self.clock()
+    def _ended(self, outage: Outage, now: float) -> None:
+        outage.ended = now
         log.warning(
             "database writes resumed after %.1f s (%d failed writes, each retried or sent "
             "again by its page); last failure: %s",

@@ -42,6 +42,9 @@ class BotResult:
     reconnects: int = 0
     acknowledged: set[str] = field(default_factory=set)
     """Outbox keys (press:SEQ, shown:PHASE:STEP) the server acknowledged: all must be stored."""
+    longest_wait_s: float = 0.0
+    """The longest time between two steps of one run, as the bot received them (a step's
+    period, the pause after the water, and any time the server was away)."""
     told: Counter[str] = field(default_factory=Counter)
     """The codes of the server's ``error`` messages, and how often each came (``saving``…)."""
     error: str | None = None
@@ -81,6 +84,8 @@ class Bot:
         self.stopped: set[str] = set()  # phases whose run the bot was asked to stop
         self.credit_window_s = 0.0
         self.clock_guard_s = 0.0
+        self.last_step_at: tuple[str, float] | None = None
+        """The phase and time (monotonic) of the last step received."""
 
     async def run(self) -> BotResult:
         try:
@@ -216,6 +221,12 @@ class Bot:
 
     async def on_step(self, message: dict[str, Any], react: bool) -> None:
         phase, step = message["phase"], message["step"]
+        if react:  # a step received now (not one shown again after a reconnection)
+            now = time.monotonic()
+            if self.last_step_at is not None and self.last_step_at[0] == phase:
+                waited = now - self.last_step_at[1]
+                self.result.longest_wait_s = max(self.result.longest_wait_s, waited)
+            self.last_step_at = (phase, now)
         self.result.steps[phase] = step + 1
         self.on_screen = step
         shown = time.time()

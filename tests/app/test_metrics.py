@@ -6,18 +6,20 @@ from __future__ import annotations
 import json
 import logging
 import sys
+import time
 
 import pytest
 from fastapi.testclient import TestClient
 from prometheus_client.parser import text_string_to_metric_families
 from pydantic import ValidationError
 
+from app.live.write_health import QUIET_S
 from app.log_format import JsonLines
 from app.main import create_app
 from app.settings import Settings
 from tests.app.live_helpers import T0, in_training
 
-from .factories import log_in
+from .factories import log_in, services
 from .settings_for_tests import make_settings
 from .test_write_failures import FailingWrites
 
@@ -94,18 +96,23 @@ def test_failed_writes_are_counted_and_the_admin_pages_say_so(
 ) -> None:
     failing = FailingWrites(monkeypatch)
     with in_training(database_url, steps=6) as (client, _, ws, trainer):
+        health = services(client).recorder.health
+        now = [time.time()]
+        health.clock = lambda: now[0]  # the outage's time is the test's
         log_in(client)
         assert 'id="database-writes"' not in client.get("/admin").text
         assert trainer.until("step")["step"] == 0
         failing.on = True
         ws.send_json({"type": "shown", "step": 0, "t": T0, "phase": "training"})
         assert trainer.until("error")["code"] == "saving"
-        during = client.get("/admin").text
+        during = client.get("/admin").text  # other writes succeed meanwhile: not yet over
         assert "Database writes have been failing since" in during
         assert "database or disk is full" in during
         failing.on = False
+        now[0] += QUIET_S
         ws.send_json({"type": "shown", "step": 0, "t": T0, "phase": "training"})
         trainer.until("step")
+        trainer.until("step")  # written after the quiet time: the outage is over
         values = samples(client.get("/metrics").text)
         after = client.get("/admin/sessions").text
     assert "Database writes failed from" in after and "Sessions went on" in after
