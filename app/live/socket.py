@@ -97,7 +97,8 @@ async def participant_socket(websocket: WebSocket, token: Token) -> None:
                 if error.code == OLD_PAGE:  # any page follows a redirect: to its own, reloaded
                     await session.channel.send(server_message("redirect", url=f"/p/{token}"))
             except DBAPIError as error:  # the database is away: the page sends it again
-                log.warning("message of participant %s not stored: %s", participant.id, error)
+                # the outage itself is logged once, by the recorder's write health
+                log.debug("message of %s not stored: %s", participant.id, reason_of(error))
                 await session.channel.send(saving_message())
             except Exception:  # not the message's fault: say so, keep the socket and the run
                 log.exception("message of participant %s failed", participant.id)

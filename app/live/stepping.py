@@ -145,7 +145,6 @@ class Stepper:
         metrics = self.manager.metrics
         if not off_loop:
             metrics.planning.observe(time.perf_counter() - began)
-        if not off_loop:
             self._commit_step(generation, run, step, ordinal, None)
             return
         planning = asyncio.get_running_loop().run_in_executor(
