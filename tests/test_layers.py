@@ -15,6 +15,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("agent",),
+    ("kermitbot.environments",),
     ("kermitbot.study",),
     ("kermitbot.simulation",),
     ("analysis",),
@@ -109,11 +110,11 @@ def test_the_installed_packages_are_the_layers_packages() -> None:
 @pytest.mark.parametrize(
     ("fixture", "expected"),
     [
-        ("app.live.protocol", 4),
-        ("kermitbot.study.models", 1),
-        ("kermitbot.cli.main", 7),
+        ("app.live.protocol", 5),
+        ("kermitbot.study.models", 2),
+        ("kermitbot.cli.main", 8),
         ("kermitbot", None),
-        ("tests.app.factories", 8),
+        ("tests.app.factories", 9),
     ],
 )
 def test_layer_of_takes_the_longest_prefix(fixture: str, expected: int | None) -> None:

@@ -34,7 +34,20 @@ def report(args: argparse.Namespace) -> int:
 
 def export(args: argparse.Namespace) -> int:
     tables = load_from_db(args.db, args.experiment)
-    if args.format == "parquet":
+    if args.format == "minari":
+        from analysis.minari_export import write_minari
+
+        written = write_minari(
+            tables,
+            Path(args.out),
+            args.phase,
+            args.include_simulated,
+            args.author,
+            args.author_email,
+        )
+        if not written:
+            raise CommandError(f"no {args.phase} runs to export in {args.experiment!r}")
+    elif args.format == "parquet":
         from analysis.tidy import write_parquet
 
         written = write_parquet(tables, Path(args.out))
@@ -101,12 +114,25 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(run=report)
     p = commands.add_parser(
-        "export", help="the experiment's raw tables, as documented CSV or as Parquet"
+        "export", help="the experiment's raw tables (CSV or Parquet), or Minari datasets"
     )
     p.add_argument("--db", required=True, help="SQLAlchemy URL of the study's database")
     p.add_argument("--experiment", required=True)
     p.add_argument("--out", required=True)
-    p.add_argument("--format", choices=("csv", "parquet"), default="csv")
+    p.add_argument(
+        "--format",
+        choices=("csv", "parquet", "minari"),
+        default="csv",
+        help="minari: one Minari dataset per condition (docs/export.md)",
+    )
+    p.add_argument(
+        "--phase", choices=("training", "practice"), default="training", help="with minari"
+    )
+    p.add_argument(
+        "--include-simulated", action="store_true", help="with minari: simulated runs too"
+    )
+    p.add_argument("--author", help="with minari: who publishes the datasets")
+    p.add_argument("--author-email", help="with minari: how to reach them")
     p.set_defaults(run=export)
     p = commands.add_parser("compare", help=compare.__doc__)
     add_source(p, "two exports", nargs=2)
