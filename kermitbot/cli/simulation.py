@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 from agent.presets import PRESETS
@@ -138,7 +139,30 @@ def fit_trainers(args: argparse.Namespace) -> int:
 def add_run_options(p: argparse.ArgumentParser, seed_help: str = "base seed") -> None:
     p.add_argument("--seed", type=int, default=0, help=seed_help)
     p.add_argument("--workers", type=int, help="processes (default: every core)")
+    add_scheduler(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def add_scheduler(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:8786",
+        help="run the sessions on this Dask distributed scheduler's workers instead of "
+        "this machine's processes (pip install 'kermitbot[cluster]'; same results)",
+    )
+
+
+def on_cluster(command: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """``command`` with its batches on ``--scheduler``, if given."""
+
+    def run(args: argparse.Namespace) -> int:
+        from kermitbot.simulation.batch import on_scheduler
+
+        with on_scheduler(args.scheduler):
+            return command(args)
+
+    run.__doc__ = command.__doc__
+    return run
 
 
 def register(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -150,7 +174,7 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     add_map_and_behaviour(p)
     add_run_options(p, "seed")
     add_db(p, "the database to write to")
-    p.set_defaults(run=simulate)
+    p.set_defaults(run=on_cluster(simulate))
     p = commands.add_parser("replicate", help=replicate.__doc__)
     p.add_argument("--population", default="crowd", help=POPULATION_HELP)
     p.add_argument("--seeds", type=int, default=10, help="replications of each experiment")
@@ -160,7 +184,7 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     )
     add_run_options(p)
     add_db(p, "the database of a fitted population")
-    p.set_defaults(run=replicate)
+    p.set_defaults(run=on_cluster(replicate))
     p = commands.add_parser("calibrate", help=calibrate.__doc__)
     p.add_argument("--out", default="docs/calibration.md")
     p.add_argument(
@@ -168,12 +192,13 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     )
     p.add_argument("--seed", type=int, help="default 2; 1 with --search")
     p.add_argument("--workers", type=int, help="processes (default: every core)")
+    add_scheduler(p)
     p.add_argument(
         "--search",
         action="store_true",
         help="search the grid for the best fit (minutes) instead of measuring the built-in one",
     )
-    p.set_defaults(run=calibrate)
+    p.set_defaults(run=on_cluster(calibrate))
     p = commands.add_parser("power", help=power.__doc__)
     p.add_argument("--preset", required=True, choices=sorted(PRESETS))
     p.add_argument("--population", default="crowd", help=POPULATION_HELP)
@@ -193,7 +218,7 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     p.add_argument("--out", default="power", help="output folder (default ./power)")
     add_run_options(p)
     add_db(p, "the database of a fitted population")
-    p.set_defaults(run=power)
+    p.set_defaults(run=on_cluster(power))
     p = commands.add_parser("fit-trainers", help=fit_trainers.__doc__)
     p.add_argument("experiment", help="experiment slug")
     p.add_argument("--repeats", type=int, default=5, help="simulated trainers per held-out one")

@@ -14,6 +14,8 @@ import math
 import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import Any, TypeVar
@@ -98,10 +100,58 @@ def parallel_map(
     return list(progress(results, len(items)) if progress else results)
 
 
+SCHEDULER: ContextVar[str | None] = ContextVar("kermitbot_dask_scheduler", default=None)
+"""The Dask scheduler batches run on, while ``on_scheduler`` says so."""
+
+
+@contextmanager
+def on_scheduler(address: str | None) -> Iterator[None]:
+    """Within this block, batches run on the Dask distributed scheduler at ``address``
+    (``tcp://HOST:8786``) instead of this machine's processes: its workers need this
+    installation of Kermitbot (``pip install 'kermitbot[cluster]'``). Each session is seeded
+    by its own ``SeedSequence``, so the results are the local pool's, whatever worker runs
+    what. ``None``: the local pool, as outside the block."""
+    token = SCHEDULER.set(address)
+    try:
+        yield
+    finally:
+        SCHEDULER.reset(token)
+
+
+def _run_chunk(work: Callable[[T], R], chunk: Sequence[T]) -> list[R]:
+    return [work(item) for item in chunk]
+
+
+def dask_imap(work: Callable[[T], R], items: Sequence[T], address: str) -> Iterator[R]:
+    """``work(i)`` for each item on the cluster at ``address``, in order, in chunks of a
+    few items (a task costs the scheduler about a millisecond)."""
+    try:
+        from distributed import Client
+    except ImportError as error:
+        raise RuntimeError(
+            "a Dask scheduler needs the distributed package: pip install 'kermitbot[cluster]'"
+        ) from error
+    with Client(address) as client:  # type: ignore[no-untyped-call]
+        workers = max(1, sum(client.nthreads().values()))
+        size = max(1, min(8, math.ceil(len(items) / (workers * 8))))
+        chunks = [items[i : i + size] for i in range(0, len(items), size)]
+        futures = client.map(_run_chunk, [work] * len(chunks), chunks, pure=False)
+        try:
+            for future in futures:
+                yield from future.result()
+        finally:  # a consumer that stops early leaves nothing running
+            client.cancel(futures)
+
+
 def parallel_imap(
     work: Callable[[T], R], items: Sequence[T], workers: int | None = None
 ) -> Iterator[R]:
-    """``work(i)`` for each item on ``workers`` processes, yielded in order as they come."""
+    """``work(i)`` for each item on ``workers`` processes (or the Dask scheduler of
+    ``on_scheduler``), yielded in order as they come."""
+    address = SCHEDULER.get()
+    if address is not None and len(items) > 1:
+        yield from dask_imap(work, items, address)
+        return
     workers = default_workers() if workers is None else workers
     if workers <= 1 or len(items) <= 1:
         yield from map(work, items)
