@@ -213,6 +213,11 @@ def server_message(kind: str, **fields: Any) -> dict[str, Any]:
     return {"v": PROTOCOL_VERSION, "type": kind, **fields}
 
 
+def server_error_message() -> dict[str, Any]:
+    """Something failed on the server, not because of what the page sent (logged)."""
+    return server_message("error", code="server", message="a server error occurred")
+
+
 def saving_message() -> dict[str, Any]:
     """The database has not taken what the page sent, or the next step, yet: the page shows
     "Saving…" until its next step, and sends again what was not acknowledged."""

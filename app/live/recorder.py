@@ -38,7 +38,7 @@ from typing import Any
 from sqlalchemy import Connection, Dialect, Executable, Insert
 from sqlalchemy.orm import Session
 
-from app.live.write_health import WriteHealth
+from app.live.write_health import WriteHealth, database_away
 from app.metrics import ServerMetrics
 from kermitbot.study.database import Database
 
@@ -155,7 +155,7 @@ class Recorder:
         self.commits = 0
         self.ops_written = 0
         self.commit_ms: deque[float] = deque(maxlen=100_000)
-        """How long recent group commits of rows took (for the operator)."""
+        """How long recent commits took (for the operator)."""
 
     async def start(self) -> None:
         if self.db.is_sqlite:
@@ -271,7 +271,8 @@ class Recorder:
                 "group commit of %d entries failed; retrying one by one", entries, exc_info=error
             )
         self.metrics.write_retries.labels(kind="group").inc()
-        self.health.failed(error)
+        if database_away(error):
+            self.health.failed(error)
 
     def _commit_on_held_connection(self, batches: list[tuple[Rows, list[dict[str, Any]]]]) -> None:
         """One transaction on the lane's held connection: a group pays for no pool checkout,
@@ -317,7 +318,8 @@ class Recorder:
                 results.append((True, self._run_alone(entry)))
             except Exception as error:  # reported to the entry's own writer
                 self.metrics.write_failures.inc()
-                self.health.failed(error)
+                if database_away(error):
+                    self.health.failed(error)
                 results.append((False, error))
         return results
 

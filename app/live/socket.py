@@ -17,9 +17,10 @@ from app.live.protocol import (
     ProtocolError,
     parse_client_message,
     saving_message,
+    server_error_message,
     server_message,
 )
-from app.live.write_health import reason_of
+from app.live.write_health import database_away, reason_of
 from app.origins import origin_allowed
 from app.services import Services, Token
 from kermitbot.study.models import Participant
@@ -41,7 +42,9 @@ async def participant_socket(websocket: WebSocket, token: Token) -> None:
         with services.db.session() as db:
             participant = db.scalar(select(Participant).where(Participant.token == token))
     except DBAPIError as error:
-        await database_away(websocket, services, error)
+        if not database_away(error):
+            raise
+        await try_again_later(websocket, services, error)
         return
     await websocket.accept()
     if participant is None:
@@ -54,8 +57,10 @@ async def participant_socket(websocket: WebSocket, token: Token) -> None:
     try:
         session = await services.sessions.session_for(participant.id, token)
     except DBAPIError as error:
+        if not database_away(error):
+            raise
         await websocket.send_json(saving_message())
-        await database_away(websocket, services, error)
+        await try_again_later(websocket, services, error)
         return
     except LeaseHeldError as held:
         # Another server process drives this session (or did until it died, and its lease
@@ -96,15 +101,17 @@ async def participant_socket(websocket: WebSocket, token: Token) -> None:
                 await session.reject(error.code, error.message, text)
                 if error.code == OLD_PAGE:  # any page follows a redirect: to its own, reloaded
                     await session.channel.send(server_message("redirect", url=f"/p/{token}"))
-            except DBAPIError as error:  # the database is away: the page sends it again
-                # the outage itself is logged once, by the recorder's write health
+            except DBAPIError as error:
+                if not database_away(error):  # this message's own fault or the server's
+                    log.exception("message of participant %s failed", participant.id)
+                    await session.channel.send(server_error_message())
+                    continue
+                # the page sends it again; the outage is logged once, by the write health
                 log.debug("message of %s not stored: %s", participant.id, reason_of(error))
                 await session.channel.send(saving_message())
             except Exception:  # not the message's fault: say so, keep the socket and the run
                 log.exception("message of participant %s failed", participant.id)
-                await session.channel.send(
-                    server_message("error", code="server", message="a server error occurred")
-                )
+                await session.channel.send(server_error_message())
     except WebSocketDisconnect:
         pass
     except Exception:
@@ -113,7 +120,7 @@ async def participant_socket(websocket: WebSocket, token: Token) -> None:
         await session.detach(websocket)
 
 
-async def database_away(websocket: WebSocket, services: Services, error: DBAPIError) -> None:
+async def try_again_later(websocket: WebSocket, services: Services, error: DBAPIError) -> None:
     """The session cannot be looked up or opened now: the page tries again by itself."""
     log.warning("websocket closed, to be tried again: the database is away (%s)", reason_of(error))
     services.metrics.refused("database-away")

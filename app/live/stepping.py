@@ -19,7 +19,13 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from agent.engine import StepTaken
-from app.live.protocol import ProtocolError, StoppedMsg, saving_message, server_message
+from app.live.protocol import (
+    ProtocolError,
+    StoppedMsg,
+    saving_message,
+    server_error_message,
+    server_message,
+)
 from app.live.recorder import Rows
 from app.live.runs import OpenedRun, step_rows
 from app.live.schedule import Choice, Do, Moment, ScheduleState, StepSchedule
@@ -286,6 +292,4 @@ class Stepper:
         """A step could not be taken or stored: say so; this schedule takes no more steps."""
         self.schedule.halt()
         log.error("step loop of participant %s failed", self.session.participant_id, exc_info=error)
-        self.session.channel.send_nowait(
-            server_message("error", code="server", message="a server error occurred")
-        )
+        self.session.channel.send_nowait(server_error_message())

@@ -11,6 +11,8 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from sqlalchemy.exc import DBAPIError, InterfaceError, OperationalError
+
 log = logging.getLogger(__name__)
 
 REASON_CHARS = 240
@@ -34,6 +36,15 @@ class Outage:
     @property
     def seconds(self) -> float | None:
         return None if self.ended is None else self.ended - self.began
+
+
+def database_away(error: BaseException) -> bool:
+    """The database could not take a write at all (unreachable, restarting, its disk full,
+    a lock held too long), as opposed to refusing one row (a constraint, a value it cannot
+    store): only the first is an outage, and only then is the page told to wait."""
+    if isinstance(error, OperationalError | InterfaceError):
+        return True
+    return isinstance(error, DBAPIError) and error.connection_invalidated
 
 
 def reason_of(error: BaseException) -> str:

@@ -3,9 +3,9 @@ after the last failure (a success between failures, as on a full disk, is no rec
 
 from __future__ import annotations
 
-from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import DataError, IntegrityError, InterfaceError, OperationalError
 
-from app.live.write_health import QUIET_S, WriteHealth, reason_of
+from app.live.write_health import QUIET_S, WriteHealth, database_away, reason_of
 
 FULL = OperationalError("INSERT INTO steps …", {}, Exception("database or disk is full"))
 
@@ -36,3 +36,12 @@ def test_the_reason_is_the_drivers_words_on_one_line() -> None:
     error = OperationalError("SELECT 1", {}, Exception("connection refused\n\tIs the server up?"))
     assert reason_of(error) == "connection refused Is the server up?"
     assert len(reason_of(Exception("x" * 1000))) == 240
+
+
+def test_only_a_database_that_takes_no_writes_is_an_outage() -> None:
+    assert database_away(FULL)
+    assert database_away(InterfaceError("SELECT 1", {}, Exception("connection already closed")))
+    refused_row = IntegrityError("INSERT", {}, Exception("UNIQUE constraint failed"))
+    assert not database_away(refused_row)
+    assert not database_away(DataError("INSERT", {}, Exception("NUL character")))
+    assert not database_away(ValueError("not the database"))
