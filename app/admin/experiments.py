@@ -18,6 +18,7 @@ from agent.presets import PRESETS, ConditionSpec
 from analysis.data import load_from_db
 from analysis.metrics import participant_metrics, window_for
 from app.admin.auth import CurrentAdmin, audit
+from app.admin.bonuses import bonus_context
 from app.admin.common import back, client_ip, experiment_or_404
 from app.admin.condition_form import COLUMNS, read_condition
 from app.admin.monitor import monitor
@@ -255,6 +256,7 @@ def experiment_page(
             "consent_fields": FIELDS,
             "languages": LANGUAGES,
             "language": language_of(experiment.settings),
+            **bonus_context(db, experiment),
         },
     )
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from typing import Annotated, Any
 from urllib.parse import quote
 
@@ -16,6 +17,7 @@ from sqlalchemy.orm import Session
 
 from agent.behaviours import TargetBehaviour
 from agent.gridworld import TaskSpec
+from app.bonuses import after_completion, bonus_text
 from app.consent import consent_of, digest
 from app.flow import LIVE_STAGES, NewcomerLimit, advance, enter_study, record_event, refuse
 from app.links import MTURK_HOSTS, safe_link
@@ -23,6 +25,7 @@ from app.live.protocol import grid_description, page_constants
 from app.progress import Progress, progress
 from app.services import ServicesDep, SessionDep, Slug, Token
 from app.settings import Settings
+from kermitbot.study.bonuses import rule_of
 from kermitbot.study.experiments import practice_length
 from kermitbot.study.files import ROOT
 from kermitbot.study.i18n import N_, gettext, install, language_of, use_language
@@ -265,7 +268,10 @@ def consent_shown(experiment: Experiment, settings: Settings) -> tuple[str, int]
     use_language(language_of(experiment.settings))
     consent = consent_of(experiment.settings)
     minutes = journey(experiment, "consent", settings).parts[0].minutes_left
-    shown = templates.get_template("_consent_text.html").render(consent=consent, minutes=minutes)
+    bonus = bonus_text(rule_of(experiment.settings), language_of(experiment.settings))
+    shown = templates.get_template("_consent_text.html").render(
+        consent=consent, minutes=minutes, bonus=bonus
+    )
     return shown, consent.version
 
 
@@ -355,6 +361,7 @@ def instructions(
             "pit": experiment.settings.get("instruction_variant") == "pit",
             "keys": keys_of(experiment.settings),
             "note": consent_of(experiment.settings).instructions_note(),
+            "bonus": bonus_text(rule_of(experiment.settings), language_of(experiment.settings)),
             "behaviour": behaviour,
             "behaviour_picture": {
                 "map": grid_description(task.grid, task.pit),
@@ -380,7 +387,9 @@ def finish_instructions(token: Token, db: SessionDep) -> Response:
 
 
 @router.post("/p/{token}/survey")
-async def submit_survey(request: Request, token: Token, db: SessionDep) -> Response:
+async def submit_survey(
+    request: Request, token: Token, db: SessionDep, services: ServicesDep
+) -> Response:
     participant = participant_or_404(db, token)
     if participant.stage == "survey":
         experiment = db.get(Experiment, participant.experiment_id)
@@ -390,6 +399,7 @@ async def submit_survey(request: Request, token: Token, db: SessionDep) -> Respo
             db.add(SurveyAnswer(participant_id=participant.id, question=key, answer=answer))
         advance(db, participant, "complete")
         db.commit()
+        await asyncio.to_thread(after_completion, services.db, participant.id)
     return to_stage(token)
 
 

@@ -242,6 +242,23 @@ class Credit(Base):
     __table_args__ = (Index("ix_credits_run_step", "run_id", "step_index"),)
 
 
+class Bonus(Base):
+    """What a participant earned under their experiment's bonus rule
+    (``kermitbot.study.bonuses``): final once their condition is complete (a rank can
+    change until then); an amount of "0.00" means they did not earn it."""
+
+    __tablename__ = "bonuses"
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participants.id"), primary_key=True)
+    experiment_id: Mapped[int] = mapped_column(ForeignKey("experiments.id"), index=True)
+    condition_id: Mapped[int] = mapped_column(ForeignKey("conditions.id"))
+    rule_version: Mapped[str] = mapped_column(String(12))
+    amount: Mapped[str] = mapped_column(String(16))
+    currency: Mapped[str] = mapped_column(String(3))
+    goals: Mapped[int] = mapped_column(Integer)
+    final: Mapped[bool] = mapped_column(Boolean)
+    computed_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
 class SessionEvent(Base):
     """Connection and page events: connect, disconnect, hidden, visible, pause, resume,
     consent, instruction pages, protocol errors …"""
