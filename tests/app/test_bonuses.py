@@ -103,9 +103,12 @@ def pilot(database_url: str) -> Iterator[Database]:
             .where(Condition.experiment_id == experiment.id)
             .values(target_participants=PER_CONDITION)
         )
-        for p in session.scalars(select(Participant)):
+        for p in session.scalars(select(Participant).order_by(Participant.id)):
             p.simulated, p.platform, p.prolific_pid = False, "prolific", f"PID{p.id}"
             p.stage, p.completed_at, p.consented_at = "survey", None, utcnow()
+            if p.id % 2:  # and every other one from MTurk
+                p.platform, p.prolific_pid = "mturk", None
+                p.worker_id, p.assignment_id = f"W{p.id}", f"A{p.id}"
         # the condition's best trainer presses nothing: the analysis excludes them
         first = session.scalars(select(Condition).order_by(Condition.id)).first()
         assert first is not None
@@ -176,11 +179,15 @@ def test_bonuses_are_computed_as_participants_complete_and_listed_for_prolific(
         earning |= paid
     assert all(b.amount in ("1.00", "0.00") for b in bonuses.values())
     lines = listed.text.splitlines()
-    assert lines == [f"PID{p},1.00" for p in sorted(earning)]
+    assert lines == [f"PID{p},1.00" for p in sorted(earning) if p % 2 == 0]
     assert listed.headers["content-disposition"].endswith('b-prolific-bonuses.txt"')
-    assert mturk == "WorkerId,AssignmentId,BonusAmount\n"  # no MTurk participant here
+    assert mturk.splitlines() == ["WorkerId,AssignmentId,BonusAmount"] + [
+        f"W{p},A{p},1.00" for p in sorted(earning) if p % 2
+    ]
+    assert len(mturk.splitlines()) > 1 and lines  # both platforms are paid
     assert 'id="bonus-table"' in page and page.count("final") >= len(tokens)
-    assert sum(Decimal(line.split(",")[1]) for line in lines) == len(earning)
+    paid_total = sum(Decimal(line.split(",")[-1]) for line in lines + mturk.splitlines()[1:])
+    assert paid_total == len(earning)
 
 
 def test_simulated_participants_never_get_a_bonus(database_url: str) -> None:
