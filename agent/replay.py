@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 from agent.credit import FinishedStep
 from agent.engine import LearnerEngine, RunFinished, RunSpec, StepTaken
 from agent.events import EngineEvent, Paused, Press, Resumed, Shown, StepDue
+from agent.features import FloatArray
 
 if TYPE_CHECKING:
     from agent.gridworld import Task
@@ -110,6 +111,19 @@ def replay_run(
     engine = LearnerEngine(spec, seed)
     outputs = [out for event in events if (out := engine.apply(event)) is not None]
     return engine, outputs
+
+
+def replay_frames(
+    spec: RunSpec, seed: int, events: Iterable[EngineEvent]
+) -> Iterator[tuple[StepTaken, FloatArray, FloatArray]]:
+    """A run replayed step by step, as it is played back: each step taken, with the
+    learner's Ĥ (states × actions) and its state values as they were when it took it."""
+    engine = LearnerEngine(spec, seed)
+    for event in events:
+        out = engine.apply(event)
+        if isinstance(out, StepTaken):
+            learner = engine.learner
+            yield out, learner.H.copy(), learner.state_values().copy()
 
 
 def replay_log(

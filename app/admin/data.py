@@ -19,6 +19,7 @@ from app import leases
 from app.admin.auth import CurrentAdmin, audit
 from app.admin.common import back, client_ip, download, experiment_or_404
 from app.admin.jobs import ReportJobs
+from app.admin.replay import REPLAYED_PHASES
 from app.flow import hash_key, worker_hash
 from app.routes.pages import templates
 from app.services import RowId, ServicesDep, SessionDep, Slug
@@ -167,6 +168,14 @@ def participants_page(
         query = query.where(Participant.worker_hash.in_(hashes))
     participants = db.scalars(query.order_by(Participant.id)).all()
     conditions = {c.id: c.name for c in experiment.conditions}
+    runs: dict[int, list[tuple[str, int]]] = {}
+    for pid, phase, run_id in db.execute(
+        select(Run.participant_id, Run.phase, Run.id)
+        .join(Participant)
+        .where(Participant.experiment_id == experiment.id, Run.phase.in_(REPLAYED_PHASES))
+        .order_by(Run.id)
+    ):
+        runs.setdefault(pid, []).append((phase, run_id))
     return templates.TemplateResponse(
         request,
         "admin/participants.html",
@@ -175,6 +184,7 @@ def participants_page(
             "experiment": experiment,
             "participants": participants,
             "conditions": conditions,
+            "runs": runs,
             "worker": worker,
         },
     )

@@ -11,7 +11,7 @@ from fastapi import APIRouter, Form, HTTPException, Path, Request
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 from sqlalchemy import select
 
-from app.admin import bonuses, data, experiments, watch
+from app.admin import bonuses, data, experiments, replay, watch
 from app.admin.auth import (
     COOKIE,
     CurrentAdmin,
@@ -136,5 +136,12 @@ def not_logged_in(request: Request) -> Response:
 templates.env.globals["database_writes"] = database_writes  # every admin page says it
 
 router = APIRouter()
-for part in (session_routes, experiments.router, bonuses.router, data.router, watch.router):
+for part in (
+    session_routes,
+    experiments.router,
+    bonuses.router,
+    data.router,
+    replay.router,
+    watch.router,
+):
     router.include_router(part)

@@ -75,6 +75,28 @@ export class GridView {
     }
   }
 
+  // A heat map of state values (green high, red low, scaled to the largest magnitude) with
+  // an arrow for the greedy move in each cell; empty lists clear it.
+  showValues(cells, values, greedy) {
+    if (!this.heat) {
+      this.heat = el("g", { class: "heat" }, null);
+      this.svg.insertBefore(this.heat, this.tracks);
+    }
+    this.heat.replaceChildren();
+    const scale = Math.max(1e-9, ...values.map((v) => Math.abs(v)));
+    cells.forEach(([x, y], i) => {
+      const v = values[i];
+      const strength = Math.min(1, Math.abs(v) / scale);
+      const colour = v >= 0 ? `rgba(40, 160, 60, ${0.55 * strength})` : `rgba(200, 50, 40, ${0.55 * strength})`;
+      el("rect", { x: x * CELL, y: y * CELL, width: CELL, height: CELL, fill: colour,
+        class: "value", "data-cell": `${x},${y}`, "data-value": String(v), "data-greedy": greedy[i] }, this.heat);
+      const [dx, dy] = LOOK[greedy[i]];
+      const cx = x * CELL + 50, cy = y * CELL + 50;
+      el("path", { d: `M${cx + dx * 40} ${cy + dy * 40} L${cx + dx * 28 - dy * 8} ${cy + dy * 28 - dx * 8} L${cx + dx * 28 + dy * 8} ${cy + dy * 28 + dx * 8}z`,
+        fill: "#333", opacity: 0.7 }, this.heat);
+    });
+  }
+
   // Rings the robot in the colour of a press ("reward" or "punish"), or clears the ring.
   acknowledge(kind) {
     if (this.halo) this.halo.setAttribute("class", kind ? `halo ${kind}` : "halo");

@@ -1,0 +1,43 @@
+"""The replay API: a frame for every stored step, only for practice and training runs, only
+for a logged-in admin."""
+
+from __future__ import annotations
+
+from fastapi.testclient import TestClient
+from sqlalchemy import select
+
+from app.main import create_app
+from kermitbot.simulation.study import simulate_experiment
+from kermitbot.study.database import Database, upgrade_schema
+from kermitbot.study.models import Credit, Press, Run, Step
+
+from .factories import log_in
+from .settings_for_tests import make_settings
+
+
+def test_the_replay_has_every_step_press_and_credit_of_the_run(database_url: str) -> None:
+    upgrade_schema(database_url)
+    db = Database(database_url)
+    simulate_experiment(db, "failure-state", 1, "crowd", 6, slug="r", progress=False)
+    with db.session() as session:
+        run = session.scalars(select(Run).where(Run.phase == "training")).first()
+        assert run is not None
+        steps = session.scalars(select(Step).where(Step.run_id == run.id)).all()
+        presses = session.scalars(select(Press).where(Press.run_id == run.id)).all()
+        credits = session.scalars(select(Credit).where(Credit.run_id == run.id)).all()
+        run_id = run.id
+    db.dispose()
+    with TestClient(create_app(make_settings(database_url))) as client:
+        assert client.get(f"/admin/api/runs/{run_id}/replay").status_code in (303, 401)
+        log_in(client)
+        data = client.get(f"/admin/api/runs/{run_id}/replay").json()
+        assert client.get("/admin/api/runs/999999/replay").status_code == 404
+    assert [f["step"] for f in data["frames"]] == [s["step"] for s in data["steps"]]
+    assert len(data["steps"]) == len(steps) and data["map"]["pit"] is not None
+    assert {(s.index, s.next_x, s.next_y) for s in steps} == {
+        (s["step"], *s["cell"]) for s in data["steps"]
+    }
+    assert {p.seq for p in presses} == {p["seq"] for p in data["presses"]}
+    shares = {(int(seq), int(step)) for step, cs in data["credits"].items() for seq, _ in cs}
+    assert shares == {(c.press_seq, c.step_index) for c in credits}
+    assert all(len(f["values"]) == len(data["cells"]) == 30 for f in data["frames"])
