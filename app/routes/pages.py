@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import asyncio
 from typing import Annotated, Any
 from urllib.parse import quote
 
 from babel.numbers import format_decimal
-from fastapi import APIRouter, Form, HTTPException, Request
+from fastapi import APIRouter, BackgroundTasks, Form, HTTPException, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 from markupsafe import Markup
@@ -388,7 +387,11 @@ def finish_instructions(token: Token, db: SessionDep) -> Response:
 
 @router.post("/p/{token}/survey")
 async def submit_survey(
-    request: Request, token: Token, db: SessionDep, services: ServicesDep
+    request: Request,
+    token: Token,
+    db: SessionDep,
+    services: ServicesDep,
+    background: BackgroundTasks,
 ) -> Response:
     participant = participant_or_404(db, token)
     if participant.stage == "survey":
@@ -399,7 +402,8 @@ async def submit_survey(
             db.add(SurveyAnswer(participant_id=participant.id, question=key, answer=answer))
         advance(db, participant, "complete")
         db.commit()
-        await asyncio.to_thread(after_completion, services.db, participant.id)
+        # after the answer is sent: the participant never waits for the bonus's ranking
+        background.add_task(after_completion, services.db, participant.id)
     return to_stage(token)
 
 
