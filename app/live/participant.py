@@ -287,9 +287,17 @@ class LiveParticipant:
         await self.channel.send(server_message("error", code=code, message=message))
 
     async def on_ready(self, _: Ready) -> None:
-        if self.run is None:
+        run = self.run
+        if run is None:
             raise ProtocolError("out-of-phase", "no live stage")
         self.resume(NOT_STARTED)
+        reason = run.engine.end_reason
+        if not run.engine.learns and reason is not None:
+            # The control period's last move reached its goals, but the process driving it
+            # stopped before the next phase began (its move committed, the phase change
+            # not): begin the next phase now, as that move would have.
+            await self.finish_phase(reason, None)
+            return
         if self.phase != "control" and self.stepper.state is ScheduleState.IDLE:
             self.stepper.start()
 

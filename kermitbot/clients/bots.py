@@ -179,6 +179,10 @@ class Bot:
                     for job in list(self.pending):
                         job.cancel()
                     return True
+            elif kind == "redirect":  # the live stages are over (the page follows it)
+                for job in list(self.pending):
+                    job.cancel()
+                return True
             elif kind == "error":
                 self.result.told[message["code"]] += 1
                 if message["code"] in ("abandoned", "replaced"):

@@ -17,11 +17,13 @@ from agent.config import LearnerConfig
 from agent.engine import LearnerEngine, RunSpec, StopRule
 from agent.gridworld import ACTIONS, Task, TaskSpec, make_task, optimal_actions
 from agent.presets import ConditionSpec
+from app.live.participant import LiveParticipant
 from app.live.protocol import PROTOCOL_VERSION
 from app.live.runs import rebuild
 from app.live.schedule import Moment, StepSchedule
 from app.main import create_app
 from app.settings import Settings
+from kermitbot.clients.protocol import task_shown
 from kermitbot.study.models import Assignment, Credit, Press, Run, SessionEvent, Step
 from tests.app.live_helpers import start, wait_for_event
 from tests.app.settings_for_tests import make_settings
@@ -536,3 +538,44 @@ def test_late_reports_of_the_previous_phase_land_in_its_own_run(client: TestClie
         assert (
             kept is not None and kept.run_id == practice.id and kept.ordinal is None
         )  # not credited
+
+
+def test_a_control_period_whose_last_move_was_stored_before_a_crash_goes_on_to_practice(
+    database_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The kill fell between the control period's last move (committed) and the phase
+    change (not): the next process begins practice when the page is ready again."""
+    settings = make_settings(database_url)
+    crashed = []
+
+    async def crash(self: object, reason: str, end_time: float | None) -> None:
+        crashed.append(reason)
+        raise RuntimeError("the process died here")
+
+    with TestClient(create_app(settings)) as first:
+        token = start(first)
+        monkeypatch.setattr(LiveParticipant, "finish_phase", crash)
+        with first.websocket_connect(f"/ws/{token}") as ws:
+            trainer = Trainer(ws)
+            hello = trainer.until("hello")
+            ws.send_json({"type": "ready"})
+            task = task_shown(hello["map"])
+            best = optimal_actions(task)
+            position, goals = tuple(hello["position"]), 0
+            while goals < 2:
+                ws.send_json({"type": "move", "action": ACTIONS[best[task.state_of(position)][0]]})
+                step = trainer.until("step")
+                goals += step["goal"]
+                position = tuple(hello["map"]["start"] if step["goal"] else step["cell"])
+            assert trainer.until("error")["code"] == "server"
+        monkeypatch.undo()
+    assert crashed == ["goals"]
+    second = TestClient(create_app(settings))  # the next process, on the same database
+    with second, second.websocket_connect(f"/ws/{token}") as ws:
+        trainer = Trainer(ws)
+        assert trainer.until("hello")["phase"] == "control"
+        ws.send_json({"type": "ready"})
+        assert trainer.until("run_end")["phase"] == "control"
+        assert trainer.until("hello")["phase"] == "practice"
+    with services(second).db.session() as db:
+        assert participant(db, token).stage == "practice"
