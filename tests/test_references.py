@@ -9,7 +9,16 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 CITATION = re.compile(r"(?<![\w,.:/#-])(00\d)(?![\w,.:/-])")
 """Three digits from 00 standing alone: a short name (not part of 1,000, 0.001 or a path)."""
-SKIP = {".git", ".venv-test", "node_modules", "fixtures", "replication", "__pycache__"}
+SKIP = {
+    ".git",
+    ".venv-test",
+    ".venv-dev",
+    ".venv",
+    "node_modules",
+    "fixtures",
+    "replication",
+    "__pycache__",
+}
 
 
 def sources() -> list[Path]:

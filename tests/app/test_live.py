@@ -541,11 +541,13 @@ def test_late_reports_of_the_previous_phase_land_in_its_own_run(client: TestClie
 
 
 def test_a_control_period_whose_last_move_was_stored_before_a_crash_goes_on_to_practice(
-    database_url: str, monkeypatch: pytest.MonkeyPatch
+    sqlite_url: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The kill fell between the control period's last move (committed) and the phase
-    change (not): the next process begins practice when the page is ready again."""
-    settings = make_settings(database_url)
+    change (not): the next process begins practice when the page is ready again. (On
+    SQLite only: the crash stands in for a dead process, whose PostgreSQL connection the
+    test cannot close the way the server's death does.)"""
+    settings = make_settings(sqlite_url)
     crashed = []
 
     async def crash(self: object, reason: str, end_time: float | None) -> None:

@@ -43,7 +43,7 @@ def test_a_shortest_path_reaches_the_water_in_the_papers_number_of_moves() -> No
     env = gymnasium.make(LOOP_MAZE_ID)
     task = make_task(TaskSpec())
     state, info = env.reset(seed=0)
-    assert info["cell"] == (4, 0) and state == task.start  # S, as reference.md places it
+    assert info["cell"] == (4, 0) and state == task.start  # S, the start
     best = optimal_actions(task)
     total, moves, terminated = 0.0, 0, False
     while not terminated:
