@@ -3,6 +3,7 @@ consented), what each completed participant earned, and the platforms' bulk bonu
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Annotated
 
 from fastapi import APIRouter, Form, HTTPException, Request
@@ -90,17 +91,22 @@ def compute_bonuses(
     return back(f"/admin/experiments/{slug}#bonus")
 
 
-@router.get("/experiments/{slug}/bonus/prolific.txt")
-def prolific_bonuses(request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep) -> Response:
-    experiment = experiment_or_404(db, slug)
-    audit(db, admin, "bonuses-downloaded", experiment.id, client_ip(request), platform="prolific")
-    db.commit()
-    return download(prolific_list(db, experiment.id), "text/plain", f"{slug}-prolific-bonuses.txt")
+BONUS_LISTS: dict[str, tuple[str, Callable[[Session, int], str], str]] = {
+    "prolific.txt": ("prolific", prolific_list, "text/plain"),
+    "mturk.csv": ("mturk", mturk_list, "text/csv"),
+}
+"""Each platform's list of final bonuses, by its file name."""
 
 
-@router.get("/experiments/{slug}/bonus/mturk.csv")
-def mturk_bonuses(request: Request, slug: Slug, admin: CurrentAdmin, db: SessionDep) -> Response:
+@router.get("/experiments/{slug}/bonus/{name}")
+def bonus_list(
+    request: Request, slug: Slug, name: str, admin: CurrentAdmin, db: SessionDep
+) -> Response:
+    if name not in BONUS_LISTS:
+        raise HTTPException(status_code=404, detail=f"no bonus list {name!r}")
+    platform, listed, media_type = BONUS_LISTS[name]
     experiment = experiment_or_404(db, slug)
-    audit(db, admin, "bonuses-downloaded", experiment.id, client_ip(request), platform="mturk")
+    audit(db, admin, "bonuses-downloaded", experiment.id, client_ip(request), platform=platform)
     db.commit()
-    return download(mturk_list(db, experiment.id), "text/csv", f"{slug}-mturk-bonuses.csv")
+    suffix = name.rsplit(".", 1)[1]
+    return download(listed(db, experiment.id), media_type, f"{slug}-{platform}-bonuses.{suffix}")
