@@ -245,8 +245,7 @@ class CreditAssigner:
 
     def _interval(self, i: int) -> tuple[float | None, float | None]:
         """[start, end) of ``self.steps[i]``; a step never reported shown has zero length."""
-        later = [s.shown_at for s in self.steps[i + 1 :] if s.shown_at is not None]
-        end = later[0] if later else None
+        end = next((s.shown_at for s in self.steps[i + 1 :] if s.shown_at is not None), None)
         start = self.steps[i].shown_at
         if start is None:
             start = end
@@ -294,7 +293,7 @@ class CreditAssigner:
         label = 0.0
         if start is not None and end is not None:
             for press in self.presses:
-                if any(low <= press.time < high for low, high in lost):
+                if lost and any(low <= press.time < high for low, high in lost):
                     continue
                 share = interval_credit(self.delay, press.time, start, end)
                 if share > 0.0:

@@ -176,10 +176,10 @@ class Learner:
     def greedy_actions(self, state: int) -> list[int]:
         """All actions whose value is within the tie tolerance of the best."""
         self._no_plan_pending()
-        values = self.planner.action_values(self.H, state)
-        best = float(values.max())
-        tolerance = self.config.tie_tolerance * max(1.0, abs(best))
-        return [int(a) for a in np.flatnonzero(values >= best - tolerance)]
+        values: list[float] = self.planner.action_values(self.H, state).tolist()
+        best = max(values)
+        threshold = best - self.config.tie_tolerance * max(1.0, abs(best))
+        return [a for a, value in enumerate(values) if value >= threshold]
 
     def reward_table(self) -> FloatArray:
         return self.H.copy()

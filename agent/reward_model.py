@@ -77,8 +77,9 @@ class LinearRewardModel:
     def update(self, state: int, action: int, label: float) -> float:
         """One gradient step towards ``label``; returns the error before the step."""
         phi = self.features[state]
-        error = label - float(self.weights[action] @ phi)
-        self.weights[action] += self.learning_rate * error * phi
+        weights = self.weights[action]  # a view: updated in place
+        error = label - float(weights @ phi)
+        weights += self.learning_rate * error * phi
         self.updates += 1
         return error
 

@@ -9,6 +9,7 @@ screen 2.6 s). A 450-step session costs milliseconds; nothing sleeps.
 
 from __future__ import annotations
 
+import bisect
 import heapq
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -88,7 +89,7 @@ def simulate_session(
     def deliver_until(time: float) -> None:
         while pending and pending[0][0] < time:
             t, number, value = heapq.heappop(pending)
-            on_screen = int(np.searchsorted(shown_times, t, side="right")) - 1
+            on_screen = bisect.bisect_right(shown_times, t) - 1
             apply(Press(number, value, t, on_screen))
 
     now = start_time
