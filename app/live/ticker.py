@@ -11,6 +11,13 @@ database in one group commit.
 
 Callbacks must not block or await; the little work that must (a phase change) they hand to a
 task. A callback that raises is logged and does not stop the others.
+
+Each tick costs a wake-up of the event loop, and on a virtual machine going idle and waking
+again costs far more than the work of a tick (100–200 µs of CPU here: ``docs/benchmarks.md``).
+So a tick runs everything due within ``TICK_SLACK_S``: a step may be sent up to that much
+before it is due, which the participant cannot see (the page draws it on its next animation
+frame, 17 ms apart at 60 Hz) and which changes no credit (credit follows the page's own
+times of drawing).
 """
 
 from __future__ import annotations
@@ -27,6 +34,9 @@ log = logging.getLogger(__name__)
 
 Callback = Callable[[Any], None]
 
+TICK_SLACK_S = 0.005
+"""An entry due within this much of now runs in the current tick."""
+
 
 class Ticker:
     """Two heaps of ``(due, order, callback, argument)`` on ``time.monotonic()``'s clock,
@@ -37,10 +47,9 @@ class Ticker:
     When the loop falls behind, every urgent entry that is due runs before any other that is
     due, so a burst of late work delays the choices, not the sends.
 
-    ``slack_s``: an entry due within this much of now runs in the current tick (the event
-    loop's timers have millisecond resolution anyway)."""
+    ``slack_s``: an entry due within this much of now runs in the current tick."""
 
-    def __init__(self, slack_s: float = 0.001) -> None:
+    def __init__(self, slack_s: float = TICK_SLACK_S) -> None:
         self.slack_s = slack_s
         self._urgent: list[tuple[float, int, Callback, Any]] = []
         self._relaxed: list[tuple[float, int, Callback, Any]] = []
