@@ -8,17 +8,21 @@ planning. Each part is measured bare, without the study server's logic around it
   of the server process (``/proc``) over the measured seconds, per step sent, for
   ``--stack``: ``uvicorn`` (the study server's stack: uvicorn, httptools, uvloop, the
   websockets implementation of ``--ws``), or ``raw`` (newline-delimited JSON over plain TCP on
-  uvloop: the event loop's own floor, no websocket framing).
+  uvloop: the event loop's own floor, no websocket framing); each once with the reports and
+  once with the step sent only.
 * **commit**: a step's rows (one ``steps`` row, and a ``credits`` row) written to a fresh
   SQLite file of the study's schema with its pragmas, by ``executemany`` on the DB-API
   cursor in groups of ``--group`` steps, a commit per group (what the recorder's group commit
   does at 1,000 participants: about 25 steps every 20 ms).
 * **planning**: one VI-TAMER step's sweeps (40 on Loop-Maze), the compiled kernel alone,
   and a whole engine step (learner, credit, Ĥ update) with its Python around it.
+* **wake-ups**: a uvloop event loop that only wakes for a timer every 1 ms and every 4 ms,
+  CPU per wake-up: what going idle and waking again costs on this machine, before any work.
 
 Run: ``python benchmarks/floor.py [--participants 1000] [--seconds 20] [--stack uvicorn raw]
-[--ws websockets-sansio websockets wsproto]``. The load generator runs in its own process on
-the same 2 cores; only the server's CPU time is counted.
+[--ws websockets-sansio websockets]`` (``--ws``: any websocket implementation uvicorn has
+installed). The load generator runs in its own process on the same 2 cores; only the
+server's CPU time is counted.
 """
 
 from __future__ import annotations
