@@ -86,11 +86,13 @@ class Ticker:
         self._timer, self._armed_for = None, float("inf")
         self.ticks += 1
         urgent, relaxed = self._urgent, self._relaxed
+        # The horizon is fixed for the tick: a callback that plans its next moment within the
+        # slack (a busy session trying again half a short step later) must not hold the loop.
+        horizon = time.monotonic() + self.slack_s
         while True:
-            now = time.monotonic() + self.slack_s
-            if urgent and urgent[0][0] <= now:
+            if urgent and urgent[0][0] <= horizon:
                 _, _, callback, argument = heapq.heappop(urgent)
-            elif relaxed and relaxed[0][0] <= now:
+            elif relaxed and relaxed[0][0] <= horizon:
                 _, _, callback, argument = heapq.heappop(relaxed)
             else:
                 break

@@ -104,6 +104,25 @@ def test_entries_due_within_the_slack_of_each_other_share_one_tick() -> None:
     assert ticks["a"] == ticks["b"] < ticks["c"]  # one wake-up for the two close entries
 
 
+def test_a_callback_that_plans_itself_within_the_slack_does_not_hold_the_loop() -> None:
+    ticks: list[int] = []
+
+    async def main() -> None:
+        ticker = Ticker()
+
+        def again(_: object) -> None:  # as a busy session choosing again soon
+            ticks.append(ticker.ticks)
+            if len(ticks) < 200_000:  # a bound, so that a ticker that never yields fails
+                ticker.call_at(time.monotonic() + ticker.slack_s / 2, again)
+
+        ticker.call_at(time.monotonic(), again)
+        await asyncio.sleep(0.05)  # the loop runs other work meanwhile
+        ticker.close()
+
+    run(main())
+    assert len(set(ticks)) > 1  # the callbacks were spread over several ticks
+
+
 def test_entries_made_by_callbacks_that_are_already_due_run_in_the_same_tick() -> None:
     ticks: list[int] = []
 
