@@ -14,10 +14,8 @@ task. A callback that raises is logged and does not stop the others.
 
 Each tick costs a wake-up of the event loop, and on a virtual machine going idle and waking
 again costs far more than the work of a tick (100–200 µs of CPU here: ``docs/benchmarks.md``).
-So a tick runs everything due within ``TICK_SLACK_S``: a step may be sent up to that much
-before it is due, which the participant cannot see (the page draws it on its next animation
-frame, 17 ms apart at 60 Hz) and which changes no credit (credit follows the page's own
-times of drawing).
+A tick runs everything due within ``TICK_SLACK_S``; a wider slack means fewer wake-ups and
+steps sent that much early (``docs/benchmarks.md`` measures 5 ms).
 """
 
 from __future__ import annotations
@@ -34,7 +32,7 @@ log = logging.getLogger(__name__)
 
 Callback = Callable[[Any], None]
 
-TICK_SLACK_S = 0.005
+TICK_SLACK_S = 0.001
 """An entry due within this much of now runs in the current tick."""
 
 
