@@ -51,6 +51,7 @@ const PHASES = {
 const state = {
   phase: null, started: false, step: -1, seq: 0, goalsNeeded: null, ended: false, lastMove: 0, start: null, restart: null,
   creditWindowS: 0, clockGuardS: 0, stopped: new Set(), saving: false,
+  reported: -1,  // the last step of this phase reported shown
 };
 
 // The server finishes a step's credit window only once the page has said that every press
@@ -100,15 +101,21 @@ function drawStep(message) {
     drawStartLater(message);
     state.step = message.step;
     showCounts(message.goals, message.steps_left);
-    if (message.phase !== "control") {
-      const shown = participantTime(frameTime);
-      connection.sendReliably(`shown:${message.phase}:${message.step}`, {
-        type: "shown", step: message.step, t: shown, phase: message.phase,
-      });
-      const wait = (shown + state.creditWindowS + state.clockGuardS - participantTime()) * 1000;
-      setTimeout(() => reportClock(message.phase), Math.max(0, wait));
-    }
+    reportShown(message.phase, message.step, frameTime);
   });
+}
+
+// Each step is reported once, with the time of the frame that first drew it: normally its
+// step message's, but a step can reach the page only as a hello's last_step (one sent while
+// the connection was down, or taken and committed by a server that died before sending it),
+// and a step never reported would have no time on screen to be credited for.
+function reportShown(phase, step, frameTime) {
+  if (phase === "control" || step <= state.reported) return;
+  state.reported = step;
+  const shown = participantTime(frameTime);
+  connection.sendReliably(`shown:${phase}:${step}`, { type: "shown", step, t: shown, phase });
+  const wait = (shown + state.creditWindowS + state.clockGuardS - participantTime()) * 1000;
+  setTimeout(() => reportClock(phase), Math.max(0, wait));
 }
 
 // The progress bar the server drew for the stage the page was opened in, moved on to the
@@ -125,6 +132,7 @@ function showJourney(phase) {
 
 function onHello(message) {
   showJourney(message.phase);
+  if (message.phase !== state.phase) state.reported = -1;
   state.phase = message.phase;
   state.goalsNeeded = message.goals_needed;
   state.ended = false;
@@ -146,6 +154,11 @@ function onHello(message) {
   } else {
     grid.show(message.position, null, null);
     state.step = -1;
+  }
+  if (last) {
+    requestAnimationFrame((frameTime) => {
+      if (state.phase === message.phase) reportShown(message.phase, last.step, frameTime);
+    });
   }
   const phase = PHASES[message.phase];
   phaseName.textContent = phase.name;

@@ -1,0 +1,104 @@
+"""A step that reaches the page only in the hello of its next connection (sent while the
+connection was going down, or committed by a server that died before sending it) is drawn
+then and reported shown at that frame, in a real Chromium against a real server: without the
+report the step would have no time on screen, and its presses would credit the step before."""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from typing import Any
+
+import pytest
+from sqlalchemy import select
+
+from kermitbot.harness.browser import drive_to_the_water_twice, launch
+from kermitbot.study.database import Database
+from kermitbot.study.models import Participant, Run, Step
+from tests.e2e.study_server import StudyServer
+
+pytestmark = pytest.mark.browser
+
+LOST_STEP = 2
+"""The practice step the page never receives as a step message."""
+
+
+def test_a_step_first_drawn_from_the_hello_is_reported_shown(server: StudyServer) -> None:
+    from playwright.sync_api import expect, sync_playwright
+
+    sent: list[dict[str, Any]] = []  # everything the page sent, over every connection
+    routes: list[Any] = []
+    lost: list[Any] = []  # the route that lost the step
+
+    def through(route: Any) -> None:
+        upstream = route.connect_to_server()
+        routes.append((route, upstream))
+
+        def from_page(message: str | bytes) -> None:
+            sent.append(json.loads(message))
+            upstream.send(message)
+
+        def from_server(message: str | bytes) -> None:
+            data = json.loads(message)
+            if route in lost:
+                return  # this connection is going down: nothing more reaches the page
+            step = data["type"] == "step" and (data["phase"], data["step"])
+            lost_step = step == ("practice", LOST_STEP)
+            if lost_step and not lost:
+                lost.append(route)
+                return
+            route.send(message)
+
+        route.on_message(from_page)
+        upstream.on_message(from_server)
+
+    with sync_playwright() as p:
+        browser = launch(p)
+        page = browser.new_page(viewport={"width": 1366, "height": 768})
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.route_web_socket(re.compile(r".*/ws/.*"), through)
+        page.goto(f"{server.base}/study/e2e?PROLIFIC_PID=lost-1&STUDY_ID=s&SESSION_ID=x")
+        token = page.url.rsplit("/", 1)[-1]
+        page.check("input[name=agree]")
+        page.click("button[type=submit]")
+        for _ in range(3):
+            page.click("#next")
+        page.click("#begin")
+        page.click("#start")
+        drive_to_the_water_twice(page)
+        expect(page.locator("#overlay-title")).to_have_text("Practice training", timeout=10_000)
+        page.click("#start")
+        deadline = time.monotonic() + 10
+        while not lost:
+            assert time.monotonic() < deadline, "the practice never reached the lost step"
+            page.wait_for_timeout(20)
+        route, upstream = routes[-1]
+        upstream.close()
+        route.close()
+        expect(page.locator("#connection")).to_have_text("connected", timeout=10_000)
+        expect(page.locator("#overlay-title")).to_have_text("Training", timeout=15_000)
+        assert errors == []
+        browser.close()
+
+    reported = {
+        m["step"]: m["t"] for m in sent if m["type"] == "shown" and m.get("phase") == "practice"
+    }
+    db = Database(server.database_url)
+    with db.session() as session:
+        participant = session.scalar(select(Participant).where(Participant.token == token))
+        assert participant is not None
+        run = session.scalar(
+            select(Run).where(Run.participant_id == participant.id, Run.phase == "practice")
+        )
+        assert run is not None
+        stored = dict(
+            session.execute(select(Step.index, Step.shown_time).where(Step.run_id == run.id)).all()
+        )
+    db.dispose()
+    # the lost step was reported once its hello drew it, after every step before it
+    assert LOST_STEP in reported
+    assert reported[LOST_STEP] > reported[LOST_STEP - 1]
+    # every step of the practice has the time the page said it was shown, the lost one too
+    assert stored == reported
