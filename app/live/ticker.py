@@ -13,9 +13,10 @@ Callbacks must not block or await; the little work that must (a phase change) th
 task. A callback that raises is logged and does not stop the others.
 
 Each tick costs a wake-up of the event loop, and on a virtual machine going idle and waking
-again costs far more than the work of a tick (100–200 µs of CPU here: ``docs/benchmarks.md``).
-A tick runs everything due within ``TICK_SLACK_S``; a wider slack means fewer wake-ups and
-steps sent that much early (``docs/benchmarks.md`` measures 5 ms).
+again costs far more than the work of a tick (``docs/benchmarks.md``, *The floor of a live step*).
+A tick runs everything due within ``TICK_SLACK_S`` (5 ms), so one wake-up serves every session
+with a moment in those 5 ms: a step may be sent up to 5 ms early, less than the 16.7 ms frame
+the page waits for to draw it, and credit follows the frame's time, not the send's.
 """
 
 from __future__ import annotations
@@ -32,8 +33,9 @@ log = logging.getLogger(__name__)
 
 Callback = Callable[[Any], None]
 
-TICK_SLACK_S = 0.001
-"""An entry due within this much of now runs in the current tick."""
+TICK_SLACK_S = 0.005
+"""An entry due within this much of now runs in the current tick (``docs/benchmarks.md``
+measures the server's CPU a step against 1 ms)."""
 
 
 class Ticker:
