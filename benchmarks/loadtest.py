@@ -9,7 +9,9 @@ trajectories a step, the default), or with ``--algorithm failure-state`` in that
 conditions (half of them aVI-TAMER). Practice is cut to 5 steps so that everyone measured is
 in training. Prints one line per count and the largest count that meets the target: every
 participant in training throughout the measurement (N concurrent participants), p99
-step-interval error ≤ 20 ms (as received) and nothing lost. With a short ``--settle`` (say 10)
+step-interval error ≤ 20 ms (as received) and nothing lost: every press the load generator sent
+is in the database once the servers have stopped ("unacked" counts those it saw no
+acknowledgement of within 10 s of its end, stored or not). With a short ``--settle`` (say 10)
 the measurement overlaps the last arrivals' phase changes instead: a figure of a burst of
 arrivals, not of N concurrent participants (who are then fewer than N).
 
@@ -38,6 +40,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from sqlalchemy import func, select
+
 # for kermitbot.harness.live_server and tests.conftest
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -46,7 +50,9 @@ from app.main import prepare_database
 from app.settings import Settings
 from kermitbot.harness.databases import fresh_postgres_url
 from kermitbot.harness.live_server import free_port, start_server, stop_server, wait_for_port
+from kermitbot.study.database import Database
 from kermitbot.study.experiments import create_experiment
+from kermitbot.study.models import Press
 
 TARGET_P99_MS = 20.0
 CONDITIONS = {
@@ -126,11 +132,24 @@ def one_run(n: int, args: argparse.Namespace) -> dict[str, Any]:
         finally:
             for server in servers:
                 stop_server(server)
+        stored = presses_stored(url)
     lines = result.stdout.strip().splitlines()
     if not lines or not lines[-1].startswith("{"):
         raise SystemExit(f"loadtest failed:\n{result.stdout}\n{result.stderr}")
     report: dict[str, Any] = json.loads(lines[-1])
+    report["presses_stored"] = stored
     return report
+
+
+def presses_stored(url: str) -> int:
+    """Key presses in the database once the servers have stopped: the load generator can only
+    tell presses acknowledged in time, not presses stored."""
+    db = Database(url)
+    try:
+        with db.session() as session:
+            return int(session.scalar(select(func.count()).select_from(Press)) or 0)
+    finally:
+        db.dispose()
 
 
 def main() -> None:
@@ -164,22 +183,24 @@ def main() -> None:
     )
     print(
         "participants | interval error p50 / p99 / max ms (received) | p99 (sent) | "
-        "ack p50 / p99 ms | lost | dup | server CPU % | µs/step | generator CPU % | stolen % | "
-        "in training | meets"
+        "ack p50 / p99 ms | unacked | lost | dup | server CPU % | µs/step | generator CPU % | "
+        "stolen % | in training | meets"
     )
     largest = None
     for n in args.participants:
         r = one_run(n, args)
         e, s = r["step_interval_error_ms"], r["sent_interval_error_ms"]
         a = r["press_to_commit_ms"]
-        lost, failed = r["presses_lost"], r["failed_participants"]
+        lost = r["presses_sent"] - r["presses_stored"]
+        unacknowledged, failed = r["presses_lost"], r["failed_participants"]
         concurrent = r["training_when_measured"] == n
         meets = e["p99"] <= TARGET_P99_MS and lost == 0 and not failed and concurrent
         if meets:
             largest = n
         print(
             f"{n:>12} | {e['p50']:6.1f} / {e['p99']:6.1f} / {e['max']:6.1f} | {s['p99']:6.1f} | "
-            f"{a['p50']:6.1f} / {a['p99']:6.1f} | {lost} | {r['presses_duplicated']} | "
+            f"{a['p50']:6.1f} / {a['p99']:6.1f} | {unacknowledged} | {lost} | "
+            f"{r['presses_duplicated']} | "
             f"{r.get('server_cpu_percent', 0):4.0f} | {r.get('server_cpu_us_per_step', 0):5.0f} | "
             f"{r['load_generator_cpu_percent']:4.0f} | {r['stolen_cpu_percent']:3.0f} | "
             f"{r['training_when_measured']:>5} | {'yes' if meets else 'no'}",
