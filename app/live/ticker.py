@@ -14,9 +14,10 @@ task. A callback that raises is logged and does not stop the others.
 
 Each tick costs a wake-up of the event loop, and on a virtual machine going idle and waking
 again costs far more than the work of a tick (``docs/benchmarks.md``, *The floor of a live step*).
-A tick runs everything due within ``TICK_SLACK_S`` (5 ms), so one wake-up serves every session
-with a moment in those 5 ms: a step may be sent up to 5 ms early, less than the 16.7 ms frame
-the page waits for to draw it, and credit follows the frame's time, not the send's.
+A tick on time runs everything due within ``TICK_SLACK_S`` (5 ms), so one wake-up serves every
+session with a moment in those 5 ms: a step may be sent up to 5 ms early, less than the 16.7 ms
+frame the page waits for to draw it, and credit follows the frame's time, not the send's. A
+late tick (the loop was busy) runs only what is due.
 """
 
 from __future__ import annotations
@@ -83,12 +84,18 @@ class Ticker:
         )
 
     def _tick(self) -> None:
+        armed_for = self._armed_for
         self._timer, self._armed_for = None, float("inf")
         self.ticks += 1
         urgent, relaxed = self._urgent, self._relaxed
-        # The horizon is fixed for the tick: a callback that plans its next moment within the
-        # slack (a busy session trying again half a short step later) must not hold the loop.
-        horizon = time.monotonic() + self.slack_s
+        now = time.monotonic()
+        # Running what is due within the slack saves a wake-up only if the loop would go idle
+        # meanwhile. A tick that comes more than the slack late finds the loop busy: there is
+        # no wake-up to save, and work run before its time would hold up the messages waiting
+        # behind it (participants arriving, presses). The horizon is fixed for the tick: a
+        # callback that plans its next moment within the slack (a busy session trying again
+        # half a short step later) must not hold the loop.
+        horizon = now if now - armed_for > self.slack_s else now + self.slack_s
         while True:
             if urgent and urgent[0][0] <= horizon:
                 _, _, callback, argument = heapq.heappop(urgent)

@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 
+from app.live import ticker as ticker_module
 from app.live.ticker import Ticker, start_eagerly
 
 
@@ -104,6 +105,48 @@ def test_entries_due_within_the_slack_of_each_other_share_one_tick() -> None:
     assert ticks["a"] == ticks["b"] < ticks["c"]  # one wake-up for the two close entries
 
 
+class SetClock:
+    """``time.monotonic`` as the ticker reads it, set by the test (the event loop's timers
+    keep the real clock), so that a tick's lateness does not depend on the machine's load."""
+
+    def __init__(self, now: float) -> None:
+        self.now = now
+
+    def monotonic(self) -> float:
+        return self.now
+
+
+@pytest.mark.parametrize("late_s", [0.0, 0.040])
+def test_a_tick_runs_entries_due_within_the_slack_only_if_it_is_on_time(
+    monkeypatch: pytest.MonkeyPatch, late_s: float
+) -> None:
+    clock = SetClock(100.0)
+    monkeypatch.setattr(ticker_module, "time", clock)
+    ticks: dict[str, int] = {}
+
+    async def main() -> None:
+        ticker = Ticker()
+        both_ran = asyncio.Event()
+
+        def note(name: str) -> None:
+            ticks[name] = ticker.ticks
+            if len(ticks) == 2:
+                both_ran.set()
+
+        first_due = 100.010
+        ticker.call_at(first_due, note, "first")
+        # due just after the tick for "first" runs, within the slack
+        ticker.call_at(first_due + late_s + 0.4 * ticker.slack_s, note, "next")
+        clock.now = first_due + late_s  # the tick finds the loop this late
+        await asyncio.wait_for(both_ran.wait(), timeout=10)
+
+    run(main())
+    if late_s == 0.0:  # on time: one wake-up for both
+        assert ticks["first"] == ticks["next"]
+    else:  # late, the loop busy: nothing run before it is due
+        assert ticks["first"] < ticks["next"]
+
+
 def test_a_callback_that_plans_itself_within_the_slack_does_not_hold_the_loop() -> None:
     ticks: list[int] = []
 
@@ -130,7 +173,7 @@ def test_entries_made_by_callbacks_that_are_already_due_run_in_the_same_tick() -
         ticker = Ticker()
 
         def first(_: object) -> None:
-            ticker.call_at(time.monotonic(), lambda _: ticks.append(ticker.ticks))
+            ticker.call_at(time.monotonic() - 1.0, lambda _: ticks.append(ticker.ticks))
             ticks.append(ticker.ticks)
 
         ticker.call_at(time.monotonic() + 0.01, first)
