@@ -15,6 +15,15 @@ def launch(playwright: Any) -> Any:
     return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
 
 
+def consent_and_read_the_instructions(page: Any) -> None:
+    """From the consent page to the task page, as a participant who agrees and reads on."""
+    page.check("input[name=agree]")
+    page.click("button[type=submit]")
+    for _ in range(3):
+        page.click("#next")
+    page.click("#begin")
+
+
 def drive_to_the_water_twice(page: Any, wait_between_ms: int = 140) -> None:
     """The driving practice, as a participant drives it (the page ignores moves closer than
     120 ms)."""

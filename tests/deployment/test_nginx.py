@@ -37,7 +37,12 @@ from agent.gridworld import TaskSpec
 from agent.presets import ConditionSpec
 from app.main import prepare_database
 from app.settings import Settings
-from kermitbot.harness.browser import CHROMIUM, CHROMIUM_ARGS, drive_to_the_water_twice
+from kermitbot.harness.browser import (
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    consent_and_read_the_instructions,
+    drive_to_the_water_twice,
+)
 from kermitbot.harness.hosts import Host, hosts
 from kermitbot.harness.latency_client import ClientLog, credits_by_the_rule
 from kermitbot.harness.live_server import launch_server, stop_server, wait_for_port
@@ -251,11 +256,7 @@ def test_a_participant_over_https_goes_on_through_nginx_when_their_server_dies(
         page.goto(f"http://{NAME}/study/deploy?PROLIFIC_PID=tls-worker&STUDY_ID=s&SESSION_ID=x")
         assert page.url.startswith(f"https://{NAME}/p/")  # port 80 sent it to https
         token = page.url.rsplit("/", 1)[-1]
-        page.check("input[name=agree]")
-        page.click("button[type=submit]")
-        for _ in range(3):
-            page.click("#next")
-        page.click("#begin")
+        consent_and_read_the_instructions(page)
         expect(page.locator("#overlay-title")).to_have_text("Driving practice")
         page.click("#start")
         expect(page.locator("#connection")).to_have_text("connected")

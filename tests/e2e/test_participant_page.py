@@ -11,7 +11,11 @@ from typing import Any
 import pytest
 
 from agent.gridworld import load_map
-from kermitbot.harness.browser import drive_to_the_water_twice, launch
+from kermitbot.harness.browser import (
+    consent_and_read_the_instructions,
+    drive_to_the_water_twice,
+    launch,
+)
 from tests.e2e.study_server import StudyServer
 
 pytestmark = pytest.mark.browser
@@ -200,11 +204,7 @@ def test_a_lost_connection_shows_only_its_message(server: StudyServer) -> None:
 
         page.route_web_socket(re.compile(r".*/ws/.*"), through)
         page.goto(f"{server.base}/study/e2e?PROLIFIC_PID=pp-2&STUDY_ID=st-1&SESSION_ID=se-2")
-        page.check("input[name=agree]")
-        page.click("button[type=submit]")
-        for _ in range(3):
-            page.click("#next")
-        page.click("#begin")
+        consent_and_read_the_instructions(page)
         page.click("#start")
         expect(page.locator("#connection")).to_have_text("connected")
         sockets[-1].close()

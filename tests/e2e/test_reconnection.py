@@ -13,7 +13,11 @@ from typing import Any
 import pytest
 from sqlalchemy import select
 
-from kermitbot.harness.browser import drive_to_the_water_twice, launch
+from kermitbot.harness.browser import (
+    consent_and_read_the_instructions,
+    drive_to_the_water_twice,
+    launch,
+)
 from kermitbot.study.database import Database
 from kermitbot.study.models import Participant, Run, Step
 from tests.e2e.study_server import StudyServer
@@ -61,11 +65,7 @@ def test_a_step_first_drawn_from_the_hello_is_reported_shown(server: StudyServer
         page.route_web_socket(re.compile(r".*/ws/.*"), through)
         page.goto(f"{server.base}/study/e2e?PROLIFIC_PID=lost-1&STUDY_ID=s&SESSION_ID=x")
         token = page.url.rsplit("/", 1)[-1]
-        page.check("input[name=agree]")
-        page.click("button[type=submit]")
-        for _ in range(3):
-            page.click("#next")
-        page.click("#begin")
+        consent_and_read_the_instructions(page)
         page.click("#start")
         drive_to_the_water_twice(page)
         expect(page.locator("#overlay-title")).to_have_text("Practice training", timeout=10_000)
