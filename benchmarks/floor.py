@@ -3,13 +3,15 @@ planning. Each part is measured bare, without the study server's logic around it
 
 * **messages**: a server process that does nothing but a live step's traffic. Every
   connection gets a ``step`` message (a real one's size) every step period, staggered; the
-  client answers each with a ``shown`` report at once and a ``clock`` report 420 ms later,
-  as the page does. The server parses each report's JSON and encodes each step's. CPU time
-  of the server process (``/proc``) over the measured seconds, per step sent, for
+  client answers each with one report 420 ms later (a ``shown`` report carrying the clock, as
+  the page does), or with two (a ``shown`` report at once and a ``clock`` report 420 ms
+  later, as protocol 2's page did), or not at all. The server parses each report's JSON and
+  encodes each step's. CPU time of the server process (``/proc``) over the measured seconds,
+  per step sent, for
   ``--stack``: ``uvicorn`` (the study server's stack: uvicorn, httptools, uvloop, the
   websockets implementation of ``--ws``), or ``raw`` (newline-delimited JSON over plain TCP on
-  uvloop: the event loop's own floor, no websocket framing); each once with the reports and
-  once with the step sent only.
+  uvloop: the event loop's own floor, no websocket framing); each with 1, 2 and no reports
+  a step.
 * **commit**: a step's rows (one ``steps`` row, and a ``credits`` row) written to a fresh
   SQLite file of the study's schema with its pragmas, by ``executemany`` on the DB-API
   cursor in groups of ``--group`` steps, a commit per group (what the recorder's group commit
@@ -48,7 +50,7 @@ STEP_S = 0.8
 CLOCK_AFTER_S = 0.42
 STEP_MESSAGE: dict[str, Any] = {
     "type": "step",
-    "v": 2,
+    "v": 3,
     "phase": "training",
     "step": 123,
     "prev": [3, 2],
@@ -157,7 +159,7 @@ def serve_raw(port: int) -> None:
 
 
 # --- the load generator -------------------------------------------------------------------
-async def participant(stack: str, port: int, stop_at: float, reports: bool) -> None:
+async def participant(stack: str, port: int, stop_at: float, reports: int) -> None:
     import websockets
 
     loop = asyncio.get_running_loop()
@@ -167,10 +169,14 @@ async def participant(stack: str, port: int, stop_at: float, reports: bool) -> N
         pending.add(task)
         task.add_done_callback(pending.discard)
 
-    def make_reports(step: dict[str, Any]) -> tuple[str, str]:
+    def make_reports(step: dict[str, Any]) -> tuple[str | None, str]:
+        """(what is sent at once, what is sent CLOCK_AFTER_S later)."""
         t = time.time()
-        shown = {"type": "shown", "v": 2, "step": step["step"], "t": t, "phase": "training"}
-        clock = {"type": "clock", "v": 2, "t": t + CLOCK_AFTER_S - 0.02, "phase": "training"}
+        shown = {"type": "shown", "v": 3, "step": step["step"], "t": t, "phase": "training"}
+        clock_t = t + CLOCK_AFTER_S - 0.02
+        if reports == 1:
+            return None, json.dumps({**shown, "clock": clock_t})
+        clock = {"type": "clock", "v": 3, "t": clock_t, "phase": "training"}
         return json.dumps(shown), json.dumps(clock)
 
     if stack == "raw":
@@ -185,10 +191,11 @@ async def participant(stack: str, port: int, stop_at: float, reports: bool) -> N
                 await send_line(text)
 
         while loop.time() < stop_at:
-            shown, clock = make_reports(json.loads(await reader.readline()))
+            now, after = make_reports(json.loads(await reader.readline()))
             if reports:
-                await send_line(shown)
-                keep(loop.create_task(later(clock)))
+                if now is not None:
+                    await send_line(now)
+                keep(loop.create_task(later(after)))
         writer.close()
         return
     async with websockets.connect(f"ws://127.0.0.1:{port}/", compression=None) as socket:
@@ -199,13 +206,14 @@ async def participant(stack: str, port: int, stop_at: float, reports: bool) -> N
                 await socket.send(text)
 
         while loop.time() < stop_at:
-            shown, clock = make_reports(json.loads(await socket.recv()))
+            now, after = make_reports(json.loads(await socket.recv()))
             if reports:
-                await socket.send(shown)
-                keep(loop.create_task(later_ws(clock)))
+                if now is not None:
+                    await socket.send(now)
+                keep(loop.create_task(later_ws(after)))
 
 
-def load_generator(stack: str, port: int, participants: int, seconds: float, reports: bool) -> None:
+def load_generator(stack: str, port: int, participants: int, seconds: float, reports: int) -> None:
     import uvloop
 
     async def main() -> None:
@@ -233,7 +241,7 @@ def wait_for_port(port: int, timeout: float = 20.0) -> None:
 
 
 def messages_floor(
-    stack: str, ws: str, participants: int, seconds: float, settle: float, reports: bool
+    stack: str, ws: str, participants: int, seconds: float, settle: float, reports: int
 ) -> np.ndarray:
     """(user, system) server CPU µs per step sent."""
     from kermitbot.harness.live_server import free_port
@@ -376,11 +384,11 @@ def main() -> None:
     for stack in args.stack:
         for ws in args.ws if stack == "uvicorn" else ["-"]:
             label = f"{stack} ({ws})" if stack == "uvicorn" else "raw TCP, uvloop"
-            for reports in (True, False):
+            for reports in (1, 2, 0):
                 user, system = messages_floor(
                     stack, ws, args.participants, args.seconds, args.settle, reports
                 )
-                what = "1 sent, 2 received" if reports else "1 sent, none received"
+                what = f"1 sent, {reports or 'none'} received"
                 print(
                     f"messages: {label}, {args.participants} participants, {what}:"
                     f" {user + system:6.1f} µs of server CPU a step"

@@ -32,6 +32,7 @@ from agent.gridworld import ACTIONS
 from agent.timing import StudyClock
 from app.flow import LIVE_STAGES, event_rows, record_event, release_assignment
 from app.live.protocol import (
+    CLOCK_GUARD_S,
     ClockMsg,
     CloseCode,
     MoveMsg,
@@ -336,16 +337,24 @@ class LiveParticipant:
             raise ProtocolError("out-of-phase", "nothing is being shown")
         if message.step >= run.engine.steps:
             raise ProtocolError("unknown-step", f"step {message.step} has not been sent")
+        clock = message.clock
         if message.step not in run.shown_steps:
+            # how long the page held the report, so that the stored server time is when a
+            # report sent at the frame would have arrived (docs/protocol.md, shown)
+            held_s = 0.0 if clock is None else max(0.0, clock + CLOCK_GUARD_S - message.t)
 
             def take() -> tuple[Rows, ...]:
                 ordinal = run.take_ordinal()
                 if run.engine.learns and not run.engine.ended:
                     run.engine.shown(message.step, message.t)  # the page's clock too
-                return shown_rows(run.run_id, message.step, message.t, ordinal)
+                    if clock is not None:
+                        run.engine.report_clock(clock)
+                return shown_rows(run.run_id, message.step, message.t, ordinal, held_s)
 
             await run.commit_once(self.recorder, ("shown", message.step), take)
             run.shown_steps.add(message.step)
+        elif clock is not None and run.engine.learns and not run.engine.ended:
+            run.engine.report_clock(clock)  # a report sent again: its clock still holds
         self.channel.acknowledge_shown(run.phase, message.step)
 
     async def on_press(self, message: PressMsg) -> None:

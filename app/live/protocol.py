@@ -1,4 +1,4 @@
-"""The websocket protocol, version 1: JSON messages validated with pydantic.
+"""The websocket protocol: JSON messages validated with pydantic.
 
 Documented in ``docs/protocol.md``. Client → server messages are parsed here; anything
 malformed, oversized or out of phase gets an ``error`` reply and is recorded, and never ends
@@ -19,9 +19,11 @@ from agent.engine import Engine, StepTaken
 from agent.gridworld import ACTIONS, GridMap
 from agent.timing import seconds_to_start_drawn
 
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 """Sent in every server message; a client message that names another is from a page loaded
-before the server changed, which is sent to reload (``OLD_PAGE``). 2: a press is ``press``."""
+before the server changed, which is sent to reload (``OLD_PAGE``). 2: a press is ``press``.
+3: a step's ``shown`` report is sent once its credit window has passed, with the page's
+``clock``, in place of a ``clock`` report of its own (one message a step fewer)."""
 OLD_PAGE = "old-page"
 
 CLOCK_GUARD_S = 0.02
@@ -84,6 +86,10 @@ def _finite(value: float) -> float:
     return value
 
 
+def _finite_or_none(value: float | None) -> float | None:
+    return None if value is None else _finite(value)
+
+
 class Ready(_Message):
     """The page is drawn and the participant pressed Start (or came back)."""
 
@@ -95,15 +101,18 @@ Phase = Literal["control", "practice", "training"]
 
 
 class ShownMsg(_Message):
-    """The frame that drew step ``step`` was shown at participant time ``t`` (seconds)."""
+    """The frame that drew step ``step`` was shown at participant time ``t`` (seconds); sent
+    once the step's credit window has passed, with ``clock`` as a ``ClockMsg``'s ``t``."""
 
     type: Literal["shown"]
     step: int = Field(ge=0)
     t: float
+    clock: float | None = None
+    """The page has sent every key press that went down before this participant time."""
     phase: Phase | None = None
     """The phase the step belongs to (a report can arrive after the next phase began)."""
 
-    _t = field_validator("t")(_finite)
+    _t = field_validator("t", "clock")(_finite_or_none)
 
 
 class PressMsg(_Message):

@@ -258,12 +258,16 @@ def step_rows(run_id: int, step: StepTaken, ordinal: int) -> tuple[Rows, ...]:
     )
 
 
-def shown_rows(run_id: int, step: int, time_shown: float, ordinal: int) -> tuple[Rows, ...]:
+def shown_rows(
+    run_id: int, step: int, time_shown: float, ordinal: int, held_s: float = 0.0
+) -> tuple[Rows, ...]:
+    """The step's shown time; its server time is the report's arrival less ``held_s``, the
+    time the page held it before sending."""
     row = {
         "b_run": run_id,
         "b_step": step,
         "b_time": time_shown,
-        "b_server_time": time.time(),
+        "b_server_time": time.time() - held_s,
         "b_ordinal": ordinal,
     }
     return (Rows(SHOWN_UPDATE, [row], order=1),)

@@ -80,6 +80,8 @@ class Bot:
         self.trainer: SimulatedTrainer | None = None
         self.outbox = Outbox(self.result.acknowledged)
         self.shown_sent: set[tuple[str, int]] = set()
+        self.held: dict[tuple[str, int], dict[str, Any]] = {}
+        """"shown" reports waiting for their step's credit window to pass, as the page's do."""
         self.pending: set[asyncio.Task[None]] = set()
         self.stopped: set[str] = set()  # phases whose run the bot was asked to stop
         self.credit_window_s = 0.0
@@ -218,6 +220,7 @@ class Bot:
         for queued in self.outbox:  # paced, as the page resends
             await self.send(ws, queued)
             await asyncio.sleep(1 / client.RESEND_PER_S)
+        await self.send_all_held()
         if phase == "control" and self.task is not None:
             await self.drive(ws, self.task, message["position"])
         elif last is not None and (phase, last["step"]) not in self.shown_sent:
@@ -235,11 +238,13 @@ class Bot:
         self.on_screen = step
         shown = time.time()
         self.shown_sent.add((phase, step))
-        await self.send_reliably(client.shown(step, shown, phase))
-        # as the page does: say when this step's credit window has passed on the bot's clock
-        clock = asyncio.create_task(self.report_clock(phase, shown + self.credit_window_s))
-        self.pending.add(clock)
-        clock.add_done_callback(self.pending.discard)
+        # as the page does: the report waits until the step's credit window has passed on the
+        # bot's clock, and carries that clock
+        self.held[(phase, step)] = client.shown(step, shown, phase)
+        due = client.shown_report_at(shown, self.credit_window_s, self.clock_guard_s)
+        report = asyncio.create_task(self.send_held((phase, step), due))
+        self.pending.add(report)
+        report.add_done_callback(self.pending.discard)
         if not react or self.trainer is None:
             return
         seen = SeenStep(
@@ -268,16 +273,22 @@ class Bot:
         if best:
             await self.send(ws, client.move(ACTIONS[best[0]]))
 
-    async def report_clock(self, phase: str, vouch_for: float) -> None:
-        await asyncio.sleep(max(0.0, vouch_for + self.clock_guard_s - time.time()))
-        if self.ws is not None and phase == self.phase and phase not in self.stopped:
-            t = time.time() - self.clock_guard_s
-            with contextlib.suppress(websockets.ConnectionClosed):
-                await self.send(self.ws, client.clock(t, phase))
+    async def send_held(self, key: tuple[str, int], at: float | None = None) -> None:
+        """The held "shown" report ``key``, at time ``at`` (now if None), with the clock."""
+        if at is not None:
+            await asyncio.sleep(max(0.0, at - time.time()))
+        message = self.held.pop(key, None)
+        if message is not None:
+            await self.send_reliably({**message, "clock": time.time() - self.clock_guard_s})
+
+    async def send_all_held(self) -> None:
+        for key in list(self.held):
+            await self.send_held(key)
 
     async def stop(self, phase: str) -> None:
         """The run's end: no more presses for it; the time of stopping, sent until answered
         (a repeated ``stop``, after a reconnection, gets the same time)."""
+        await self.send_all_held()  # the last step's time on screen, before the run's end
         self.stopped.add(phase)
         message = self.outbox.get(f"stopped:{phase}") or client.stopped(time.time(), phase)
         await self.send_reliably(message)

@@ -138,17 +138,15 @@ async def participant(
     expected_ms = 0.0  # the interval the last step was due to last (longer after the water)
     in_training = False
     window_s = guard_s = 0.0
-    phase: str | None = None
     loop = asyncio.get_running_loop()
     reports: set[asyncio.Task[None]] = set()
 
-    def report_clock(phase_shown: str) -> None:
-        # as the page does, once a step's credit window has passed
-        if phase_shown == phase:
-            t = time.time() - guard_s
-            job = asyncio.ensure_future(ws.send(_text(client.clock(t, phase))))
-            reports.add(job)
-            job.add_done_callback(reports.discard)
+    def report_shown(report: dict[str, Any]) -> None:
+        # as the page does: once the step's credit window has passed, with the clock
+        report["clock"] = time.time() - guard_s
+        job = asyncio.ensure_future(ws.send(_text(report)))
+        reports.add(job)
+        job.add_done_callback(reports.discard)
 
     async with websockets.connect(url, max_size=2**20, open_timeout=60, compression=None) as ws:
         task = None
@@ -164,7 +162,6 @@ async def participant(
             kind = message["type"]
             if kind == "hello":
                 out.step_ms = float(message["step_ms"])
-                phase = message["phase"]
                 window_s = (message["credit_window_ms"] or 0) / 1000
                 guard_s = message["clock_guard_ms"] / 1000
                 task = client.task_shown(message["map"])
@@ -192,8 +189,10 @@ async def participant(
                 reached_end = bool(message["goal"] or message["pit"])
                 expected_ms = 1000 * seconds_to_next_step(reached_end, out.step_ms / 1000)
                 t = time.time()
-                await ws.send(_text(client.shown(message["step"], t, message["phase"])))
-                loop.call_later(window_s + guard_s, report_clock, message["phase"])
+                report = client.shown(message["step"], t, message["phase"])
+                loop.call_later(
+                    client.shown_report_at(t, window_s, guard_s) - t, report_shown, report
+                )
                 if rng.random() < PRESS_PROBABILITY:
                     seq += 1
                     pending[seq] = time.monotonic()
@@ -202,7 +201,6 @@ async def participant(
                     await ws.send(_text(press))
                     out.sent += 1
             elif kind == "stop":
-                phase = None  # no more clock reports for the stopped run
                 await ws.send(_text(client.stopped(time.time(), message["phase"])))
             elif kind == "ack" and "seq" in message:
                 number = message["seq"]

@@ -35,6 +35,7 @@ __all__ = [
     "ready",
     "reconnects_after",
     "shown",
+    "shown_report_at",
     "stopped",
     "visibility",
 ]
@@ -54,8 +55,18 @@ def move(action: str) -> Message:
     return _message("move", action=action)
 
 
-def shown(step: int, t: float, phase: str) -> Message:
-    return _message("shown", step=step, t=t, phase=phase)
+def shown(step: int, t: float, phase: str, clock: float | None = None) -> Message:
+    """Step ``step`` was drawn at ``t``; ``clock``: every press before it has been sent."""
+    if clock is None:
+        return _message("shown", step=step, t=t, phase=phase)
+    return _message("shown", step=step, t=t, clock=clock, phase=phase)
+
+
+def shown_report_at(drawn_at: float, credit_window_s: float, clock_guard_s: float) -> float:
+    """When a page sends the ``shown`` report of a step drawn at ``drawn_at``: once the step's
+    credit window has passed, so that the report's clock (its send time less the guard)
+    vouches for the window's end."""
+    return drawn_at + credit_window_s + clock_guard_s
 
 
 def press(

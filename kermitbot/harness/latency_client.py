@@ -3,10 +3,10 @@
 It joins a study over HTTP, drives the control period, and trains the practice and training
 runs over one websocket: every step is "drawn" when it arrives (its "shown" time is the
 client's clock then), presses go down at random moments of the client's own choosing
-(more of them at the end of the run, as a trainer celebrates), clock reports follow each
-drawn step by the credit window (``docs/protocol.md``), and a ``stop`` is confirmed with the
-client's time of stopping. Everything it stamps is kept in ``ClientLog``, so that a test can
-compute each press's credit from the client's times alone.
+(more of them at the end of the run, as a trainer celebrates), each step's "shown" report
+follows it by the credit window with the client's clock (``docs/protocol.md``), and a
+``stop`` is confirmed with the client's time of stopping. Everything it stamps is kept in
+``ClientLog``, so that a test can compute each press's credit from the client's times alone.
 """
 
 from __future__ import annotations
@@ -50,6 +50,8 @@ class ScriptedParticipant:
     clock_guard_s: float = 0.02
     phase: str | None = None
     stopped: set[str] = field(default_factory=set)
+    held: dict[tuple[str, int], dict[str, Any]] = field(default_factory=dict)
+    """"shown" reports waiting for their step's credit window to pass, as the page's do."""
 
     async def run(self, timeout_s: float = 120.0) -> None:
         async with httpx.AsyncClient(base_url=self.base, timeout=30) as http:
@@ -114,9 +116,10 @@ class ScriptedParticipant:
         log = self.logs[phase]
         now = time.time()
         log.shown[step] = now
-        self.send(client.shown(step, now, phase))
+        self.held[(phase, step)] = client.shown(step, now, phase)
         loop = asyncio.get_running_loop()
-        loop.call_later(self.credit_window_s + self.clock_guard_s, self._report_clock, phase)
+        due = client.shown_report_at(now, self.credit_window_s, self.clock_guard_s)
+        loop.call_later(due - now, self._send_held, (phase, step))
         last = message["steps_left"] == 0  # the run ends after this step's interval
         presses = int(self.rng.integers(0, 3)) if not last else 6
         for _ in range(presses):
@@ -132,11 +135,14 @@ class ScriptedParticipant:
         self.logs[phase].presses[self.seq] = (t, value)
         self.send(client.press(self.seq, value, t, step, phase))
 
-    def _report_clock(self, phase: str) -> None:
-        if phase not in self.stopped and phase == self.phase:
-            self.send(client.clock(time.time() - self.clock_guard_s, phase))
+    def _send_held(self, key: tuple[str, int]) -> None:
+        message = self.held.pop(key, None)
+        if message is not None:
+            self.send({**message, "clock": time.time() - self.clock_guard_s})
 
     def _stop(self, phase: str) -> None:
+        for key in list(self.held):  # the last step's time on screen, before the run's end
+            self._send_held(key)
         self.stopped.add(phase)
         t = time.time()
         self.logs[phase].stopped = t

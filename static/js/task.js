@@ -52,15 +52,32 @@ const state = {
   phase: null, started: false, step: -1, seq: 0, goalsNeeded: null, ended: false, lastMove: 0, start: null, restart: null,
   creditWindowS: 0, clockGuardS: 0, stopped: new Set(), saving: false,
   reported: -1,  // the last step of this phase reported shown
+  held: new Map(),  // outbox key → { message, timer }: "shown" reports waiting to be sent
 };
 
 // The server finishes a step's credit window only once the page has said that every press
-// before the window's end has been sent: after each drawn step, once its window has passed,
-// the page reports its clock (docs/protocol.md, Timing). A report vouches for clockGuardS
-// before it is sent, the time the browser may take to hand a key press to the page.
+// before the window's end has been sent (docs/protocol.md, Timing). A clock vouches for
+// clockGuardS before it is sent, the time the browser may take to hand a key press to the page.
+const vouchedClock = () => participantTime() - state.clockGuardS;
+
 function reportClock(phase) {
   if (phase !== state.phase || state.stopped.has(phase)) return;
-  connection.send({ type: "clock", t: participantTime() - state.clockGuardS, phase });
+  connection.send({ type: "clock", t: vouchedClock(), phase });
+}
+
+// A step's "shown" report waits until the step's credit window has passed and then carries
+// the clock, so that one message a step says both; a report still held is sent at once
+// before anything that needs it (hiding the page, stopping, a new connection).
+function sendHeld(key) {
+  const held = state.held.get(key);
+  if (held === undefined) return;
+  clearTimeout(held.timer);
+  state.held.delete(key);
+  connection.sendReliably(key, { ...held.message, clock: vouchedClock() });
+}
+
+function sendAllHeld() {
+  for (const key of [...state.held.keys()]) sendHeld(key);
 }
 
 // After a move into the water (or the pit) the robot stays there, then is drawn at the start
@@ -113,9 +130,10 @@ function reportShown(phase, step, frameTime) {
   if (phase === "control" || step <= state.reported) return;
   state.reported = step;
   const shown = participantTime(frameTime);
-  connection.sendReliably(`shown:${phase}:${step}`, { type: "shown", step, t: shown, phase });
+  const key = `shown:${phase}:${step}`;
   const wait = (shown + state.creditWindowS + state.clockGuardS - participantTime()) * 1000;
-  setTimeout(() => reportClock(phase), Math.max(0, wait));
+  const timer = setTimeout(() => sendHeld(key), Math.max(0, wait));
+  state.held.set(key, { message: { type: "shown", step, t: shown, phase }, timer });
 }
 
 // The progress bar the server drew for the stage the page was opened in, moved on to the
@@ -172,6 +190,7 @@ function onHello(message) {
     showOverlay(phase.name, phase.text(message), true);
   }
   connection.resendOutbox();
+  sendAllHeld();
   if (message.phase !== "control" && state.step >= 0) reportClock(message.phase);
 }
 
@@ -181,6 +200,7 @@ function onStop(message) {
   const phase = message.phase;
   showOverlay(TEXTS.well_done, phase === "training" ? TEXTS.training_over : TEXTS.next_part, false);
   if (state.stopped.has(phase)) return;  // answered: the outbox resends it after a reconnection
+  sendAllHeld();  // the last step's time on screen, before the run's end
   state.stopped.add(phase);
   const stoppedAt = participantTime();
   const key = `stopped:${phase}`;
@@ -291,6 +311,7 @@ document.addEventListener("keydown", (event) => {
 });
 
 document.addEventListener("visibilitychange", () => {
+  if (document.hidden) sendAllHeld();  // a hidden page may be closed or frozen next
   connection.send({ type: "visibility", hidden: document.hidden, t: participantTime() });
 });
 

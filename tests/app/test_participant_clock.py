@@ -3,9 +3,12 @@ never on a guess, and a run ends when the page says it stopped (or after a bound
 
 from __future__ import annotations
 
+import time
+
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
+from app.live.protocol import CLOCK_GUARD_S
 from kermitbot.study.models import Credit, Press, Run, SessionEvent, Step
 from tests.app.live_helpers import T0, in_training
 
@@ -56,6 +59,41 @@ def test_steps_finish_on_a_clock_report_and_never_on_a_guess(database_url: str) 
     # of step 1 (of 0.25 s)
     assert shares.keys() == {0, 1}
     assert abs(shares[0] - 0.8) < 1e-6 and abs(shares[1] - 0.2) < 1e-6
+
+
+def client_shown(step: int, t: float, clock: float) -> dict[str, object]:
+    return {"type": "shown", "step": step, "t": t, "clock": clock, "phase": "training"}
+
+
+def test_a_shown_report_held_past_the_credit_window_carries_the_clock(database_url: str) -> None:
+    """As the page sends it (protocol 3): step 1's report, sent once its credit window has
+    passed, says when it was drawn (T0 + 0.8) and vouches for the clock (T0 + 1.25), so step 0
+    finishes on it alone; its stored server time leaves out the page's hold of 0.47 s."""
+    with in_training(database_url) as (client, token, ws, trainer):
+        assert trainer.until("step")["step"] == 0
+        ws.send_json(client_shown(0, T0, clock=T0 + 0.4))
+        assert trainer.until("step")["step"] == 1
+        sent = time.time()
+        ws.send_json(client_shown(1, T0 + 0.8, clock=T0 + 1.25))
+        while ("training", 1) not in trainer.inbox.shown_acked:
+            trainer.receive()
+        acknowledged = time.time()
+        while trainer.until("step")["step"] < 5:
+            pass
+        trainer.until("stop")
+        ws.send_json({"type": "stopped", "t": T0 + 9.0, "phase": "training"})
+        trainer.until("run_end")
+        run = training_run(client, token)
+        with services(client).db.session() as session:
+            steps = session.scalars(select(Step).where(Step.run_id == run.id).order_by(Step.index))
+            stored = [(s.participant_now, s.shown_time, s.shown_server_time) for s in steps]
+    nows = [now for now, _, _ in stored]
+    assert set(nows) <= {None, T0, T0 + 0.4, T0 + 0.8, T0 + 1.25}, nows
+    assert nows[-1] == T0 + 1.25
+    assert [shown for _, shown, _ in stored[:2]] == [T0, T0 + 0.8]
+    hold = T0 + 1.25 + CLOCK_GUARD_S - (T0 + 0.8)
+    arrived = stored[1][2]
+    assert arrived is not None and sent - hold <= arrived <= acknowledged - hold
 
 
 def test_a_press_between_stop_and_stopped_is_credited_and_the_run_ends_at_stopped(

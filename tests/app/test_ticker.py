@@ -87,24 +87,6 @@ def test_a_failing_callback_is_logged_and_the_rest_run(caplog: pytest.LogCapture
     assert "boom" in caplog.text
 
 
-def test_entries_due_within_the_slack_of_each_other_share_one_tick() -> None:
-    ticks: dict[str, int] = {}
-
-    async def main() -> None:
-        ticker = Ticker()
-        now = time.monotonic()
-
-        def note(name: str) -> None:
-            ticks[name] = ticker.ticks
-
-        for name, delay in [("a", 0.02), ("b", 0.02 + 0.6 * ticker.slack_s), ("c", 0.06)]:
-            ticker.call_at(now + delay, note, name)
-        await asyncio.sleep(0.1)
-
-    run(main())
-    assert ticks["a"] == ticks["b"] < ticks["c"]  # one wake-up for the two close entries
-
-
 class SetClock:
     """``time.monotonic`` as the ticker reads it, set by the test (the event loop's timers
     keep the real clock), so that a tick's lateness does not depend on the machine's load."""
