@@ -159,11 +159,15 @@ def test_a_page_of_the_earlier_protocol_is_sent_to_reload_itself(client: TestCli
     token = start(client)
     with client.websocket_connect(f"/ws/{token}") as ws:
         trainer = Trainer(ws)
-        assert trainer.until("hello")["v"] == PROTOCOL_VERSION == 2
-        old = {"v": 1, "type": "feedback", "seq": 1, "value": 1, "key": "/", "t": 1.0, "step": 0}
-        ws.send_json(old)
-        assert trainer.until("error")["code"] == "old-page"
-        assert trainer.until("redirect")["url"] == f"/p/{token}"  # the page, loaded afresh
+        assert trainer.until("hello")["v"] == PROTOCOL_VERSION == 3
+        earlier = [
+            {"v": 1, "type": "feedback", "seq": 1, "value": 1, "key": "/", "t": 1.0, "step": 0},
+            {"v": 2, "type": "clock", "t": 1.0},  # protocol 2's clock report of every step
+        ]
+        for old in earlier:
+            ws.send_json(old)
+            assert trainer.until("error")["code"] == "old-page"
+            assert trainer.until("redirect")["url"] == f"/p/{token}"  # the page, loaded afresh
         ws.send_json({"v": PROTOCOL_VERSION, "type": "ping", "id": 1, "t": 2.0})
         assert trainer.until("pong")["id"] == 1  # the socket and the session go on
 
