@@ -31,3 +31,18 @@ def drive_to_the_water_twice(page: Any, wait_between_ms: int = 140) -> None:
         for key in ARROWS:
             page.keyboard.press(key)
             page.wait_for_timeout(wait_between_ms)
+
+
+def begin_practice_training(page: Any, study_url: str) -> str:
+    """From a participant's study link to a running practice training, as a participant who
+    consents, reads on and drives to the water twice; returns the participant's token."""
+    from playwright.sync_api import expect
+
+    page.goto(study_url)
+    token: str = page.url.rsplit("/", 1)[-1]
+    consent_and_read_the_instructions(page)
+    page.click("#start")
+    drive_to_the_water_twice(page)
+    expect(page.locator("#overlay-title")).to_have_text("Practice training", timeout=10_000)
+    page.click("#start")
+    return token

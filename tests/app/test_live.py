@@ -243,16 +243,17 @@ def test_disconnect_pauses_and_reconnect_resumes_at_the_same_step(client: TestCl
         trainer = Trainer(ws)
         trainer.through_practice()
         trainer.train(max_steps=5)
-    wait_for_event(client, "disconnect")
-    with services(client).db.session() as db:
-        before = db.scalar(select(func.max(Step.index)).join(Run).where(Run.phase == "training"))
-    assert before is not None
+    wait_for_event(client, "pause")
+    # a step may have been taken while the connection went down: the last is the engine's,
+    # once the log's writer has stored it
+    before = training_steps_taken(client) - 1
+    deadline = time.monotonic() + 10
+    while last_stored_training_step(client) != before:
+        assert time.monotonic() < deadline, "the last step taken was never stored"
+        time.sleep(0.02)
     time.sleep(0.3)  # 30 steps' worth of time away
-    with services(client).db.session() as db:
-        assert (
-            db.scalar(select(func.max(Step.index)).join(Run).where(Run.phase == "training"))
-            == before
-        )
+    assert training_steps_taken(client) - 1 == before
+    assert last_stored_training_step(client) == before
     with client.websocket_connect(f"/ws/{token}") as ws:
         trainer = Trainer(ws)
         hello = trainer.until("hello")
@@ -264,6 +265,14 @@ def test_disconnect_pauses_and_reconnect_resumes_at_the_same_step(client: TestCl
         kinds = db.scalars(select(SessionEvent.kind).order_by(SessionEvent.id)).all()
         assert "disconnect" in kinds and "reconnect" not in kinds and kinds.count("connect") == 2
         assert "pause" in kinds and "resume" in kinds
+
+
+def last_stored_training_step(client: TestClient) -> int | None:
+    with services(client).db.session() as db:
+        step: int | None = db.scalar(
+            select(func.max(Step.index)).join(Run).where(Run.phase == "training")
+        )
+        return step
 
 
 def training_steps_taken(client: TestClient) -> int:

@@ -7,8 +7,10 @@ import time
 
 from fastapi.testclient import TestClient
 from sqlalchemy import select
+from starlette.testclient import WebSocketTestSession
 
 from app.live.protocol import CLOCK_GUARD_S
+from kermitbot.clients import protocol
 from kermitbot.study.models import Credit, Press, Run, SessionEvent, Step
 from tests.app.live_helpers import T0, in_training
 
@@ -30,6 +32,19 @@ def event_kinds(client: TestClient) -> list[str]:
         return list(session.scalars(select(SessionEvent.kind).order_by(SessionEvent.id)))
 
 
+def run_to_step_five_and_stop(
+    client: TestClient, token: str, ws: WebSocketTestSession, trainer: Trainer
+) -> Run:
+    """Let the run go on to step 5 without another report, answer its ``stop``, and return
+    the training run once it has ended."""
+    while trainer.until("step")["step"] < 5:
+        pass
+    trainer.until("stop")
+    ws.send_json({"type": "stopped", "t": T0 + 9.0, "phase": "training"})
+    trainer.until("run_end")
+    return training_run(client, token)
+
+
 def test_steps_finish_on_a_clock_report_and_never_on_a_guess(database_url: str) -> None:
     """Step 0 (drawn at T0, step 1 at T0 + 0.8) can finish once the page vouches for
     T0 + 1.2; a clock report saying T0 + 1.25 lets the next step choice learn from it."""
@@ -41,12 +56,8 @@ def test_steps_finish_on_a_clock_report_and_never_on_a_guess(database_url: str) 
         press = {"type": "press", "seq": 1, "value": 1, "key": "/", "step": 1}
         ws.send_json({**press, "t": T0 + 1.0, "phase": "training"})
         ws.send_json({"type": "clock", "t": T0 + 1.25, "phase": "training"})
-        while trainer.until("step")["step"] < 5:
-            pass  # no further report: the server must not move the clock on by itself
-        trainer.until("stop")
-        ws.send_json({"type": "stopped", "t": T0 + 9.0, "phase": "training"})
-        trainer.until("run_end")
-        run = training_run(client, token)
+        # no further report: the server must not move the clock on by itself
+        run = run_to_step_five_and_stop(client, token, ws, trainer)
         with services(client).db.session() as session:
             steps = session.scalars(select(Step).where(Step.run_id == run.id).order_by(Step.index))
             nows = [s.participant_now for s in steps]
@@ -61,29 +72,20 @@ def test_steps_finish_on_a_clock_report_and_never_on_a_guess(database_url: str) 
     assert abs(shares[0] - 0.8) < 1e-6 and abs(shares[1] - 0.2) < 1e-6
 
 
-def client_shown(step: int, t: float, clock: float) -> dict[str, object]:
-    return {"type": "shown", "step": step, "t": t, "clock": clock, "phase": "training"}
-
-
 def test_a_shown_report_held_past_the_credit_window_carries_the_clock(database_url: str) -> None:
     """As the page sends it (protocol 3): step 1's report, sent once its credit window has
     passed, says when it was drawn (T0 + 0.8) and vouches for the clock (T0 + 1.25), so step 0
     finishes on it alone; its stored server time leaves out the page's hold of 0.47 s."""
     with in_training(database_url) as (client, token, ws, trainer):
         assert trainer.until("step")["step"] == 0
-        ws.send_json(client_shown(0, T0, clock=T0 + 0.4))
+        ws.send_json(protocol.shown(0, T0, "training", clock=T0 + 0.4))
         assert trainer.until("step")["step"] == 1
         sent = time.time()
-        ws.send_json(client_shown(1, T0 + 0.8, clock=T0 + 1.25))
+        ws.send_json(protocol.shown(1, T0 + 0.8, "training", clock=T0 + 1.25))
         while ("training", 1) not in trainer.inbox.shown_acked:
             trainer.receive()
         acknowledged = time.time()
-        while trainer.until("step")["step"] < 5:
-            pass
-        trainer.until("stop")
-        ws.send_json({"type": "stopped", "t": T0 + 9.0, "phase": "training"})
-        trainer.until("run_end")
-        run = training_run(client, token)
+        run = run_to_step_five_and_stop(client, token, ws, trainer)
         with services(client).db.session() as session:
             steps = session.scalars(select(Step).where(Step.run_id == run.id).order_by(Step.index))
             stored = [(s.participant_now, s.shown_time, s.shown_server_time) for s in steps]

@@ -6,6 +6,9 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
+
+from sqlalchemy import select
 
 from agent.config import LearnerConfig
 from agent.engine import RunSpec, StopRule
@@ -14,7 +17,9 @@ from agent.presets import ConditionSpec
 from app.main import prepare_database
 from app.settings import Settings
 from kermitbot.harness.live_server import live_server
+from kermitbot.study.database import Database
 from kermitbot.study.experiments import create_experiment
+from kermitbot.study.models import Participant, Run, Step
 
 TRAINING_STEPS = 16
 
@@ -47,3 +52,20 @@ def study_server(tmp_path: Path) -> Iterator[StudyServer]:
     db.dispose()
     with live_server(url, step_ms="250", practice_steps="6", secret_key="e2e") as base:
         yield StudyServer(base, url)
+
+
+def practice_steps(database_url: str, token: str, *columns: Any) -> list[tuple[Any, ...]]:
+    """``columns`` of each step of the participant's practice run, as stored."""
+    db = Database(database_url)
+    try:
+        with db.session() as session:
+            participant = session.scalar(select(Participant).where(Participant.token == token))
+            assert participant is not None
+            run = session.scalar(
+                select(Run).where(Run.participant_id == participant.id, Run.phase == "practice")
+            )
+            assert run is not None
+            rows = session.execute(select(*columns).where(Step.run_id == run.id)).all()
+            return [tuple(row) for row in rows]
+    finally:
+        db.dispose()

@@ -11,16 +11,10 @@ import time
 from typing import Any
 
 import pytest
-from sqlalchemy import select
 
-from kermitbot.harness.browser import (
-    consent_and_read_the_instructions,
-    drive_to_the_water_twice,
-    launch,
-)
-from kermitbot.study.database import Database
-from kermitbot.study.models import Participant, Run, Step
-from tests.e2e.study_server import StudyServer
+from kermitbot.harness.browser import begin_practice_training, launch
+from kermitbot.study.models import Step
+from tests.e2e.study_server import StudyServer, practice_steps
 
 pytestmark = pytest.mark.browser
 
@@ -63,13 +57,9 @@ def test_a_step_first_drawn_from_the_hello_is_reported_shown(server: StudyServer
         errors: list[str] = []
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.route_web_socket(re.compile(r".*/ws/.*"), through)
-        page.goto(f"{server.base}/study/e2e?PROLIFIC_PID=lost-1&STUDY_ID=s&SESSION_ID=x")
-        token = page.url.rsplit("/", 1)[-1]
-        consent_and_read_the_instructions(page)
-        page.click("#start")
-        drive_to_the_water_twice(page)
-        expect(page.locator("#overlay-title")).to_have_text("Practice training", timeout=10_000)
-        page.click("#start")
+        token = begin_practice_training(
+            page, f"{server.base}/study/e2e?PROLIFIC_PID=lost-1&STUDY_ID=s&SESSION_ID=x"
+        )
         deadline = time.monotonic() + 10
         while not lost:
             assert time.monotonic() < deadline, "the practice never reached the lost step"
@@ -85,18 +75,7 @@ def test_a_step_first_drawn_from_the_hello_is_reported_shown(server: StudyServer
     reported = {
         m["step"]: m["t"] for m in sent if m["type"] == "shown" and m.get("phase") == "practice"
     }
-    db = Database(server.database_url)
-    with db.session() as session:
-        participant = session.scalar(select(Participant).where(Participant.token == token))
-        assert participant is not None
-        run = session.scalar(
-            select(Run).where(Run.participant_id == participant.id, Run.phase == "practice")
-        )
-        assert run is not None
-        stored = dict(
-            session.execute(select(Step.index, Step.shown_time).where(Step.run_id == run.id)).all()
-        )
-    db.dispose()
+    stored = dict(practice_steps(server.database_url, token, Step.index, Step.shown_time))
     # the lost step was reported once its hello drew it, after every step before it
     assert LOST_STEP in reported
     assert reported[LOST_STEP] > reported[LOST_STEP - 1]

@@ -10,16 +10,10 @@ import json
 from typing import Any
 
 import pytest
-from sqlalchemy import select
 
-from kermitbot.harness.browser import (
-    consent_and_read_the_instructions,
-    drive_to_the_water_twice,
-    launch,
-)
-from kermitbot.study.database import Database
-from kermitbot.study.models import Participant, Run, Step
-from tests.e2e.study_server import StudyServer
+from kermitbot.harness.browser import begin_practice_training, launch
+from kermitbot.study.models import Step
+from tests.e2e.study_server import StudyServer, practice_steps
 
 pytestmark = pytest.mark.browser
 
@@ -43,13 +37,9 @@ def test_each_step_is_reported_once_its_credit_window_has_passed(server: StudySe
         errors: list[str] = []
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.on("websocket", watch)
-        page.goto(f"{server.base}/study/e2e?PROLIFIC_PID=held-1&STUDY_ID=s&SESSION_ID=x")
-        token = page.url.rsplit("/", 1)[-1]
-        consent_and_read_the_instructions(page)
-        page.click("#start")
-        drive_to_the_water_twice(page)
-        expect(page.locator("#overlay-title")).to_have_text("Practice training", timeout=10_000)
-        page.click("#start")
+        token = begin_practice_training(
+            page, f"{server.base}/study/e2e?PROLIFIC_PID=held-1&STUDY_ID=s&SESSION_ID=x"
+        )
         expect(page.locator("#overlay-title")).to_have_text("Training", timeout=15_000)
         assert errors == []
         browser.close()
@@ -73,20 +63,14 @@ def test_each_step_is_reported_once_its_credit_window_has_passed(server: StudySe
     # clock reports only after a connection's hello, never one a step
     assert sum(m["type"] == "clock" for m in sent) <= len(hellos)
 
-    db = Database(server.database_url)
-    with db.session() as session:
-        participant = session.scalar(select(Participant).where(Participant.token == token))
-        assert participant is not None
-        run = session.scalar(
-            select(Run).where(Run.participant_id == participant.id, Run.phase == "practice")
-        )
-        assert run is not None
-        stored = session.execute(
-            select(Step.index, Step.shown_time, Step.server_time, Step.shown_server_time).where(
-                Step.run_id == run.id
-            )
-        ).all()
-    db.dispose()
+    stored = practice_steps(
+        server.database_url,
+        token,
+        Step.index,
+        Step.shown_time,
+        Step.server_time,
+        Step.shown_server_time,
+    )
     assert {index: shown for index, shown, _, _ in stored} == {
         step: m["t"] for step, m in first.items()
     }
