@@ -205,10 +205,21 @@ def walk_to_goal(
     start: int,
     limit: int = STEP_LIMIT,
 ) -> int | None:
-    """Steps the agent needs from ``start`` to the water (None: not in fewer than ``limit``)."""
+    """Steps the agent needs from ``start`` to the water (None: not in fewer than ``limit``).
+
+    Each step is a function of the position and the planner's state alone (Ĥ is fixed and
+    nothing is random), so once both are as they were on an earlier step the walk goes round
+    the same loop for ever, and that loop did not reach the water: the walk ends there, with
+    the None the rest of its steps would give (agents that fail a test loop within a few
+    dozen steps, so failing costs a fraction of the 99 steps' planning)."""
     state = start
     priority = np.zeros(H.shape)  # no randomness: ties go to the lowest action
+    seen: set[tuple[int, bytes]] = set()
     for step in range(1, limit):
+        situation = (state, planner.planning_state())
+        if situation in seen:
+            return None
+        seen.add(situation)
         values = planner.action_values(H, state)
         action = int(np.argmax(values))
         landed = int(task.env_next[state, action])

@@ -27,6 +27,12 @@ class Planner(Protocol):
         """V(s) for every state (for heat maps and analysis)."""
         ...
 
+    def planning_state(self) -> bytes:
+        """Everything of the planner that its next ``plan`` and ``action_values`` read, as
+        bytes: from the same position, with the same Ĥ and priorities, a planner whose state
+        repeats makes the same moves again."""
+        ...
+
     def to_dict(self) -> dict[str, Any]: ...
 
 

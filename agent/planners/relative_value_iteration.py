@@ -62,6 +62,9 @@ class RelativeValueIteration:
         del H
         return self.V.copy()
 
+    def planning_state(self) -> bytes:
+        return self.V.tobytes()  # the gain is written by a plan, never read
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "kind": self.kind,

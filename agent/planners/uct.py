@@ -147,6 +147,9 @@ class UctValueIteration:
         values[self.task.absorbing] = 0.0
         return values
 
+    def planning_state(self) -> bytes:
+        return self.Q.tobytes()
+
     def to_dict(self) -> dict[str, Any]:
         budget: dict[str, int] = (
             {"updates_per_step": self.updates_per_step}

@@ -91,6 +91,9 @@ class ValueIteration:
         del H
         return self.V.copy()
 
+    def planning_state(self) -> bytes:
+        return self.V.tobytes()
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "kind": self.kind,

@@ -5,8 +5,9 @@ import numpy as np
 from agent.config import LearnerConfig
 from agent.gridworld import DOWN, LEFT, RIGHT, UP, Task, TaskSpec, make_task, optimal_actions
 from agent.learner import Learner
-from agent.planners import ValueIteration
+from agent.planners import Planner, RelativeValueIteration, UctValueIteration, ValueIteration
 from agent.posttraining import (
+    STEP_LIMIT,
     TrainedAgent,
     blocked_path_setting,
     blocked_path_test,
@@ -102,6 +103,19 @@ class WaitThenGo:
     def plan(self, H: np.ndarray, state: int, priority: np.ndarray) -> int:
         return 0
 
+    def planning_state(self) -> bytes:
+        return self.asked.to_bytes(8, "little")  # what its next move depends on
+
+
+class Bumper(WaitThenGo):
+    """Bumps into the border for ever, its state never changing."""
+
+    def __init__(self) -> None:
+        super().__init__(go_on=10**6)
+
+    def planning_state(self) -> bytes:
+        return b""
+
 
 def test_reaching_the_water_on_step_99_passes_and_on_step_100_fails(loop_maze: Task) -> None:
     # 000: "reach the goal in less than 100 time steps"
@@ -110,6 +124,78 @@ def test_reaching_the_water_on_step_99_passes_and_on_step_100_fails(loop_maze: T
     assert walk_to_goal(loop_maze, H, WaitThenGo(1), below_water) == 1  # type: ignore[arg-type]
     assert walk_to_goal(loop_maze, H, WaitThenGo(99), below_water) == 99  # type: ignore[arg-type]
     assert walk_to_goal(loop_maze, H, WaitThenGo(100), below_water) is None  # type: ignore[arg-type]
+
+
+def test_a_walk_back_where_it_was_in_the_same_planner_state_ends_at_once(loop_maze: Task) -> None:
+    H = np.zeros((30, 4))
+    bumper = Bumper()
+    assert walk_to_goal(loop_maze, H, bumper, loop_maze.state_of((5, 1))) is None  # type: ignore[arg-type]
+    assert bumper.asked == 1  # the second step found the first's position and state
+
+
+def walk_every_step(task: Task, H: np.ndarray, planner: Planner, start: int) -> int | None:
+    """``walk_to_goal`` by its definition: every step planned, up to the limit."""
+    state = start
+    priority = np.zeros(H.shape)
+    for step in range(1, STEP_LIMIT):
+        action = int(np.argmax(planner.action_values(H, state)))
+        if int(task.env_next[state, action]) == task.goal:
+            return step
+        state = task.position_after(state, action)
+        planner.plan(H, state, priority)
+    return None
+
+
+def planner_of(task: Task, kind: str, values: np.ndarray) -> Planner:
+    """aVI-TAMER (a small budget) or RVI-TAMER, from ``values`` (Q, or V its first column)."""
+    if kind == "rvi":
+        rvi = RelativeValueIteration(task, 10, 0.5)
+        rvi.V = values[:, 0].copy()
+        return rvi
+    uct = UctValueIteration(task, 0.99, 50, 40, "code", at_gamma_one="uniform")
+    uct.Q = values.copy()
+    return uct
+
+
+class CountedPlans:
+    """A planner whose plans are counted."""
+
+    def __init__(self, planner: Planner) -> None:
+        self.planner = planner
+        self.plans = 0
+
+    def plan(self, H: np.ndarray, state: int, priority: np.ndarray) -> int:
+        self.plans += 1
+        return self.planner.plan(H, state, priority)
+
+    def action_values(self, H: np.ndarray, state: int) -> np.ndarray:
+        return self.planner.action_values(H, state)
+
+    def planning_state(self) -> bytes:
+        return self.planner.planning_state()
+
+
+def test_walks_that_end_on_a_repeat_give_what_every_step_would() -> None:
+    """aVI-TAMER and RVI-TAMER agents of random Ĥ and values: the same answer as a walk that
+    plans all its steps, and failing walks cut short."""
+    rng = np.random.default_rng(12)
+    outcomes: set[bool] = set()
+    plans_saved = 0
+    for episodic in (False, True):
+        task = make_task(TaskSpec(episodic=episodic))
+        starts = [task.state_of(c) for c in off_path_cells(TaskSpec())]
+        for trial in range(16):
+            H = rng.normal(0.0, 1.0, size=(task.n_states, 4)) + 0.8 * shaped_reward(task)
+            values = rng.normal(0.0, 3.0, size=(task.n_states, 4))
+            kind, start = ("avi", "rvi")[trial % 2], starts[trial % len(starts)]
+            counted = CountedPlans(planner_of(task, kind, values))
+            steps = walk_to_goal(task, H, counted, start)  # type: ignore[arg-type]
+            assert steps == walk_every_step(task, H, planner_of(task, kind, values), start)
+            outcomes.add(steps is None)
+            if steps is None:
+                plans_saved += STEP_LIMIT - 1 - counted.plans
+    assert outcomes == {True, False}
+    assert plans_saved > 0
 
 
 def numpy_positive_circuit(task: Task, H: np.ndarray) -> bool:
