@@ -2,7 +2,10 @@
 // reports its state for the page to show, and keeps an outbox of messages the server must
 // acknowledge (a press by seq, "shown" by step). What is not acknowledged is sent again
 // after every reconnect and whenever it has waited resend_after_ms, paced at resend_per_s so
-// that a long outage's backlog never meets the server's rate limit all at once.
+// that a long outage's backlog never meets the server's rate limit all at once. Nothing that
+// says a time overtakes a report still waiting to be resent: a new report joins the queue
+// behind it, and a clock report waits until the queue is empty (whenResent), since each
+// vouches that every press before its time has been sent (docs/protocol.md, Timing).
 // The protocol's constants, as the server renders them into the page (app/live/protocol.py).
 const PROTOCOL = JSON.parse(document.getElementById("protocol").textContent);
 
@@ -14,6 +17,8 @@ export class Connection {
     this.outbox = new Map(); // key → {message, sentAt}
     this.resendQueue = []; // keys to send again, in order, at most resend_per_s
     this.resendTimer = null;
+    this.synced = false; // this connection has had the outbox since its hello
+    this.afterResends = []; // makers of messages to send once the resend queue is empty
     this.retryMs = 500;
     this.checkTimer = setInterval(() => this.resendOverdue(), PROTOCOL.resend_after_ms / 2);
     this.stopped = false;
@@ -21,6 +26,7 @@ export class Connection {
   }
 
   open() {
+    this.synced = false;
     this.onState("connecting");
     const socket = new WebSocket(this.url);
     this.socket = socket;
@@ -49,7 +55,9 @@ export class Connection {
     });
   }
 
+  // After a connection's hello: everything unacknowledged, in the order it was first sent.
   resendOutbox() {
+    this.synced = true;
     this.queueResends([...this.outbox.keys()]);
   }
 
@@ -60,8 +68,10 @@ export class Connection {
     this.queueResends(overdue.map(([key]) => key));
   }
 
+  // The queue is kept in the outbox's order (the order first sent), whatever was queued when.
   queueResends(keys) {
-    for (const key of keys) if (!this.resendQueue.includes(key)) this.resendQueue.push(key);
+    const queued = new Set([...this.resendQueue, ...keys]);
+    this.resendQueue = [...this.outbox.keys()].filter((key) => queued.has(key));
     if (this.resendTimer === null) this.drainResends();
   }
 
@@ -76,6 +86,21 @@ export class Connection {
       this.resendTimer = setTimeout(() => this.drainResends(), 1000 / PROTOCOL.resend_per_s);
       return;
     }
+    const waiting = this.afterResends;
+    this.afterResends = [];
+    for (const make of waiting) this.sendMade(make);
+  }
+
+  // Send the message make() returns (none if it returns null) once every report queued for
+  // resending has gone: at once if none is.
+  whenResent(make) {
+    if (this.synced && this.resendQueue.length === 0) this.sendMade(make);
+    else this.afterResends.push(make);
+  }
+
+  sendMade(make) {
+    const message = make();
+    if (message !== null) this.send(message);
   }
 
   acknowledge(ack) {
@@ -91,7 +116,9 @@ export class Connection {
   sendReliably(key, message) {
     const full = { v: PROTOCOL.version, ...message };
     this.outbox.set(key, { message: full, sentAt: performance.now() });
-    this.sendNow(full);
+    if (!this.synced) return; // the next hello's resendOutbox sends it, in order
+    if (this.resendQueue.length) this.queueResends([key]);
+    else this.sendNow(full);
   }
 
   sendNow(message) {

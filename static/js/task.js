@@ -61,8 +61,9 @@ const state = {
 const vouchedClock = () => participantTime() - state.clockGuardS;
 
 function reportClock(phase) {
-  if (phase !== state.phase || state.stopped.has(phase)) return;
-  connection.send({ type: "clock", t: vouchedClock(), phase });
+  connection.whenResent(() => (phase !== state.phase || state.stopped.has(phase)
+    ? null
+    : { type: "clock", t: vouchedClock(), phase }));
 }
 
 // A step's "shown" report waits until the step's credit window has passed and then carries
