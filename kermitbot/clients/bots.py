@@ -25,7 +25,7 @@ import websockets
 from agent.gridworld import ACTIONS, Task, optimal_actions
 from agent.trainers import DEFAULT_POPULATION, SeenStep, SimulatedTrainer, get_population
 from kermitbot.clients import protocol as client
-from kermitbot.clients.protocol import Outbox
+from kermitbot.clients.protocol import Outbox, outbox_key
 from kermitbot.study.survey import SURVEY
 
 CODE_PATTERN = re.compile(r'id="completion-code">([^<]+)<')
@@ -73,6 +73,11 @@ class Bot:
         self.goals_needed = 0
         self.reconnect_for = reconnect_for
         self.ws: Any = None
+        self.synced = False
+        """The current connection has had the outbox since its ``hello`` (as the page's)."""
+        self.resend_queue: list[str] = []
+        """Outbox keys to send again, in the outbox's order, paced (as the page's)."""
+        self.draining: asyncio.Task[None] | None = None
         self.greeted = False
         """The current connection has been sent a ``hello``: it serves the session."""
         self.phase: str | None = None
@@ -133,7 +138,7 @@ class Bot:
         while True:
             try:
                 async with websockets.connect(url, max_size=2**20, open_timeout=5) as ws:
-                    self.ws = ws
+                    self.ws, self.synced = ws, False
                     resending = asyncio.create_task(self.resend_overdue(ws))
                     try:
                         if await self.converse(ws):
@@ -192,13 +197,29 @@ class Bot:
 
     async def resend_overdue(self, ws: Any) -> None:
         """As the page does, every half ``RESEND_AFTER_S``: what has waited that long for its
-        acknowledgement is sent again, paced."""
-        with contextlib.suppress(websockets.ConnectionClosed):
-            while True:
-                await asyncio.sleep(client.RESEND_AFTER_S / 2)
-                for queued in self.outbox.overdue(time.monotonic()):
-                    await self.send(ws, queued)
-                    await asyncio.sleep(1 / client.RESEND_PER_S)
+        acknowledgement is queued to be sent again."""
+        while True:
+            await asyncio.sleep(client.RESEND_AFTER_S / 2)
+            self.queue_resends([outbox_key(m) for m in self.outbox.overdue(time.monotonic())])
+
+    def queue_resends(self, keys: list[str]) -> None:
+        """Queue reports to be sent again, kept in the outbox's order, at ``RESEND_PER_S``."""
+        queued = {*self.resend_queue, *keys}
+        self.resend_queue = [key for key in self.outbox.waiting_keys() if key in queued]
+        if self.draining is None and self.resend_queue:
+            self.draining = asyncio.create_task(self.drain_resends())
+
+    async def drain_resends(self) -> None:
+        try:
+            while self.resend_queue and self.ws is not None and self.synced:
+                message = self.outbox.get(self.resend_queue.pop(0))
+                if message is None:
+                    continue  # acknowledged meanwhile
+                with contextlib.suppress(websockets.ConnectionClosed):
+                    await self.send(self.ws, message)
+                await asyncio.sleep(1 / client.RESEND_PER_S)
+        finally:
+            self.draining = None
 
     async def on_hello(self, ws: Any, message: dict[str, Any]) -> None:
         self.greeted = True
@@ -217,9 +238,8 @@ class Bot:
         last = message.get("last_step")
         self.on_screen = last["step"] if last is not None else -1
         await self.send(ws, client.ready())
-        for queued in self.outbox:  # paced, as the page resends
-            await self.send(ws, queued)
-            await asyncio.sleep(1 / client.RESEND_PER_S)
+        self.synced = True
+        self.queue_resends(list(self.outbox.waiting_keys()))
         await self.send_all_held()
         if phase == "control" and self.task is not None:
             await self.drive(ws, self.task, message["position"])
@@ -261,10 +281,16 @@ class Bot:
             job.add_done_callback(self.pending.discard)
 
     async def send_reliably(self, message: dict[str, Any]) -> None:
+        """As the page does: never ahead of a report waiting to be resent (each vouches that
+        every press before its time has been sent)."""
         self.outbox.put(message)
-        if self.ws is not None:
-            with contextlib.suppress(websockets.ConnectionClosed):  # resent after the reconnect
-                await self.send(self.ws, message)
+        if self.ws is None or not self.synced:
+            return  # the next hello's resend sends it, in order
+        if self.resend_queue or self.draining is not None:
+            self.queue_resends([outbox_key(message)])
+            return
+        with contextlib.suppress(websockets.ConnectionClosed):  # resent after the reconnect
+            await self.send(self.ws, message)
 
     async def drive(self, ws: Any, task: Any, cell: list[int]) -> None:
         """Control period: one move along a shortest path to the water."""

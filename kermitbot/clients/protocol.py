@@ -192,6 +192,10 @@ class Outbox:
         self.waiting.pop(f"stopped:{phase}", None)
         self.sent_at.pop(f"stopped:{phase}", None)
 
+    def waiting_keys(self) -> list[str]:
+        """The waiting reports' keys, in the order they were first sent."""
+        return list(self.waiting)
+
     def __iter__(self) -> Iterator[Message]:
         return iter(list(self.waiting.values()))
 

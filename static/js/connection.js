@@ -77,7 +77,8 @@ export class Connection {
 
   drainResends() {
     this.resendTimer = null;
-    if (!this.socket || this.socket.readyState !== WebSocket.OPEN) return; // again on reconnect
+    // again after the next hello
+    if (!this.synced || !this.socket || this.socket.readyState !== WebSocket.OPEN) return;
     while (this.resendQueue.length) {
       const entry = this.outbox.get(this.resendQueue.shift());
       if (entry === undefined) continue; // acknowledged meanwhile
