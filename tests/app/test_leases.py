@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
@@ -110,29 +113,37 @@ def test_a_second_process_refuses_a_live_session_then_takes_it_over(sqlite_url: 
                     refused.receive_json()
                 assert closed.value.code == CloseCode.ELSEWHERE
             trainer.settle()
-        # the socket is gone: the first process stops renewing, and the lease lapses
-        taken = None
-        for _ in range(100):
-            with second.websocket_connect(f"/ws/{token}") as ws:
-                hello = ws.receive_json()
-                if hello["type"] == "hello":
-                    taken = hello
-                    break
-            threading.Event().wait(0.1)
-        assert taken is not None and taken["phase"] == "training"
-        # counted only now: a step the first process took as the socket closed may be stored
-        # after the socket is gone; the second resumes at the last step stored, whenever that was
-        with services(second).db.session() as session:
-            pid = participant(session, token).id
-            steps_stored = len(session.scalars(select(Step.id)).all())
-            assert taken["last_step"]["step"] == steps_stored - 1 - 19 * 2 - 4  # training steps
-            lease = session.get(SessionLease, pid)
-            assert lease is not None and lease.owner == services(second).sessions.owner
-            assert lease.epoch == 2
-        # and the first process, reached again, now refuses its stale copy
-        with first.websocket_connect(f"/ws/{token}") as stale:
-            assert stale.receive_json()["code"] == "elsewhere"
-        assert pid not in services(first).sessions.sessions
+        # the socket is gone: the first process stops renewing, and the lease lapses; the
+        # second's socket stays open from here on, so that the second keeps renewing it
+        with taken_over(second, token) as taken:
+            assert taken["phase"] == "training"
+            # counted only now: a step the first process took as the socket closed may be
+            # stored after the socket is gone; the second resumes at the last step stored
+            with services(second).db.session() as session:
+                pid = participant(session, token).id
+                steps_stored = len(session.scalars(select(Step.id)).all())
+                assert taken["last_step"]["step"] == steps_stored - 1 - 19 * 2 - 4  # training
+                lease = session.get(SessionLease, pid)
+                assert lease is not None and lease.owner == services(second).sessions.owner
+                assert lease.epoch == 2
+            # and the first process, reached again, now refuses its stale copy
+            with first.websocket_connect(f"/ws/{token}") as stale:
+                assert stale.receive_json()["code"] == "elsewhere"
+            assert pid not in services(first).sessions.sessions
+
+
+@contextmanager
+def taken_over(client: TestClient, token: str) -> Iterator[dict[str, Any]]:
+    """The participant's session, once ``client``'s process could take its lease: the
+    hello, with the socket open (and the lease renewed) until the block ends."""
+    for _ in range(100):
+        with client.websocket_connect(f"/ws/{token}") as ws:
+            hello: dict[str, Any] = ws.receive_json()
+            if hello["type"] == "hello":
+                yield hello
+                return
+        threading.Event().wait(0.1)
+    raise AssertionError("the lease never lapsed")
 
 
 def test_a_restarted_process_takes_over_its_seats_leases_at_once(client: TestClient) -> None:
