@@ -239,7 +239,7 @@ class Bot:
         self.on_screen = last["step"] if last is not None else -1
         await self.send(ws, client.ready())
         self.synced = True
-        self.queue_resends(list(self.outbox.waiting_keys()))
+        self.queue_resends(self.outbox.waiting_keys())
         await self.send_all_held()
         if phase == "control" and self.task is not None:
             await self.drive(ws, self.task, message["position"])

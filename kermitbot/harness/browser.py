@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from typing import Any
 
 CHROMIUM = "/usr/bin/chromium"
@@ -13,6 +15,22 @@ ARROWS = ["ArrowLeft"] * 4 + ["ArrowDown"] * 5 + ["ArrowRight"] * 5 + ["ArrowUp"
 def launch(playwright: Any) -> Any:
     """Debian's Chromium, headless (no browser is downloaded at run time)."""
     return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+
+
+def watched_page(browser: Any) -> tuple[Any, list[str]]:
+    """A desktop-sized page, and the list its uncaught script errors are collected in."""
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    return page, errors
+
+
+def wait_until(page: Any, condition: Callable[[], bool], what: str, seconds: float = 20) -> None:
+    """Let the page run until ``condition()`` holds; fails saying ``what`` after ``seconds``."""
+    deadline = time.monotonic() + seconds
+    while not condition():
+        assert time.monotonic() < deadline, what
+        page.wait_for_timeout(20)
 
 
 def consent_and_read_the_instructions(page: Any) -> None:

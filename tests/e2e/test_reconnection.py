@@ -7,12 +7,11 @@ from __future__ import annotations
 
 import json
 import re
-import time
 from typing import Any
 
 import pytest
 
-from kermitbot.harness.browser import begin_practice_training, launch
+from kermitbot.harness.browser import begin_practice_training, launch, wait_until, watched_page
 from kermitbot.study.models import Step
 from tests.e2e.study_server import StudyServer, practice_steps
 
@@ -53,17 +52,12 @@ def test_a_step_first_drawn_from_the_hello_is_reported_shown(server: StudyServer
 
     with sync_playwright() as p:
         browser = launch(p)
-        page = browser.new_page(viewport={"width": 1366, "height": 768})
-        errors: list[str] = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
+        page, errors = watched_page(browser)
         page.route_web_socket(re.compile(r".*/ws/.*"), through)
         token = begin_practice_training(
             page, f"{server.base}/study/e2e?PROLIFIC_PID=lost-1&STUDY_ID=s&SESSION_ID=x"
         )
-        deadline = time.monotonic() + 10
-        while not lost:
-            assert time.monotonic() < deadline, "the practice never reached the lost step"
-            page.wait_for_timeout(20)
+        wait_until(page, lambda: bool(lost), "the practice never reached the lost step", 10)
         route, upstream = routes[-1]
         upstream.close()
         route.close()

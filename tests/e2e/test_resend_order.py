@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import json
 import re
-import time
 from typing import Any
 
 import pytest
 from sqlalchemy import select
 
-from kermitbot.harness.browser import begin_practice_training, launch
+from kermitbot.harness.browser import begin_practice_training, launch, wait_until, watched_page
 from kermitbot.study.database import Database
 from kermitbot.study.models import Participant, SessionEvent
 from tests.e2e.study_server import StudyServer
@@ -67,24 +66,16 @@ def test_nothing_with_a_time_overtakes_the_presses_being_resent(server: StudySer
     def training_steps() -> int:
         return sum(m["type"] == "step" and m["phase"] == "training" for m in received)
 
-    def wait_until(condition: Any, what: str, seconds: float = 20) -> None:
-        deadline = time.monotonic() + seconds
-        while not condition():
-            assert time.monotonic() < deadline, what
-            page.wait_for_timeout(20)
-
     with sync_playwright() as p:
         browser = launch(p)
-        page = browser.new_page(viewport={"width": 1366, "height": 768})
-        errors: list[str] = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
+        page, errors = watched_page(browser)
         page.route_web_socket(re.compile(r".*/ws/.*"), through)
         token = begin_practice_training(
             page, f"{server.base}/study/e2e?PROLIFIC_PID=stall-1&STUDY_ID=s&SESSION_ID=x"
         )
         expect(page.locator("#overlay-title")).to_have_text("Training", timeout=15_000)
         page.click("#start")
-        wait_until(lambda: training_steps() >= 2, "training never began")
+        wait_until(page, lambda: training_steps() >= 2, "training never began")
         stalled[0] = True  # the network drops what the page sends; the server goes on
         for _ in range(PRESSES):
             page.keyboard.press("/")
@@ -95,6 +86,7 @@ def test_nothing_with_a_time_overtakes_the_presses_being_resent(server: StudySer
         route.close()
         expect(page.locator("#connection")).to_have_text("connected", timeout=10_000)
         wait_until(
+            page,
             lambda: any(m["type"] == "run_end" and m["phase"] == "training" for m in received),
             "training never ended",
         )

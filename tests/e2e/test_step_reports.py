@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from kermitbot.harness.browser import begin_practice_training, launch
+from kermitbot.harness.browser import begin_practice_training, launch, watched_page
 from kermitbot.study.models import Step
 from tests.e2e.study_server import StudyServer, practice_steps
 
@@ -33,9 +33,7 @@ def test_each_step_is_reported_once_its_credit_window_has_passed(server: StudySe
 
     with sync_playwright() as p:
         browser = launch(p)
-        page = browser.new_page(viewport={"width": 1366, "height": 768})
-        errors: list[str] = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
+        page, errors = watched_page(browser)
         page.on("websocket", watch)
         token = begin_practice_training(
             page, f"{server.base}/study/e2e?PROLIFIC_PID=held-1&STUDY_ID=s&SESSION_ID=x"
