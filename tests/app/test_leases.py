@@ -94,9 +94,15 @@ def test_racing_processes_never_both_take_a_lease(database_url: str) -> None:
         assert all(isinstance(r, Exception) for r in results if r not in winners)
 
 
+LEASE_TTL_S = 2.0
+"""Long enough that a process holding a connected session renews its lease (every third of
+it) through any stall of a loaded machine, short enough that a lapse takes seconds."""
+
+
 def test_a_second_process_refuses_a_live_session_then_takes_it_over(sqlite_url: str) -> None:
-    first = TestClient(create_app(make_settings(sqlite_url, lease_ttl_s=0.6, step_ms=20)))
-    second = TestClient(create_app(make_settings(sqlite_url, lease_ttl_s=0.6, step_ms=20)))
+    settings = {"lease_ttl_s": LEASE_TTL_S, "step_ms": 20}
+    first = TestClient(create_app(make_settings(sqlite_url, **settings)))
+    second = TestClient(create_app(make_settings(sqlite_url, **settings)))
     with first, second:
         create_short_experiment(first, max_steps=400)
         token = enter(first, "short", PROLIFIC_PID="moving")
