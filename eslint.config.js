@@ -1,4 +1,5 @@
-// ESLint's flat configuration for the browser client: plain ES modules run as they are.
+// ESLint's flat configuration for the browser client (plain ES modules run as they are) and
+// the test harness's Node scripts.
 import js from "@eslint/js";
 import globals from "globals";
 
@@ -17,5 +18,9 @@ export default [
       "prefer-const": "error",
       "no-unused-vars": ["error", { argsIgnorePattern: "^_" }],
     },
+  },
+  {
+    files: ["kermitbot/harness/**/*.mjs"],
+    languageOptions: { ecmaVersion: 2022, sourceType: "module", globals: globals.node },
   },
 ];

@@ -1,4 +1,5 @@
-"""A participant's whole journey in a real headless Chromium against a real server process."""
+"""A participant's whole journey against a real server process, in each of the three browser
+engines Debian ships (Chromium, Firefox, WebKitGTK), written once over kermitbot.harness.engines."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ import time
 import pytest
 from sqlalchemy import func, select
 
-from kermitbot.harness.browser import ARROWS, launch
+from kermitbot.harness.browser import ARROWS
+from kermitbot.harness.engines import ENGINES, EnginePage, missing, open_page
 from kermitbot.study.database import Database
 from kermitbot.study.models import (
     Credit,
@@ -22,61 +24,84 @@ from tests.e2e.study_server import TRAINING_STEPS, StudyServer
 
 pytestmark = pytest.mark.browser
 
+# the page's record of what it sent (every training press, by its sequence number), kept in
+# the tab's session storage so that the survey page can still read it
+SENT_PRESSES = "() => JSON.parse(sessionStorage.getItem('sentPresses') || '[]')"
+RECORD_SENT = """() => {
+  const send = WebSocket.prototype.send;
+  WebSocket.prototype.send = function (data) {
+    const message = JSON.parse(data);
+    if (message.type === "press" && message.phase === "training") {
+      const sent = JSON.parse(sessionStorage.getItem("sentPresses") || "[]");
+      sessionStorage.setItem("sentPresses", JSON.stringify([...sent, message.seq]));
+    }
+    return send.call(this, data);
+  };
+}"""
 
-def test_participant_completes_the_study_in_chromium(server: StudyServer) -> None:
-    from playwright.sync_api import expect, sync_playwright
 
+def robot_cell(page: EnginePage) -> str | None:
+    return page.attribute("#robot", "data-cell")
+
+
+def journey(page: EnginePage, base: str) -> list[int]:
+    """The journey from the study link to the completion code; returns the sequence numbers of
+    the training presses the page sent."""
+    page.goto(f"{base}/study/e2e?PROLIFIC_PID=e2e-worker&STUDY_ID=st-1&SESSION_ID=se-1")
+    assert "consent" in (page.text("h1") or "")
+    page.check("input[name=agree]")
+    page.click("button[type=submit]")
+    page.wait_for_text("h1", "Meet Kermitbot")
+    for _ in range(3):
+        page.click("#next")
+    page.click("#begin")
+
+    page.wait_for_text("#overlay-title", "Driving practice")
+    page.evaluate(RECORD_SENT)
+    page.click("#start")
+    page.wait_for_text("#connection", "connected")
+    for lap in range(2):
+        for key in ARROWS:
+            page.press(key)
+            page.wait(140)  # the client ignores moves closer than 120 ms
+        if lap == 0:
+            # at the water, then at the start one step and the pause later (1.25 s here)
+            page.wait_until(lambda: robot_cell(page) == "5,0", "never at the water")
+            at_water = time.monotonic()
+            page.wait_until(lambda: robot_cell(page) == "4,0", "never back at the start", 5)
+            assert time.monotonic() - at_water > 0.9
+    page.wait_for_text("#overlay-title", "Practice training")
+    page.click("#start")
+    for key in ["/", "z", "/"]:
+        page.wait(300)
+        page.press(key)
+    page.wait_for_text("#overlay-title", "Training")
+    page.click("#start")
+    presses = 0
+    while not page.shows("textarea[name=strategy]"):  # the survey, once training ends
+        page.press("/" if presses % 3 else "z")
+        presses += 1
+        page.wait(230)
+        assert presses < 200, "training never ended"
+    page.wait_for_visible("textarea[name=strategy]")
+    sent = [int(seq) for seq in page.evaluate(SENT_PRESSES) or []]
+    page.fill("textarea[name=strategy]", "I rewarded good moves.")
+    page.click("input[name=learning][value='4']")
+    page.click("#submit-survey")
+    page.wait_for_text("#completion-code", "E2E-OK")
+    assert "cc=E2E-OK" in (page.attribute("#return", "href") or "")
+    return sent
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_participant_completes_the_study(server: StudyServer, engine: str) -> None:
+    absent = missing(engine)
+    assert absent is None, f"{engine} needs {absent} (scripts/test installs them)"
     base, url = server.base, server.database_url
     started = time.time()
-    with sync_playwright() as p:
-        browser = launch(p)
-        page = browser.new_page(viewport={"width": 1280, "height": 800})
-        errors: list[str] = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        page.goto(f"{base}/study/e2e?PROLIFIC_PID=e2e-worker&STUDY_ID=st-1&SESSION_ID=se-1")
-        expect(page.locator("h1")).to_contain_text("consent")
-        page.check("input[name=agree]")
-        page.click("button[type=submit]")
-        expect(page.locator("h1")).to_have_text("Meet Kermitbot")
-        for _ in range(3):
-            page.click("#next")
-        page.click("#begin")
-
-        expect(page.locator("#overlay-title")).to_have_text("Driving practice")
-        page.click("#start")
-        expect(page.locator("#connection")).to_have_text("connected")
-        robot = page.locator("#robot")
-        for lap in range(2):
-            for key in ARROWS:
-                page.keyboard.press(key)
-                page.wait_for_timeout(140)  # the client ignores moves closer than 120 ms
-            if lap == 0:
-                # at the water, then at the start one step and the pause later (1.25 s here)
-                expect(robot).to_have_attribute("data-cell", "5,0")
-                at_water = time.monotonic()
-                expect(robot).to_have_attribute("data-cell", "4,0", timeout=5_000)
-                assert time.monotonic() - at_water > 0.9
-        expect(page.locator("#overlay-title")).to_have_text("Practice training", timeout=10_000)
-        page.click("#start")
-        for key in ["/", "z", "/"]:
-            page.wait_for_timeout(300)
-            page.keyboard.press(key)
-        expect(page.locator("#overlay-title")).to_have_text("Training", timeout=10_000)
-        page.click("#start")
-        survey = page.locator("textarea[name=strategy]")
-        presses = 0
-        while not survey.is_visible():
-            page.keyboard.press("/" if presses % 3 else "z")
-            presses += 1
-            page.wait_for_timeout(230)
-            assert presses < 200, "training never ended"
-        survey.fill("I rewarded moves towards the water.")
-        page.check("input[name=learning][value='4']")
-        page.click("#submit-survey")
-        expect(page.locator("#completion-code")).to_have_text("E2E-OK")
-        assert "cc=E2E-OK" in (page.get_attribute("#return", "href") or "")
-        assert errors == []
-        browser.close()
+    with open_page(engine) as page:
+        sent = journey(page, base)
+        assert page.errors() == []
 
     db = Database(url)
     with db.session() as session:
@@ -93,8 +118,11 @@ def test_participant_completes_the_study_in_chromium(server: StudyServer) -> Non
         assert len(shown) == TRAINING_STEPS
         assert all(started - 5 < t < time.time() + 5 for t in shown)  # the browser's clock
         logged = session.scalars(select(Press).where(Press.run_id == training.id)).all()
-        assert len(logged) >= 5 and {f.value for f in logged} == {1.0, -1.0}
+        # every press the page sent is stored, once
+        assert sorted(f.seq for f in logged) == sorted(set(sent)) and len(sent) >= 5
+        assert {f.value for f in logged} == {1.0, -1.0}
         assert {f.key for f in logged} == {"/", "z"}
+        assert {f.code for f in logged} == {"Slash", "KeyZ"}
         assert all(started - 5 < f.participant_time < time.time() + 5 for f in logged)
         # the page answered the run's end (no bounded wait), and every press reached the learner
         assert all(f.ordinal is not None for f in logged)
