@@ -3,6 +3,7 @@ every engine of :mod:`kermitbot.harness.engines`."""
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -63,9 +64,13 @@ FRAME_PROBE = """() => {
     const view = svg.viewBox.baseVal;
     const x = ((box.left + box.right) / 2 - area.left) * (view.width / area.width) + view.x;
     const y = ((box.top + box.bottom) / 2 - area.top) * (view.height / area.height) + view.y;
-    window.__frames.push([(performance.timeOrigin + frameTime) / 1000, Math.floor(x / 100), Math.floor(y / 100)]);
+    const t = (performance.timeOrigin + frameTime) / 1000;
+    window.__frames.push([t, Math.floor(x / 100), Math.floor(y / 100)]);
   };
-  window.requestAnimationFrame = (callback) => raf((frameTime) => { callback(frameTime); sample(frameTime); });
+  window.requestAnimationFrame = (callback) => raf((frameTime) => {
+    callback(frameTime);
+    sample(frameTime);
+  });
   const every = (frameTime) => { sample(frameTime); raf(every); };
   raf(every);
 }"""
@@ -93,7 +98,7 @@ class Seen:
 def frame_period(frames: Sequence[Sequence[Any]]) -> float:
     """The median interval between the distinct frames sampled."""
     times = sorted({float(f[0]) for f in frames})
-    gaps = sorted(b - a for a, b in zip(times, times[1:], strict=False))
+    gaps = sorted(b - a for a, b in itertools.pairwise(times))
     return gaps[len(gaps) // 2] if gaps else float("nan")
 
 
