@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 
 from app.flow import DONE_STAGES
 from app.live.manager import SessionManager
-from app.live.participant import DISCONNECTED, HIDDEN, NOT_STARTED
+from app.live.participant import DISCONNECTED, HIDDEN, NOT_STARTED, UNFOCUSED
 from kermitbot.study.models import Condition, Experiment, Participant, Refusal, SessionEvent
 
 
@@ -53,6 +53,8 @@ def run_state(reasons: set[str]) -> str:
         return "paused: page disconnected"
     if HIDDEN in reasons:
         return "paused: page hidden"
+    if UNFOCUSED in reasons:
+        return "paused: page without keyboard focus"
     if NOT_STARTED in reasons:
         return "waiting for Start"
     if reasons:

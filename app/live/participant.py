@@ -35,7 +35,10 @@ from app.live.protocol import (
     CLOCK_GUARD_S,
     ClockMsg,
     CloseCode,
+    DisplayMsg,
+    FocusMsg,
     MoveMsg,
+    OtherKeyMsg,
     PingMsg,
     PressMsg,
     ProtocolError,
@@ -67,7 +70,10 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-NOT_STARTED, DISCONNECTED, HIDDEN = "not-started", "disconnected", "hidden"
+NOT_STARTED, DISCONNECTED, HIDDEN, UNFOCUSED = "not-started", "disconnected", "hidden", "unfocused"
+AWAY = frozenset({DISCONNECTED, HIDDEN, UNFOCUSED})
+"""Pause reasons that mean the participant is away from the task: a run paused for one of
+them longer than the abandonment limit is abandoned."""
 
 
 class LiveParticipant:
@@ -198,7 +204,7 @@ class LiveParticipant:
         self._engine_follows_pause()
         if was_running:
             self.manager.spawn(self.event("pause", reason=reason))
-        if reason in (DISCONNECTED, HIDDEN) and self.abandon_task is None:
+        if reason in AWAY and self.abandon_task is None:
             self.abandon_task = self.manager.spawn(self._abandon_later())
 
     def resume(self, reason: str) -> None:
@@ -209,7 +215,7 @@ class LiveParticipant:
         if not self.pause_reasons:
             self.manager.spawn(self.event("resume", reason=reason))
             self.stepper.resumed()
-        if not self.pause_reasons & {DISCONNECTED, HIDDEN} and self.abandon_task is not None:
+        if not self.pause_reasons & AWAY and self.abandon_task is not None:
             self.abandon_task.cancel()
             self.abandon_task = None
 
@@ -226,7 +232,7 @@ class LiveParticipant:
     async def _abandon_later(self) -> None:
         await asyncio.sleep(self.settings.abandon_after_s)
         self.abandon_task = None
-        if self.pause_reasons & {DISCONNECTED, HIDDEN} and not self.closed:
+        if self.pause_reasons & AWAY and not self.closed:
             await self.abandon()
 
     async def abandon(self) -> None:
@@ -279,6 +285,9 @@ class LiveParticipant:
             MoveMsg: self.on_move,
             PingMsg: self.on_ping,
             VisibilityMsg: self.on_visibility,
+            FocusMsg: self.on_focus,
+            OtherKeyMsg: self.on_other_key,
+            DisplayMsg: self.on_display,
         }
         await handlers[type(message)](message)
 
@@ -315,6 +324,25 @@ class LiveParticipant:
             self.pause(HIDDEN)
         else:
             self.resume(HIDDEN)
+
+    async def on_focus(self, message: FocusMsg) -> None:
+        await self.event("focus-back" if message.focused else "focus-lost", message.t)
+        if message.focused:
+            self.resume(UNFOCUSED)
+        else:
+            self.pause(UNFOCUSED)
+
+    async def on_other_key(self, message: OtherKeyMsg) -> None:
+        await self.event("other-key", message.t, key=message.key, code=message.code)
+
+    async def on_display(self, message: DisplayMsg) -> None:
+        run = self.run_for(message.phase)
+        if run is None:
+            raise ProtocolError("out-of-phase", "no run to measure the display in")
+        detail = message.model_dump(exclude={"type", "phase"})
+        await self.recorder.write_rows(
+            *event_rows(self.participant_id, "display", run_id=run.run_id, detail=detail)
+        )
 
     async def on_move(self, message: MoveMsg) -> None:
         run = self.run

@@ -181,8 +181,66 @@ class VisibilityMsg(_Message):
     _t = field_validator("t")(_finite)
 
 
+class FocusMsg(_Message):
+    """The page lost keyboard focus (a find bar, another window in front, a click outside
+    it) or got it back, at participant time ``t``: practice and training pause without it."""
+
+    type: Literal["focus"]
+    focused: bool
+    t: float
+    phase: Phase | None = None
+
+    _t = field_validator("t")(_finite)
+
+
+_PRINTABLE = r"^[^\x00-\x1f\x7f]*$"
+
+
+class OtherKeyMsg(_Message):
+    """A key that is neither the reward nor the punish key went down while the run took
+    presses (the page answered it; nothing is credited)."""
+
+    type: Literal["other_key"]
+    key: str = Field(max_length=16, pattern=_PRINTABLE)
+    code: str | None = Field(default=None, max_length=32, pattern=r"^[A-Za-z0-9]*$")
+    t: float
+    phase: Phase | None = None
+
+    _t = field_validator("t")(_finite)
+
+
+class DisplayMsg(_Message):
+    """The participant's browser and display, measured by the page during a run: its frame
+    period (the median interval between animation frames), the user agent, the device pixel
+    ratio, and the window's and screen's sizes in CSS pixels."""
+
+    type: Literal["display"]
+    frame_period_ms: float = Field(gt=0, le=1000)
+    frames: int = Field(ge=0, le=10_000_000)
+    """How many frame intervals the period is the median of."""
+    user_agent: str = Field(max_length=512, pattern=_PRINTABLE)
+    device_pixel_ratio: float = Field(gt=0, le=16)
+    window_width: int = Field(ge=0, le=100_000)
+    window_height: int = Field(ge=0, le=100_000)
+    screen_width: int = Field(ge=0, le=100_000)
+    screen_height: int = Field(ge=0, le=100_000)
+    phase: Phase | None = None
+
+    _period = field_validator("frame_period_ms", "device_pixel_ratio")(_finite)
+
+
 ClientMessage = Annotated[
-    Ready | ShownMsg | PressMsg | ClockMsg | StoppedMsg | MoveMsg | PingMsg | VisibilityMsg,
+    Ready
+    | ShownMsg
+    | PressMsg
+    | ClockMsg
+    | StoppedMsg
+    | MoveMsg
+    | PingMsg
+    | VisibilityMsg
+    | FocusMsg
+    | OtherKeyMsg
+    | DisplayMsg,
     Field(discriminator="type"),
 ]
 _client_adapter: TypeAdapter[ClientMessage] = TypeAdapter(ClientMessage)

@@ -11,6 +11,8 @@ import string
 from dataclasses import dataclass
 from typing import Any
 
+from kermitbot.study.i18n import N_
+
 US_LABELS: dict[str, str] = {
     **{f"Key{c}": c.lower() for c in string.ascii_uppercase},
     **{f"Digit{d}": d for d in string.digits},
@@ -29,6 +31,14 @@ US_LABELS: dict[str, str] = {
 }
 """The keys an experiment may choose (arrow keys drive the control period), with what each
 types on a US layout."""
+
+KEY_PLACES: dict[str, str] = {
+    "Slash": N_("the key to the left of the right Shift key"),
+    "KeyZ": N_("the first letter key of the bottom row"),
+    "Space": N_("the space bar"),
+}
+"""Where a key is on every common layout (US, ISO and their national variants), for a page
+that cannot ask the browser what the participant's layout types there."""
 
 
 @dataclass(frozen=True)
@@ -51,6 +61,14 @@ class PressKeys:
     @property
     def punish_label(self) -> str:
         return US_LABELS[self.punish]
+
+    @property
+    def reward_place(self) -> str | None:
+        return KEY_PLACES.get(self.reward)
+
+    @property
+    def punish_place(self) -> str | None:
+        return KEY_PLACES.get(self.punish)
 
     def to_dict(self) -> dict[str, str]:
         return {"reward": self.reward, "punish": self.punish}

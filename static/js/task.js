@@ -2,7 +2,7 @@
 import { participantTime } from "./clock.js";
 import { Connection } from "./connection.js";
 import { GridView } from "./grid.js";
-import { labelKeys } from "./keys.js";
+import { labelKeys, learnLabel } from "./keys.js";
 
 const root = document.getElementById("task");
 const token = root.dataset.token;
@@ -18,17 +18,24 @@ const counts = document.getElementById("counts");
 const connectionBadge = document.getElementById("connection");
 const flash = document.getElementById("flash");
 const controlHelp = document.getElementById("control-help");
+const keyHint = document.getElementById("key-hint");
 
 // The page's words, in the experiment's language; fill("… {name} …", { name }) fills them in.
 const TEXTS = JSON.parse(document.getElementById("texts").textContent);
 const fill = (text, values) => text.replace(/\{(\w+)\}/g, (whole, name) => (name in values ? String(values[name]) : whole));
 
-// The experiment's two physical keys, labelled as the participant's layout types them.
+// The experiment's two physical keys, labelled as the participant's layout types them (the
+// browser's layout map, else what each key typed when first pressed), and where each is.
 const KEYS = {
   reward: root.dataset.rewardCode, punish: root.dataset.punishCode,
   labels: { [root.dataset.rewardCode]: root.dataset.rewardLabel, [root.dataset.punishCode]: root.dataset.punishLabel },
+  places: { [root.dataset.rewardCode]: root.dataset.rewardPlace, [root.dataset.punishCode]: root.dataset.punishPlace },
+  known: new Set(),  // codes whose label the layout map or a first press gave
 };
-labelKeys(KEYS.labels).then((labels) => { KEYS.labels = labels; });
+labelKeys(KEYS.labels).then(({ labels, fromLayout }) => {
+  Object.assign(KEYS.labels, labels);
+  for (const code of fromLayout) KEYS.known.add(code);
+});
 const pressKeys = () => fill(TEXTS.keys, { reward: KEYS.labels[KEYS.reward], punish: KEYS.labels[KEYS.punish] });
 
 // "0.8 seconds", from the step period the server drives the run at
@@ -53,6 +60,8 @@ const state = {
   creditWindowS: 0, clockGuardS: 0, stopped: new Set(), saving: false,
   reported: -1,  // the last step of this phase reported shown
   held: new Map(),  // outbox key → { message, timer }: "shown" reports waiting to be sent
+  unfocused: false,  // the page lost keyboard focus (and said so)
+  focusPaused: false,  // the overlay shown is the one for a lost focus
 };
 
 // The server finishes a step's credit window only once the page has said that every press
@@ -190,6 +199,15 @@ function onHello(message) {
   } else {
     showOverlay(phase.name, phase.text(message), true);
   }
+  state.focusPaused = false;
+  if (state.unfocused && message.phase !== "control") {
+    // a server that restarted does not know: the run waits for the keyboard again
+    connection.send({ type: "focus", focused: false, t: participantTime(), phase: message.phase });
+    if (message.started) {
+      state.focusPaused = true;
+      showOverlay(TEXTS.paused, TEXTS.paused_text, false);
+    }
+  }
   connection.resendOutbox();
   sendAllHeld();
   if (message.phase !== "control" && state.step >= 0) reportClock(message.phase);
@@ -203,6 +221,7 @@ function onStop(message) {
   if (state.stopped.has(phase)) return;  // answered: the outbox resends it after a reconnection
   sendAllHeld();  // the last step's time on screen, before the run's end
   state.stopped.add(phase);
+  reportDisplay(phase);
   const stoppedAt = participantTime();
   const key = `stopped:${phase}`;
   const answer = (t) => connection.sendReliably(key, { type: "stopped", t, phase });
@@ -289,6 +308,38 @@ function feedbackValue(event) {
 }
 
 const ARROWS = { ArrowUp: "up", ArrowDown: "down", ArrowLeft: "left", ArrowRight: "right" };
+// keys that type nothing themselves: pressed on the way to another key
+const MODIFIERS = new Set(["Shift", "Control", "Alt", "AltGraph", "Meta", "OS", "CapsLock", "NumLock", "Fn", "FnLock", "Hyper", "Super"]);
+// The browser's own shortcuts stay the participant's: anything with Ctrl, Alt or Meta, and
+// the function keys (F5 reloads, and the study resumes).
+const browserShortcut = (event) => event.ctrlKey || event.altKey || event.metaKey || /^F\d{1,2}$/.test(event.key);
+const taking = () => state.phase !== null && state.phase !== "control" && overlay.hidden
+  && state.step >= 0 && !state.stopped.has(state.phase);
+
+let hintShown = null;
+function hint(text) {
+  clearTimeout(hintShown);
+  keyHint.textContent = text;
+  keyHint.hidden = false;
+  hintShown = setTimeout(() => { keyHint.hidden = true; }, 4000);
+}
+
+// A key that is neither trainer key: said so, never credited, and recorded. A layout that
+// types one of the keys' labels elsewhere (a German keyboard's "/" is Shift+7) is told where
+// the key is.
+function answerOtherKey(event, t) {
+  const typed = (event.key || "").toLowerCase();
+  const misplaced = [KEYS.reward, KEYS.punish].find((code) => KEYS.labels[code] === typed && KEYS.places[code]);
+  if (misplaced) {
+    const text = misplaced === KEYS.reward ? TEXTS.reward_elsewhere : TEXTS.punish_elsewhere;
+    hint(fill(text, { typed: event.key, place: KEYS.places[misplaced] }));
+  } else {
+    hint(fill(TEXTS.other_key, { keys: pressKeys() }));
+  }
+  if (!event.repeat) {
+    connection.send({ type: "other_key", key: (event.key || "").slice(0, 16), code: event.code || null, t, phase: state.phase });
+  }
+}
 
 document.addEventListener("keydown", (event) => {
   const t = participantTime(event.timeStamp || performance.now());
@@ -300,9 +351,16 @@ document.addEventListener("keydown", (event) => {
     return;
   }
   const value = feedbackValue(event);
-  if (!value) return;
-  event.preventDefault(); // "/" opens quick find in Firefox
-  if (state.phase === "control" || !overlay.hidden || state.step < 0 || state.stopped.has(state.phase)) return;
+  // While the task runs no key does what the browser would do with it ("/" and "'" open
+  // Quick Find in Firefox and take the keyboard from the page), short of its shortcuts.
+  if (overlay.hidden && !browserShortcut(event)) event.preventDefault();
+  if (!value) {
+    if (taking() && !browserShortcut(event) && !MODIFIERS.has(event.key)) answerOtherKey(event, t);
+    return;
+  }
+  event.preventDefault();
+  if (learnLabel(KEYS, event)) keyHint.hidden = true;  // what the hint said may have been wrong
+  if (!taking()) return;
   state.seq += 1;
   const seq = state.seq;
   connection.sendReliably(`press:${seq}`, {
@@ -310,6 +368,54 @@ document.addEventListener("keydown", (event) => {
   });
   if (!event.repeat) showPress(value > 0 ? "reward" : "punish");
 });
+
+// Without keyboard focus (a find bar, another window in front, a click outside the page)
+// presses go elsewhere: practice and training pause, as for a hidden page, and the page says
+// how to go on; the server records the loss and the return.
+function onFocusChange(focused) {
+  if (state.phase === null || state.phase === "control") return;
+  if (focused === !state.unfocused) return;
+  state.unfocused = !focused;
+  connection.send({ type: "focus", focused, t: participantTime(), phase: state.phase });
+  if (!focused && overlay.hidden && !state.ended) {
+    state.focusPaused = true;
+    showOverlay(TEXTS.paused, TEXTS.paused_text, false);
+  } else if (focused && state.focusPaused) {
+    state.focusPaused = false;
+    overlay.hidden = true;
+  }
+}
+addEventListener("blur", () => onFocusChange(false));
+addEventListener("focus", () => onFocusChange(true));
+// a click on the paused page gives it the keyboard back (some engines focus only the element)
+overlay.addEventListener("click", () => { if (state.focusPaused) window.focus(); });
+
+// The participant's display, measured while a run is on screen: the median interval between
+// animation frames (its refresh period), sent with the browser's and screen's sizes when the
+// run stops.
+const frameIntervals = [];
+let lastFrame = null;
+function measureFrame(frameTime) {
+  if (state.phase !== "control" && overlay.hidden && !document.hidden) {
+    if (lastFrame !== null && frameTime - lastFrame < 1000) frameIntervals.push(frameTime - lastFrame);
+    lastFrame = frameTime;
+  } else {
+    lastFrame = null;
+  }
+  requestAnimationFrame(measureFrame);
+}
+requestAnimationFrame(measureFrame);
+
+function reportDisplay(phase) {
+  const intervals = frameIntervals.splice(0).sort((a, b) => a - b);
+  if (!intervals.length) return;
+  connection.send({
+    type: "display", phase, frames: intervals.length,
+    frame_period_ms: Math.round(intervals[Math.floor(intervals.length / 2)] * 1000) / 1000,
+    user_agent: navigator.userAgent.slice(0, 512), device_pixel_ratio: window.devicePixelRatio || 1,
+    window_width: innerWidth, window_height: innerHeight, screen_width: screen.width, screen_height: screen.height,
+  });
+}
 
 document.addEventListener("visibilitychange", () => {
   if (document.hidden) sendAllHeld();  // a hidden page may be closed or frozen next

@@ -9,7 +9,7 @@ import pytest
 from sqlalchemy import func, select
 
 from kermitbot.harness.browser import ARROWS
-from kermitbot.harness.engines import ENGINES, EnginePage, missing, open_page
+from kermitbot.harness.engines import ENGINES, HEIGHT, WIDTH, EnginePage, missing, open_page
 from kermitbot.study.database import Database
 from kermitbot.study.models import (
     Credit,
@@ -23,6 +23,8 @@ from kermitbot.study.models import (
 from tests.e2e.study_server import TRAINING_STEPS, StudyServer
 
 pytestmark = pytest.mark.browser
+
+USER_AGENT_MARK = {"chromium": "Chrome/", "firefox": "Firefox/", "webkit": "AppleWebKit/"}
 
 # the page's record of what it sent (every training press, by its sequence number), kept in
 # the tab's session storage so that the survey page can still read it
@@ -127,6 +129,18 @@ def test_participant_completes_the_study(server: StudyServer, engine: str) -> No
         # the page answered the run's end (no bounded wait), and every press reached the learner
         assert all(f.ordinal is not None for f in logged)
         assert max(shown) < (training.end_participant_time or 0) < max(shown) + 2
+        # the page measured its display during each run and said so when the run stopped
+        displays = {
+            e.run_id: e.detail
+            for e in session.scalars(select(SessionEvent).where(SessionEvent.kind == "display"))
+        }
+        shown_by = displays[training.id]
+        assert USER_AGENT_MARK[engine] in shown_by["user_agent"], shown_by
+        assert 4 < shown_by["frame_period_ms"] < 100 and shown_by["frames"] > 50, shown_by
+        # the window's inner size: the engine's own toolbars take some of its height
+        assert WIDTH - 20 <= shown_by["window_width"] <= WIDTH, shown_by
+        assert HEIGHT - 150 <= shown_by["window_height"] <= HEIGHT, shown_by
+        assert shown_by["device_pixel_ratio"] > 0 and runs["practice"].id in displays
         kinds = set(session.scalars(select(SessionEvent.kind)))
         assert not kinds & {"stop-unconfirmed", "late-press", "protocol-error"}, kinds
         # the page's clock reports are what steps finished on, besides its shown and press times
