@@ -29,7 +29,10 @@ __all__ = [
     "Inbox",
     "Outbox",
     "clock",
+    "display",
+    "focus",
     "move",
+    "other_key",
     "ping",
     "press",
     "ready",
@@ -101,6 +104,31 @@ def ping(number: int, t: float, rtt_ms: float | None = None) -> Message:
 
 def visibility(hidden: bool, t: float) -> Message:
     return _message("visibility", hidden=hidden, t=t)
+
+
+def focus(focused: bool, t: float, phase: str) -> Message:
+    return _message("focus", focused=focused, t=t, phase=phase)
+
+
+def other_key(key: str, code: str | None, t: float, phase: str) -> Message:
+    return _message("other_key", key=key, code=code, t=t, phase=phase)
+
+
+def display(frame_period_ms: float, frames: int, phase: str, **browser: Any) -> Message:
+    """A page's display report; ``browser``: its user_agent, device_pixel_ratio and window and
+    screen sizes (a desktop browser's by default)."""
+    measured = {
+        "user_agent": "Mozilla/5.0 (X11; Linux x86_64) kermitbot-client",
+        "device_pixel_ratio": 1.0,
+        "window_width": 1366,
+        "window_height": 768,
+        "screen_width": 1920,
+        "screen_height": 1080,
+        **browser,
+    }
+    return _message(
+        "display", frame_period_ms=frame_period_ms, frames=frames, phase=phase, **measured
+    )
 
 
 def reconnects_after(close_code: int | None) -> bool:

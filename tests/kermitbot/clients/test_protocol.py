@@ -29,6 +29,9 @@ BUILT = [
     client.stopped(15.0, "training"),
     client.ping(1, 16.0, rtt_ms=42.0),
     client.visibility(True, 17.0),
+    client.focus(False, 18.0, "training"),
+    client.other_key("/", "Digit7", 18.5, "training"),
+    client.display(16.7, 300, "practice"),
 ]
 
 
