@@ -26,7 +26,14 @@ Conventions (also in the report):
   whatever the medians say; for Spearman the sign of ρ.
 * **Exclusions**, in this order: simulated (unless included), a worker's second or later
   participation, incomplete (no training run, or it did not end by its stop rule),
-  non-compliant (fewer than 2 presses per 100 steps over the training run).
+  non-compliant (fewer than 2 presses per 100 steps over the training run), and, where the
+  experiment switches it on (``exclude_unfocused_s``), a page without keyboard focus for
+  longer than that many seconds of training.
+* **The page's reports** (``analysis.page_reports``), per participant: how often the
+  training page lost keyboard focus and for how long in all (the run was paused meanwhile),
+  the keys pressed that were neither trainer key, and the browser and display it measured
+  (its frame period: the median interval between animation frames while the run was on
+  screen; the practice run's if training reported none).
 """
 
 from __future__ import annotations
@@ -43,6 +50,7 @@ from agent.gridworld import TaskSpec, make_task, shortest_path_lengths
 from agent.presets import PRESETS, AnalysisWindow
 from analysis.data import Row, Tables
 from analysis.logs import RunLog
+from analysis.page_reports import PageReport, page_report, unfocused_limit
 from kermitbot.simulation.batch import SessionOutcome
 
 SUCCESS_LEVELS = ("none", "partial", "full")
@@ -89,6 +97,15 @@ class ParticipantMetrics:
     goal_steps: list[int] = field(default_factory=list)
     """Indices of the steps that reached the water, over the whole run (the learning curves
     and the further windows read it)."""
+    focus_losses: int = 0
+    unfocused_s: float = 0.0
+    other_keys: int = 0
+    browser: str | None = None
+    frame_period_ms: float | None = None
+    device_pixel_ratio: float | None = None
+    window_width: int | None = None
+    window_height: int | None = None
+    user_agent: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -157,6 +174,11 @@ def participant_metrics(
 ) -> list[ParticipantMetrics]:
     conditions = {c["id"]: c for c in tables["conditions"]}
     training = {r["participant_id"]: r for r in tables["runs"] if r["phase"] == "training"}
+    practice = {r["participant_id"]: r["id"] for r in tables["runs"] if r["phase"] == "practice"}
+    # rows put together by hand (no events, no experiment row) have reported nothing
+    events = group_by(tables.rows.get("session_events", []), "participant_id")
+    experiment = (tables.rows.get("experiments") or [{}])[0]
+    limit = unfocused_limit(experiment.get("settings"))
     logs = tables.run_logs()
     results = []
     for p in tables["participants"]:
@@ -174,8 +196,22 @@ def participant_metrics(
         if run is not None:
             m.run_id = run["id"]
             measure(m, run, logs.run(run["id"]), window)
-        m.excluded = exclusion(p, run, m, include_simulated)
+            take_page_report(m, page_report(events.get(p["id"], []), run, practice.get(p["id"])))
+        m.excluded = exclusion(p, run, m, include_simulated, limit)
     return results
+
+
+def take_page_report(m: ParticipantMetrics, report: PageReport) -> None:
+    m.focus_losses = report.focus_losses
+    m.unfocused_s = round(report.unfocused_s, 3)
+    m.other_keys = report.other_keys
+    m.browser = report.browser
+    m.frame_period_ms = report.frame_period_ms
+    if report.display:
+        m.device_pixel_ratio = report.display.get("device_pixel_ratio")
+        m.window_width = report.display.get("window_width")
+        m.window_height = report.display.get("window_height")
+        m.user_agent = report.display.get("user_agent")
 
 
 def measure(m: ParticipantMetrics, run: Row, log: RunLog, window: AnalysisWindow) -> None:
@@ -209,7 +245,11 @@ def measure(m: ParticipantMetrics, run: Row, log: RunLog, window: AnalysisWindow
 
 
 def exclusion(
-    p: Row, run: Row | None, m: ParticipantMetrics, include_simulated: bool
+    p: Row,
+    run: Row | None,
+    m: ParticipantMetrics,
+    include_simulated: bool,
+    unfocused_limit_s: float | None = None,
 ) -> str | None:
     if p["simulated"] and not include_simulated:
         return "simulated"
@@ -219,6 +259,8 @@ def exclusion(
         return "incomplete"
     if m.feedback_per_100_steps < 2.0:
         return "non-compliant (< 2 presses per 100 steps)"
+    if unfocused_limit_s is not None and m.unfocused_s > unfocused_limit_s:
+        return f"without keyboard focus (> {unfocused_limit_s:g} s)"
     return None
 
 

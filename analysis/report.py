@@ -27,6 +27,7 @@ PARTICIPANT_COLUMNS = (
     "run_id", "steps", "window_steps", "episodes_finished", "time_to_first_goal", "reached_goal",
     "success", "positive", "negative", "ratio", "feedback_per_100_steps", "had_optimal_episode",
     "relapses", "pits", "td_updates_per_step", "planning_trajectories_per_step", "positive_circuit", "off_path_successes", "blocked_path",
+    "focus_losses", "unfocused_s", "other_keys", "browser", "frame_period_ms", "device_pixel_ratio", "window_width", "window_height", "user_agent",
 )  # fmt: skip
 
 
@@ -266,6 +267,51 @@ def figure_13_table(data: dict[str, Any]) -> list[str]:
     return [*lines, *markdown_table(["pair", *names], rows), ""]
 
 
+def page_reports_section(analysis: Analysis) -> list[str]:
+    """The participants' browsers and displays and their pages' keyboard focus, as their
+    pages reported them (``analysis.page_reports``); per participant in participants.csv."""
+    trained = [
+        m for m in analysis.participants if m.run_id is not None and m.excluded != "simulated"
+    ]
+    if not any(m.browser or m.focus_losses or m.other_keys for m in trained):
+        return []
+    rows = []
+    for browser in sorted({m.browser or "no report" for m in trained}):
+        group = [m for m in trained if (m.browser or "no report") == browser]
+        periods = [m.frame_period_ms for m in group if m.frame_period_ms]
+        period = float(np.median(periods)) if periods else None
+        lost = [m for m in group if m.focus_losses]
+        away = float(np.median([m.unfocused_s for m in lost])) if lost else None
+        rows.append(
+            [
+                browser,
+                len(group),
+                f"{fmt(period, 4)} ms ({fmt(1000 / period, 3)} Hz)" if period else "—",
+                f"{len(lost)} of {len(group)}",
+                f"{fmt(away, 3)} s" if away is not None else "—",
+                sum(m.other_keys for m in group),
+            ]
+        )
+    header = [
+        "browser",
+        "participants",
+        "frame period (median)",
+        "lost keyboard focus",
+        "time without it (median of those)",
+        "other keys pressed",
+    ]
+    return [
+        "",
+        "## Browsers, displays and keyboard focus",
+        "",
+        "As each participant's page reported them during training: the frame period is the "
+        "median interval between animation frames (the display's refresh period); a page "
+        "without keyboard focus paused the run until the participant clicked it.",
+        "",
+        *markdown_table(header, rows),
+    ]
+
+
 def markdown(
     analysis: Analysis, data: dict[str, Any], figures: dict[str, list[Path]], folder: Path
 ) -> str:
@@ -297,6 +343,7 @@ def markdown(
         rows.append([name, s["enrolled"], excluded, s["analysed"], *counts])
     header = ["condition", "enrolled", "excluded", "analysed", "none", "partial", "full"]
     lines += markdown_table(header, rows)
+    lines += page_reports_section(analysis)
     lines += [
         "",
         "## Time to first goal",

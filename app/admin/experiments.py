@@ -3,6 +3,7 @@ settings."""
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any
 from urllib.parse import quote
 
@@ -17,6 +18,7 @@ from agent.gridworld import load_map
 from agent.presets import PRESETS, ConditionSpec
 from analysis.data import load_from_db
 from analysis.metrics import participant_metrics, window_for
+from analysis.page_reports import unfocused_limit
 from app.admin.auth import CurrentAdmin, audit
 from app.admin.bonuses import bonus_context
 from app.admin.common import back, client_ip, experiment_or_404
@@ -255,6 +257,7 @@ def experiment_page(
             "consent": consent_of(experiment.settings),
             "consent_fields": FIELDS,
             "languages": LANGUAGES,
+            "exclude_unfocused_s": unfocused_limit(experiment.settings),
             "language": language_of(experiment.settings),
             **bonus_context(db, experiment),
         },
@@ -392,6 +395,11 @@ def participant_texts(experiment: Experiment, form: Any) -> dict[str, Any]:
     if language != language_of(settings):
         changes["language"] = [language_of(settings), language]
         settings["language"] = language
+    if "exclude_unfocused_s" in form:
+        limit = unfocused_limit_of(str(form["exclude_unfocused_s"]))
+        if limit != unfocused_limit(settings):
+            changes["exclude without keyboard focus (s)"] = [unfocused_limit(settings), limit]
+            settings["exclude_unfocused_s"] = limit
     consent = consent_of(settings)
     texts = {f.name: str(form[f"consent_{f.name}"]) for f in FIELDS if f"consent_{f.name}" in form}
     if texts:
@@ -410,6 +418,21 @@ def participant_texts(experiment: Experiment, form: Any) -> dict[str, Any]:
 
 
 MAX_CONSENT_TEXT = 5000
+
+
+def unfocused_limit_of(text: str) -> float | None:
+    """The form's exclusion of pages without keyboard focus: seconds ≥ 0, or empty for none."""
+    if not text.strip():
+        return None
+    try:
+        limit = float(text)
+    except ValueError as error:
+        raise HTTPException(
+            status_code=400, detail=f"the keyboard-focus exclusion is not a number: {text!r}"
+        ) from error
+    if not math.isfinite(limit) or limit < 0:
+        raise HTTPException(status_code=400, detail="the keyboard-focus exclusion must be ≥ 0 s")
+    return limit
 
 
 # --- data ------------------------------------------------------------------------------------

@@ -5,6 +5,7 @@ Read-only; every viewing is in the audit log."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request
@@ -88,7 +89,32 @@ def replay_data(db: Session, run: Run) -> dict[str, Any]:
         ],
         "credits": credits,
         "frames": frames,
+        "focus": focus_losses(db, run, steps),
     }
+
+
+def focus_losses(db: Session, run: Run, steps: Sequence[Step]) -> list[dict[str, Any]]:
+    """Each time the run's page lost keyboard focus: the step on screen then (the last drawn
+    before the loss; −1 before the first), and when the page lost it and got it back, on the
+    participant's clock (``back`` is None if it never did)."""
+    events = db.scalars(
+        select(SessionEvent)
+        .where(
+            SessionEvent.run_id == run.id,
+            SessionEvent.kind.in_(("focus-lost", "focus-back")),
+        )
+        .order_by(SessionEvent.server_time, SessionEvent.id)
+    ).all()
+    shown = [(s.shown_time, s.index) for s in steps if s.shown_time is not None]
+    losses: list[dict[str, Any]] = []
+    for event in events:
+        t = event.participant_time
+        if event.kind == "focus-lost" and t is not None:
+            step = max((index for at, index in shown if at <= t), default=-1)
+            losses.append({"step": step, "lost": t, "back": None})
+        elif event.kind == "focus-back" and losses and losses[-1]["back"] is None:
+            losses[-1]["back"] = t
+    return losses
 
 
 @router.get("/runs/{run_id}/replay", response_class=HTMLResponse)

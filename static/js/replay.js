@@ -1,6 +1,7 @@
 // Plays back a logged run on the admin page: the robot step by step at any speed, with a
 // scrubber, the presses made while each step was on screen, the credit each step received,
-// and, as heat maps, the agent's state values and Ĥ's greedy move in each cell at that step.
+// any loss of the page's keyboard focus, and, as heat maps, the agent's state values and Ĥ's
+// greedy move in each cell at that step.
 // Everything shown comes from the server's replay of the log (app/admin/replay.py).
 import { GridView } from "./grid.js";
 
@@ -14,6 +15,7 @@ const speed = document.getElementById("speed");
 const showValues = document.getElementById("show-values");
 const stepPresses = document.getElementById("step-presses");
 const stepCredits = document.getElementById("step-credits");
+const stepFocus = document.getElementById("step-focus");
 const STEP_MS = 800; // one step a period at 1×, as the study shows it
 
 let data = null;
@@ -34,6 +36,13 @@ function show(index) {
     const item = document.createElement("li");
     item.className = p.value > 0 ? "reward" : "punish";
     item.textContent = `#${p.seq} ${p.value > 0 ? "reward" : "punish"} at ${p.t.toFixed(3)}`;
+    return item;
+  }));
+  stepFocus.replaceChildren(...data.focus.filter((f) => f.step === step.step).map((f) => {
+    const item = document.createElement("li");
+    item.textContent = f.back == null
+      ? `the page lost keyboard focus at ${f.lost.toFixed(3)} and never got it back`
+      : `the page lost keyboard focus for ${(f.back - f.lost).toFixed(1)} s (the run paused)`;
     return item;
   }));
   stepCredits.replaceChildren(...(data.credits[step.step] || []).map(([seq, share]) => {

@@ -11,11 +11,11 @@ from sqlalchemy import select
 from app.admin.monitor import run_state
 from app.main import create_app
 from kermitbot.clients import protocol as page
-from kermitbot.study.models import Participant, Press, Run, SessionEvent
+from kermitbot.study.models import Experiment, Participant, Press, Run, SessionEvent
 from tests.app.live_helpers import start
 from tests.app.settings_for_tests import make_settings
 
-from .factories import participant, services
+from .factories import create_short_experiment, log_in, participant, services
 from .ws_driver import Trainer
 
 
@@ -136,3 +136,27 @@ def test_a_display_report_is_stored_with_the_run_it_names(client: TestClient) ->
             "screen_width": 1920,
             "screen_height": 1080,
         }
+
+
+def test_an_experimenter_switches_the_keyboard_focus_exclusion_on_and_off(
+    client: TestClient,
+) -> None:
+    create_short_experiment(client)
+    csrf = log_in(client)
+    settings_url = "/admin/experiments/short/settings"
+    for wrong in ("soon", "-1", "nan"):
+        answer = client.post(settings_url, data={"csrf": csrf, "exclude_unfocused_s": wrong})
+        assert answer.status_code == 400, wrong
+    client.post(settings_url, data={"csrf": csrf, "exclude_unfocused_s": "30"})
+    page = client.get("/admin/experiments/short").text
+    assert 'id="exclude-unfocused" type="number" min="0" step="any" value="30.0"' in page
+
+    def stored() -> object:
+        with services(client).db.session() as db:
+            experiment = db.scalar(select(Experiment).where(Experiment.slug == "short"))
+            assert experiment is not None
+            return experiment.settings.get("exclude_unfocused_s", "unset")
+
+    assert stored() == 30.0
+    client.post(settings_url, data={"csrf": csrf, "exclude_unfocused_s": ""})
+    assert stored() is None
