@@ -19,7 +19,8 @@ export class GridView {
     this.container.replaceChildren();
     // the drawing's own proportions (a 6-unit margin around the border), for its container
     this.aspectRatio = `${map.width * CELL + 12} / ${map.height * CELL + 12}`;
-    const svg = el("svg", { viewBox: `-6 -6 ${map.width * CELL + 12} ${map.height * CELL + 12}`, role: "img" });
+    const svg = el("svg", { viewBox: `-6 -6 ${map.width * CELL + 12} ${map.height * CELL + 12}`, role: "img",
+      "aria-label": this.container.dataset.label || "the maze" });
     const open = new Set(map.open.map(([x, y]) => `${x},${y}`));
     for (let y = 0; y < map.height; y++) {
       for (let x = 0; x < map.width; x++) {

@@ -31,11 +31,16 @@ class StudyServer:
     database_url: str
 
 
+ADMIN_PASSWORD = "e2e admin password"
+"""The password of the study server's admin account ``admin``."""
+
+
 @contextmanager
 def study_server(tmp_path: Path) -> Iterator[StudyServer]:
-    """A study "e2e" of one short condition (16 training steps at 250 ms a step)."""
+    """A study "e2e" of one short condition (16 training steps at 250 ms a step), and an admin
+    account."""
     url = f"sqlite:///{tmp_path / 'e2e.db'}"
-    db = prepare_database(Settings(database_url=url))
+    db = prepare_database(Settings(database_url=url, admin_password=ADMIN_PASSWORD))
     with db.transaction() as session:
         create_experiment(
             session,
