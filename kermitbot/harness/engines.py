@@ -176,6 +176,12 @@ class ChromiumPage(EnginePage):
         errors, self._errors = self._errors, []
         return errors
 
+    def throttle_cpu(self, rate: float) -> None:
+        """Run the page's scripts, style and layout ``rate`` times slower (DevTools' CPU
+        throttling), as on a slow laptop; 1 for full speed."""
+        self._cdp = self.page.context.new_cdp_session(self.page)
+        self._cdp.send("Emulation.setCPUThrottlingRate", {"rate": rate})
+
     def close(self) -> None:
         self._browser.close()
         self._playwright.stop()

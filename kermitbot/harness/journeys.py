@@ -47,6 +47,29 @@ def begin_practice_training(page: EnginePage, link: str, *probes: str) -> str:
     return token
 
 
+def start_and_wait_for_the_first_step(page: EnginePage) -> None:
+    """Press Start on a phase's instructions and wait until its first step is drawn (the page
+    takes presses from then on): the count of steps left goes down."""
+    before = page.text("#counts")
+    page.click("#start")
+    page.wait_until(lambda: page.text("#counts") != before, "no step was drawn")
+
+
+# the page's record of what it sent (every training press, by its sequence number), kept in
+# the tab's session storage so that the survey page can still read it
+SENT_PRESSES = "() => JSON.parse(sessionStorage.getItem('sentPresses') || '[]')"
+RECORD_SENT = """() => {
+  const send = WebSocket.prototype.send;
+  WebSocket.prototype.send = function (data) {
+    const message = JSON.parse(data);
+    if (message.type === "press" && message.phase === "training") {
+      const sent = JSON.parse(sessionStorage.getItem("sentPresses") || "[]");
+      sessionStorage.setItem("sentPresses", JSON.stringify([...sent, message.seq]));
+    }
+    return send.call(this, data);
+  };
+}"""
+
 # Where the robot is drawn in each frame, and when: the last sample of a frame is what that
 # frame paints. The page's own animation-frame callbacks are wrapped so that a frame is also
 # sampled after they have drawn it (a frame that moves the robot is sampled once before the
@@ -122,3 +145,16 @@ def first_seen_in_new_cell(
         )
         seen.append(Seen(index, shown, first, period))
     return seen
+
+
+# From each trainer key's keydown to the frame that first shows its feedback (the page sets
+# the feedback in its own keydown listener, which runs before this one): milliseconds.
+PRESS_PROBE = """() => {
+  window.__feedbackMs = [];
+  document.addEventListener("keydown", (event) => {
+    if (event.repeat || !document.querySelector("#legend .key.pressed")) return;
+    const down = event.timeStamp;
+    requestAnimationFrame((frameTime) => window.__feedbackMs.push(frameTime - down));
+  });
+}"""
+FEEDBACK_MS = "() => window.__feedbackMs || []"

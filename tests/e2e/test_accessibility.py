@@ -14,7 +14,7 @@ from sqlalchemy import select
 from kermitbot.clients.bots import BotResult, run_bots
 from kermitbot.harness.accessibility import serious_violations
 from kermitbot.harness.engines import EnginePage, open_page
-from kermitbot.harness.journeys import drive_to_the_water_twice
+from kermitbot.harness.journeys import drive_to_the_water_twice, start_and_wait_for_the_first_step
 from kermitbot.study.database import Database
 from kermitbot.study.models import Run
 from tests.e2e.study_server import ADMIN_PASSWORD, StudyServer
@@ -58,9 +58,7 @@ def test_every_participant_page_passes_axe(server: StudyServer) -> None:
         audit("task: driving")
         drive_to_the_water_twice(page)
         page.wait_for_text("#overlay-title", "Practice training")
-        page.click("#start")
-        page.wait_until(lambda: not page.visible("#overlay"), "practice never started")
-        page.wait(400)  # the first step is on screen
+        start_and_wait_for_the_first_step(page)
         page.press("x")  # neither trainer key: the page says which keys to use
         page.wait_for_visible("#key-hint")
         # a reward shown on the legend, as the page shows it for a quarter of a second

@@ -12,7 +12,7 @@ import pytest
 from sqlalchemy import select
 
 from kermitbot.harness.engines import FirefoxPage, missing, x_display
-from kermitbot.harness.journeys import begin_practice_training
+from kermitbot.harness.journeys import begin_practice_training, start_and_wait_for_the_first_step
 from kermitbot.harness.xkeyboard import XKeyboard
 from kermitbot.study.database import Database
 from kermitbot.study.models import Press, Run, SessionEvent, Step
@@ -40,29 +40,31 @@ def test_a_german_keyboard_in_firefox_and_a_find_bar_that_takes_the_keyboard(
             assert page.evaluate("() => document.hasFocus()")
             begin_practice_training(page, page.url)
             page.wait_for_text("#overlay-title", "Training")
-            page.click("#start")
-            page.wait_until(lambda: page.evaluate("() => document.hasFocus()"), "no focus")
+            start_and_wait_for_the_first_step(page)
+            assert page.evaluate("() => document.hasFocus()")
             # the US labels "/" and "z" first (Shift+7 and KeyY here), then the physical keys
             keyboard.press("slash")
-            page.wait_for_visible("#key-hint")
-            assert page.text("#key-hint") == (
+            page.wait_for_text(
+                "#key-hint",
                 "Your keyboard types / with another key. "
-                "To reward, press the key to the left of the right Shift key."
+                "To reward, press the key to the left of the right Shift key.",
             )
             keyboard.press("minus", "z")
-            assert page.text("#legend .reward kbd") == "-"
-            assert page.text("#key-hint") == (
+            page.wait_for_text("#legend .reward kbd", "-")
+            page.wait_for_text(
+                "#key-hint",
                 "Your keyboard types z with another key. "
-                "To punish, press the first letter key of the bottom row."
+                "To punish, press the first letter key of the bottom row.",
             )
             keyboard.press("y")
-            assert page.text("#legend .punish kbd") == "y"
+            page.wait_for_text("#legend .punish kbd", "y")
             assert page.evaluate("() => document.hasFocus()"), "a key took the keyboard away"
 
             # the find bar takes the keyboard: the run pauses and says how to go on
             keyboard.press("ctrl+f")
             page.wait_for_text("#overlay-title", "Paused")
             assert "Click here to go on" in (page.text("#overlay-text") or "")
+            page.wait(500)  # a step sent before the server heard of it is drawn meanwhile
             paused_at = page.attribute("#robot", "data-cell"), page.text("#counts")
             page.wait(1200)  # nearly five steps' time at 250 ms
             assert (page.attribute("#robot", "data-cell"), page.text("#counts")) == paused_at

@@ -10,6 +10,7 @@ from sqlalchemy import func, select
 
 from kermitbot.harness.browser import ARROWS
 from kermitbot.harness.engines import ENGINES, HEIGHT, WIDTH, EnginePage, missing, open_page
+from kermitbot.harness.journeys import RECORD_SENT, SENT_PRESSES
 from kermitbot.study.database import Database
 from kermitbot.study.models import (
     Credit,
@@ -25,21 +26,6 @@ from tests.e2e.study_server import TRAINING_STEPS, StudyServer
 pytestmark = pytest.mark.browser
 
 USER_AGENT_MARK = {"chromium": "Chrome/", "firefox": "Firefox/", "webkit": "AppleWebKit/"}
-
-# the page's record of what it sent (every training press, by its sequence number), kept in
-# the tab's session storage so that the survey page can still read it
-SENT_PRESSES = "() => JSON.parse(sessionStorage.getItem('sentPresses') || '[]')"
-RECORD_SENT = """() => {
-  const send = WebSocket.prototype.send;
-  WebSocket.prototype.send = function (data) {
-    const message = JSON.parse(data);
-    if (message.type === "press" && message.phase === "training") {
-      const sent = JSON.parse(sessionStorage.getItem("sentPresses") || "[]");
-      sessionStorage.setItem("sentPresses", JSON.stringify([...sent, message.seq]));
-    }
-    return send.call(this, data);
-  };
-}"""
 
 
 def robot_cell(page: EnginePage) -> str | None:
