@@ -78,14 +78,17 @@ def one_participant(page: EnginePage, base: str, url: str, name: str) -> dict[st
     page.wait_for_text("#overlay-title", "Training", seconds=60)
     page.click("#start")
     presses = 0
-    while not page.shows("textarea[name=strategy]"):
+    # until the run's end is shown: the page goes to the survey 1.2 s after it, and what the
+    # probes gathered goes with it
+    while page.text("#overlay-title") != "Well done!" or not page.visible("#overlay"):
         page.press("/" if presses % 3 else "z")
         presses += 1
         page.wait(600)
         assert presses < 1000, "training never ended"
-    sent = {int(seq) for seq in page.evaluate(SENT_PRESSES)}
     feedback = [float(ms) for ms in page.evaluate(FEEDBACK_MS)]
     frames = page.evaluate(FRAMES)
+    page.wait_until(lambda: page.shows("textarea[name=strategy]"), "no survey")
+    sent = {int(seq) for seq in page.evaluate(SENT_PRESSES)}
     db = Database(url)
     try:
         with db.session() as session:
@@ -140,10 +143,20 @@ def one_participant(page: EnginePage, base: str, url: str, name: str) -> dict[st
         "feedback_p95_ms": percentile(feedback, 0.95),
         "moves_watched": len(seen),
         "never_seen": sum(s.late_s is None for s in seen),
-        "first_seen_late_max_ms": 1000 * max(late),
-        "first_seen_late_max_frames": max(late) / seen[0].frame_period if seen else None,
+        "first_seen_late_max_ms": 1000 * max(late) if late else None,
+        "first_seen_late_max_frames": max(late) / seen[0].frame_period if late else None,
+        "frames_sampled": len(frames),
         "frame_period_ms": display["frame_period_ms"] if display else None,
     }
+
+
+def first_seen(r: dict[str, Any]) -> str:
+    if r["first_seen_late_max_ms"] is None:
+        return f"not seen in {r['never_seen']} of {r['moves_watched']} moves"
+    return (
+        f"+{r['first_seen_late_max_ms']:.1f} ms ({r['first_seen_late_max_frames']:.1f} frames)"
+        f" over {r['moves_watched']} moves, {r['never_seen']} never seen"
+    )
 
 
 def main() -> None:
@@ -167,6 +180,7 @@ def main() -> None:
                         page.throttle_cpu(rate)
                     figures = one_participant(page, base, url, f"bench-{number}")
                 results.append({"engine": engine, "cpu_throttle": rate, **figures})
+                print(json.dumps(results[-1]), flush=True)
     header = (
         "| engine | CPU | presses sent / stored (lost) | steps shown | drawn interval median"
         " (p99 deviation) | press to feedback median (p95) | robot first seen vs shown_time"
@@ -179,8 +193,7 @@ def main() -> None:
             f"| {r['engine']} | ×{r['cpu_throttle']:g} | {r['sent']} / {r['stored']} ({r['lost']})"
             f" | {r['shown']} of {r['steps']} | {r['interval_median_ms']:.0f} ms"
             f" ({r['interval_p99_deviation_ms']:.0f} ms) | {r['feedback_median_ms']:.0f} ms"
-            f" ({r['feedback_p95_ms']:.0f} ms) | +{r['first_seen_late_max_ms']:.1f} ms"
-            f" ({r['first_seen_late_max_frames']:.1f} frames) over {r['moves_watched']} moves"
+            f" ({r['feedback_p95_ms']:.0f} ms) | {first_seen(r)}"
             f" | {r['frame_period_ms']} ms |"
         )
     if args.json:

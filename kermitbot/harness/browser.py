@@ -1,4 +1,6 @@
-"""Debian's Chromium driven by Playwright, as the browser tests and the screenshots drive it."""
+"""Debian's Chromium driven by Playwright, as most browser tests and the screenshots drive it;
+the participant's way through the study is :mod:`kermitbot.harness.journeys`', written once
+for every engine, here on a Playwright page."""
 
 from __future__ import annotations
 
@@ -6,10 +8,21 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"]
-# a lap of the driving practice's Loop-Maze, from the start to the water
-ARROWS = ["ArrowLeft"] * 4 + ["ArrowDown"] * 5 + ["ArrowRight"] * 5 + ["ArrowUp"] * 5
+from kermitbot.harness import journeys
+from kermitbot.harness.engines import CHROMIUM, CHROMIUM_ARGS, PlaywrightPage
+from kermitbot.harness.journeys import ARROWS
+
+__all__ = [
+    "ARROWS",
+    "CHROMIUM",
+    "CHROMIUM_ARGS",
+    "begin_practice_training",
+    "consent_and_read_the_instructions",
+    "drive_to_the_water_twice",
+    "launch",
+    "wait_until",
+    "watched_page",
+]
 
 
 def launch(playwright: Any) -> Any:
@@ -35,32 +48,15 @@ def wait_until(page: Any, condition: Callable[[], bool], what: str, seconds: flo
 
 def consent_and_read_the_instructions(page: Any) -> None:
     """From the consent page to the task page, as a participant who agrees and reads on."""
-    page.check("input[name=agree]")
-    page.click("button[type=submit]")
-    for _ in range(3):
-        page.click("#next")
-    page.click("#begin")
+    journeys.consent_and_read_the_instructions(PlaywrightPage(page))
 
 
 def drive_to_the_water_twice(page: Any, wait_between_ms: int = 140) -> None:
-    """The driving practice, as a participant drives it (the page ignores moves closer than
-    120 ms)."""
-    for _ in range(2):
-        for key in ARROWS:
-            page.keyboard.press(key)
-            page.wait_for_timeout(wait_between_ms)
+    """The driving practice, as a participant drives it."""
+    journeys.drive_to_the_water_twice(PlaywrightPage(page), wait_between_ms)
 
 
 def begin_practice_training(page: Any, study_url: str) -> str:
     """From a participant's study link to a running practice training, as a participant who
     consents, reads on and drives to the water twice; returns the participant's token."""
-    from playwright.sync_api import expect
-
-    page.goto(study_url)
-    token: str = page.url.rsplit("/", 1)[-1]
-    consent_and_read_the_instructions(page)
-    page.click("#start")
-    drive_to_the_water_twice(page)
-    expect(page.locator("#overlay-title")).to_have_text("Practice training", timeout=10_000)
-    page.click("#start")
-    return token
+    return journeys.begin_practice_training(PlaywrightPage(page), study_url)

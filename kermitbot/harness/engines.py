@@ -22,9 +22,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from kermitbot.harness.browser import CHROMIUM, CHROMIUM_ARGS
-
 ENGINES = ("chromium", "firefox", "webkit")
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"]
 FIREFOX = "/usr/bin/firefox-esr"
 WEBKIT_DRIVER = "/usr/bin/WebKitWebDriver"
 WEBKIT_BROWSER = "/usr/lib/x86_64-linux-gnu/webkit2gtk-4.1/MiniBrowser"
@@ -138,20 +138,16 @@ class EnginePage:
             self.press(character)
 
 
-class ChromiumPage(EnginePage):
+class PlaywrightPage(EnginePage):
+    """A page of Playwright's (Chromium), as an :class:`EnginePage`."""
+
     engine = "chromium"
 
-    def __init__(self) -> None:
-        from playwright.sync_api import sync_playwright
-
-        self._playwright = sync_playwright().start()
-        self._browser = self._playwright.chromium.launch(
-            executable_path=CHROMIUM, args=CHROMIUM_ARGS
-        )
-        self.version = self._browser.version
-        self.page = self._browser.new_page(viewport={"width": WIDTH, "height": HEIGHT})
+    def __init__(self, page: Any) -> None:
+        self.page = page
+        self.version = str(page.context.browser.version) if page.context.browser else "?"
         self._errors: list[str] = []
-        self.page.on("pageerror", lambda e: self._errors.append(str(e)))
+        page.on("pageerror", lambda e: self._errors.append(str(e)))
 
     def goto(self, url: str) -> None:
         self.page.goto(url)
@@ -175,6 +171,22 @@ class ChromiumPage(EnginePage):
     def errors(self) -> list[str]:
         errors, self._errors = self._errors, []
         return errors
+
+    def close(self) -> None:
+        self.page.close()
+
+
+class ChromiumPage(PlaywrightPage):
+    """Debian's Chromium, headless, launched for this page."""
+
+    def __init__(self) -> None:
+        from playwright.sync_api import sync_playwright
+
+        self._playwright = sync_playwright().start()
+        self._browser = self._playwright.chromium.launch(
+            executable_path=CHROMIUM, args=CHROMIUM_ARGS
+        )
+        super().__init__(self._browser.new_page(viewport={"width": WIDTH, "height": HEIGHT}))
 
     def throttle_cpu(self, rate: float) -> None:
         """Run the page's scripts, style and layout ``rate`` times slower (DevTools' CPU

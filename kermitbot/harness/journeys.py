@@ -8,8 +8,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from kermitbot.harness.browser import ARROWS
 from kermitbot.harness.engines import EnginePage
+
+# a lap of the driving practice's Loop-Maze, from the start to the water
+ARROWS = ["ArrowLeft"] * 4 + ["ArrowDown"] * 5 + ["ArrowRight"] * 5 + ["ArrowUp"] * 5
 
 
 def consent_and_read_the_instructions(page: EnginePage) -> None:
