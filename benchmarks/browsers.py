@@ -7,8 +7,9 @@ on a slow laptop), from the page and the database:
 * **drawn interval**: between consecutive steps' ``shown_time`` (the interval after a move
   into the water is longer by design and left out): median, and the 99th percentile of its
   deviation from 800 ms;
-* **press to feedback**: from a trainer key's keydown (``event.timeStamp``) to the frame that
-  first shows its feedback: median and 95th percentile;
+* **press to feedback**: from a trainer key's keydown (``event.timeStamp``) to the end of the
+  frame that first shows its feedback (the first task after that frame's rendering): median
+  and 95th percentile;
 * **robot first seen**: the frame at which the robot is first painted in its new cell,
   against the step's ``shown_time`` (``kermitbot.harness.journeys.FRAME_PROBE``): the largest
   lateness over every move, in ms and in frames;
@@ -78,10 +79,14 @@ def one_participant(page: EnginePage, base: str, url: str, name: str) -> dict[st
     page.wait_for_text("#overlay-title", "Training", seconds=60)
     page.click("#start")
     presses = 0
-    # until the run's end is shown: the page goes to the survey 1.2 s after it, and what the
-    # probes gathered goes with it
+    # a trainer who rewards a move and punishes a bump (so that the robot keeps moving), until
+    # the run's end is shown: the page goes to the survey 1.2 s after it, and what the probes
+    # gathered goes with it
+    cell = page.attribute("#robot", "data-cell")
     while page.text("#overlay-title") != "Well done!" or not page.visible("#overlay"):
-        page.press("/" if presses % 3 else "z")
+        now = page.attribute("#robot", "data-cell")
+        page.press("/" if now != cell else "z")
+        cell = now
         presses += 1
         page.wait(600)
         assert presses < 1000, "training never ended"

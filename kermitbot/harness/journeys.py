@@ -149,14 +149,16 @@ def first_seen_in_new_cell(
     return seen
 
 
-# From each trainer key's keydown to the frame that first shows its feedback (the page sets
-# the feedback in its own keydown listener, which runs before this one): milliseconds.
+# From each trainer key's keydown to the end of the frame that first shows its feedback (the
+# page sets the feedback in its own keydown listener, which runs before this one; the first
+# task after that frame's animation callbacks runs once the frame is rendered): milliseconds.
 PRESS_PROBE = """() => {
   window.__feedbackMs = [];
   document.addEventListener("keydown", (event) => {
     if (event.repeat || !document.querySelector("#legend .key.pressed")) return;
     const down = event.timeStamp;
-    requestAnimationFrame((frameTime) => window.__feedbackMs.push(frameTime - down));
+    const rendered = () => window.__feedbackMs.push(performance.now() - down);
+    requestAnimationFrame(() => setTimeout(rendered));
   });
 }"""
 FEEDBACK_MS = "() => window.__feedbackMs || []"
