@@ -47,6 +47,8 @@ from kermitbot.harness.journeys import (
     SENT_PRESSES,
     begin_practice_training,
     first_seen_in_new_cell,
+    run_end_shown,
+    train_to_move,
 )
 from kermitbot.harness.live_server import live_server
 from kermitbot.study.database import Database
@@ -78,18 +80,7 @@ def one_participant(page: EnginePage, base: str, url: str, name: str) -> dict[st
     begin_practice_training(page, link, FRAME_PROBE, PRESS_PROBE, RECORD_SENT)
     page.wait_for_text("#overlay-title", "Training", seconds=60)
     page.click("#start")
-    presses = 0
-    # a trainer who rewards a move and punishes a bump (so that the robot keeps moving), until
-    # the run's end is shown: the page goes to the survey 1.2 s after it, and what the probes
-    # gathered goes with it
-    cell = page.attribute("#robot", "data-cell")
-    while page.text("#overlay-title") != "Well done!" or not page.visible("#overlay"):
-        now = page.attribute("#robot", "data-cell")
-        page.press("/" if now != cell else "z")
-        cell = now
-        presses += 1
-        page.wait(600)
-        assert presses < 1000, "training never ended"
+    train_to_move(page, lambda: run_end_shown(page))
     feedback = [float(ms) for ms in page.evaluate(FEEDBACK_MS)]
     frames = page.evaluate(FRAMES)
     page.wait_until(lambda: page.shows("textarea[name=strategy]"), "no survey")

@@ -4,7 +4,7 @@ every engine of :mod:`kermitbot.harness.engines`."""
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -55,6 +55,27 @@ def start_and_wait_for_the_first_step(page: EnginePage) -> None:
     before = page.text("#counts")
     page.click("#start")
     page.wait_until(lambda: page.text("#counts") != before, "no step was drawn")
+
+
+def train_to_move(page: EnginePage, until: Callable[[], bool], every_ms: int = 600) -> int:
+    """A trainer who rewards a move and punishes a bump (so that the robot soon keeps moving),
+    pressing every ``every_ms`` until ``until()``; returns how many keys were pressed."""
+    presses = 0
+    cell = page.attribute("#robot", "data-cell")
+    while not until():
+        now = page.attribute("#robot", "data-cell")
+        page.press("/" if now != cell else "z")
+        cell = now
+        presses += 1
+        page.wait(every_ms)
+        assert presses < 1000, "the run never ended"
+    return presses
+
+
+def run_end_shown(page: EnginePage) -> bool:
+    """The page shows a run's end ("Well done!"): after training it goes to the survey 1.2 s
+    later, taking what the page's probes gathered with it."""
+    return page.text("#overlay-title") == "Well done!" and page.visible("#overlay")
 
 
 # the page's record of what it sent (every training press, by its sequence number), kept in

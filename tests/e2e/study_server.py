@@ -61,16 +61,27 @@ def study_server(tmp_path: Path) -> Iterator[StudyServer]:
 
 def practice_steps(database_url: str, token: str, *columns: Any) -> list[tuple[Any, ...]]:
     """``columns`` of each step of the participant's practice run, as stored."""
+    return run_steps(database_url, token, "practice", *columns)
+
+
+def training_steps(database_url: str, token: str, *columns: Any) -> list[tuple[Any, ...]]:
+    """``columns`` of each step of the participant's training run, as stored."""
+    return run_steps(database_url, token, "training", *columns)
+
+
+def run_steps(database_url: str, token: str, phase: str, *columns: Any) -> list[tuple[Any, ...]]:
     db = Database(database_url)
     try:
         with db.session() as session:
             participant = session.scalar(select(Participant).where(Participant.token == token))
             assert participant is not None
             run = session.scalar(
-                select(Run).where(Run.participant_id == participant.id, Run.phase == "practice")
+                select(Run).where(Run.participant_id == participant.id, Run.phase == phase)
             )
             assert run is not None
-            rows = session.execute(select(*columns).where(Step.run_id == run.id)).all()
+            rows = session.execute(
+                select(*columns).where(Step.run_id == run.id).order_by(Step.index)
+            ).all()
             return [tuple(row) for row in rows]
     finally:
         db.dispose()
