@@ -13,7 +13,7 @@ from sqlalchemy import select
 
 from kermitbot.clients.bots import BotResult, run_bots
 from kermitbot.harness.accessibility import serious_violations
-from kermitbot.harness.engines import EnginePage, open_page
+from kermitbot.harness.engines import HEIGHT, WIDTH, EnginePage, PlaywrightPage, open_page
 from kermitbot.harness.journeys import drive_to_the_water_twice, start_and_wait_for_the_first_step
 from kermitbot.study.database import Database
 from kermitbot.study.models import Run
@@ -40,6 +40,13 @@ def test_every_participant_page_passes_axe(server: StudyServer) -> None:
         audit = Audit(page)
         page.goto(f"{server.base}/")
         audit("home")
+        assert isinstance(page, PlaywrightPage)
+        page.page.set_viewport_size({"width": 800, "height": 500})
+        page.goto(f"{server.base}/study/e2e?PROLIFIC_PID=axe-small")
+        page.wait_for_visible("#device-message")
+        audit("a window too small, asked to grow")
+        page.page.set_viewport_size({"width": WIDTH, "height": HEIGHT})
+        page.wait_until(lambda: page.shows("input[name=agree]"), "the page never went on")
         page.goto(f"{server.base}/study/e2e?PROLIFIC_PID=axe-1")
         audit("consent")
         page.check("input[name=agree]")
