@@ -1,8 +1,10 @@
-"""A real German keyboard layout in a real Firefox window (an Xvnc display with ``setxkbmap de``,
-keys typed with ``xdotool``): the page learns what the trainer keys type there, answers the
-keys labelled "/" and "z" on a US keyboard (Shift+7 and the key labelled Z, which Firefox would
-otherwise take for Quick Find and the find bar's input) without crediting them, and, when the
-find bar takes the keyboard, pauses the run until the participant clicks the task again."""
+"""A real German keyboard layout in a real Firefox window and a real WebKitGTK one (an Xvnc
+display with ``setxkbmap de``, keys typed with ``xdotool``): the page learns what the trainer
+keys type there, answers the keys labelled "/" and "z" on a US keyboard (Shift+7 and the key
+labelled Z, which Firefox would otherwise take for Quick Find and the find bar's input)
+without crediting them, and, when the browser's find bar (Ctrl+F) takes the keyboard, pauses
+the run until the participant clicks the task again. (Chromium's layout map is tested in
+test_keys_and_devices.py.)"""
 
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ import shutil
 import pytest
 from sqlalchemy import select
 
-from kermitbot.harness.engines import FirefoxPage, missing, x_display
+from kermitbot.harness.engines import EnginePage, FirefoxPage, WebKitPage, missing, x_display
 from kermitbot.harness.journeys import begin_practice_training, start_and_wait_for_the_first_step
 from kermitbot.harness.xkeyboard import XKeyboard
 from kermitbot.study.database import Database
@@ -24,18 +26,19 @@ pytestmark = pytest.mark.browser
 BLANK = (30, 700)
 
 
-def test_a_german_keyboard_in_firefox_and_a_find_bar_that_takes_the_keyboard(
-    server: StudyServer,
+@pytest.mark.parametrize("engine", ["firefox", "webkit"])
+def test_a_german_keyboard_and_a_find_bar_that_takes_the_keyboard(
+    server: StudyServer, engine: str
 ) -> None:
-    assert missing("firefox") is None
+    assert missing(engine) is None
     for tool in ("Xvnc", "setxkbmap", "xdotool"):
         assert shutil.which(tool), f"{tool} is missing (scripts/test installs it)"
     with x_display("Xvnc") as display:
         keyboard = XKeyboard(display)
         keyboard.set_layout("de")
-        page = FirefoxPage(display)
+        page: EnginePage = FirefoxPage(display) if engine == "firefox" else WebKitPage(display)
         try:
-            page.goto(f"{server.base}/study/e2e?PROLIFIC_PID=de-keys")
+            page.goto(f"{server.base}/study/e2e?PROLIFIC_PID=de-keys-{engine}")
             keyboard.click(*BLANK)
             assert page.evaluate("() => document.hasFocus()")
             begin_practice_training(page, page.url)
