@@ -28,5 +28,8 @@ def _axe_source() -> str:
 
 def serious_violations(page: EnginePage) -> list[dict[str, Any]]:
     """The page's violations of impact serious or critical, as it is now."""
-    page.evaluate("(source) => { if (!window.axe) (0, eval)(source); }", _axe_source())
+    # axe's own text as the body of the function evaluated: the pages' Content Security
+    # Policy forbids eval, which a driver's own evaluation is exempt from
+    if not page.evaluate("() => Boolean(window.axe)"):
+        page.evaluate(f"() => {{\n{_axe_source()}\n}}")
     return list(page.evaluate(_RUN, list(SERIOUS)))

@@ -1,6 +1,7 @@
-"""axe-core on every participant page and every admin page, in their states a participant or
-an experimenter meets: no serious or critical violation (WCAG 2 A and AA: names and roles,
-text contrast of at least 4.5:1, headings, labels)."""
+"""axe-core on every participant page (in Chromium, Firefox and WebKitGTK) and every admin page
+(in Chromium), in the states a participant or an experimenter meets: no serious or critical
+violation (WCAG 2 A and AA: names and roles, text contrast of at least 4.5:1, headings,
+labels)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from sqlalchemy import select
 
 from kermitbot.clients.bots import BotResult, run_bots
 from kermitbot.harness.accessibility import serious_violations
-from kermitbot.harness.engines import HEIGHT, WIDTH, EnginePage, PlaywrightPage, open_page
+from kermitbot.harness.engines import ENGINES, HEIGHT, WIDTH, EnginePage, PlaywrightPage, open_page
 from kermitbot.harness.journeys import drive_to_the_water_twice, start_and_wait_for_the_first_step
 from kermitbot.study.database import Database
 from kermitbot.study.models import Run
@@ -35,18 +36,19 @@ class Audit:
             self.found[state] = violations
 
 
-def test_every_participant_page_passes_axe(server: StudyServer) -> None:
-    with open_page("chromium") as page:
+@pytest.mark.parametrize("engine", ENGINES)
+def test_every_participant_page_passes_axe(server: StudyServer, engine: str) -> None:
+    with open_page(engine) as page:
         audit = Audit(page)
         page.goto(f"{server.base}/")
         audit("home")
-        assert isinstance(page, PlaywrightPage)
-        page.page.set_viewport_size({"width": 800, "height": 500})
-        page.goto(f"{server.base}/study/e2e?PROLIFIC_PID=axe-small")
-        page.wait_for_visible("#device-message")
-        audit("a window too small, asked to grow")
-        page.page.set_viewport_size({"width": WIDTH, "height": HEIGHT})
-        page.wait_until(lambda: page.shows("input[name=agree]"), "the page never went on")
+        if isinstance(page, PlaywrightPage):  # a window resized under the page
+            page.page.set_viewport_size({"width": 800, "height": 500})
+            page.goto(f"{server.base}/study/e2e?PROLIFIC_PID=axe-small")
+            page.wait_for_visible("#device-message")
+            audit("a window too small, asked to grow")
+            page.page.set_viewport_size({"width": WIDTH, "height": HEIGHT})
+            page.wait_until(lambda: page.shows("input[name=agree]"), "the page never went on")
         page.goto(f"{server.base}/study/e2e?PROLIFIC_PID=axe-1")
         audit("consent")
         page.check("input[name=agree]")
