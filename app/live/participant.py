@@ -119,11 +119,14 @@ class LiveParticipant:
             return self.run
         return self.ended_runs.get(phase)
 
-    async def event(self, kind: str, t: float | None = None, **detail: Any) -> None:
-        """Record a connection event. Events go in the hot-path lane, in the order they
-        happen; their order against the stage and run events of phase changes (the ops
-        lane) is their ``server_time``, stamped here."""
-        run_id = self.run.run_id if self.run else None
+    async def event(
+        self, kind: str, t: float | None = None, *, run: OpenedRun | None = None, **detail: Any
+    ) -> None:
+        """Record a connection event, of ``run`` (the current run's by default). Events go in
+        the hot-path lane, in the order they happen; their order against the stage and run
+        events of phase changes (the ops lane) is their ``server_time``, stamped here."""
+        run = run or self.run
+        run_id = run.run_id if run else None
         await self.recorder.write_rows(
             *event_rows(self.participant_id, kind, run_id=run_id, participant_time=t, detail=detail)
         )
@@ -339,10 +342,7 @@ class LiveParticipant:
         run = self.run_for(message.phase)
         if run is None:
             raise ProtocolError("out-of-phase", "no run to measure the display in")
-        detail = message.model_dump(exclude={"type", "phase"})
-        await self.recorder.write_rows(
-            *event_rows(self.participant_id, "display", run_id=run.run_id, detail=detail)
-        )
+        await self.event("display", run=run, **message.model_dump(exclude={"type", "phase"}))
 
     async def on_move(self, message: MoveMsg) -> None:
         run = self.run

@@ -35,6 +35,14 @@ def start(client: TestClient, pid: str = "p1", max_steps: int = 12) -> str:
     return token
 
 
+def training_steps_taken(client: TestClient) -> int:
+    """The live engine's own count of training steps (the log's writer may still be storing
+    the last ones, so the stored count can lag behind it)."""
+    (session,) = services(client).sessions.sessions.values()
+    assert session.run is not None and session.run.phase == "training"
+    return session.run.engine.steps
+
+
 def wait_for_event(client: TestClient, kind: str, timeout: float = 5.0) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

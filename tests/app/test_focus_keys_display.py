@@ -12,17 +12,11 @@ from app.admin.monitor import run_state
 from app.main import create_app
 from kermitbot.clients import protocol as page
 from kermitbot.study.models import Experiment, Participant, Press, Run, SessionEvent
-from tests.app.live_helpers import start
+from tests.app.live_helpers import start, training_steps_taken
 from tests.app.settings_for_tests import make_settings
 
 from .factories import create_short_experiment, log_in, participant, services
 from .ws_driver import Trainer
-
-
-def training_steps(client_: TestClient) -> int:
-    (session,) = services(client_).sessions.sessions.values()
-    assert session.run is not None and session.run.phase == "training"
-    return session.run.engine.steps
 
 
 def settled(trainer: Trainer, number: int) -> None:
@@ -45,9 +39,9 @@ def test_a_page_without_keyboard_focus_pauses_training_until_it_has_it_again(
         assert run_state(live.pause_reasons) == "paused: page without keyboard focus"
         time.sleep(0.2)  # a step planned before the pause is taken meanwhile
         settled(trainer, 2)  # and its message read
-        count = training_steps(client)
+        count = training_steps_taken(client)
         time.sleep(0.2)  # twenty step periods
-        assert training_steps(client) == count
+        assert training_steps_taken(client) == count
         ws.send_json(page.focus(True, 4.5, "training"))
         assert trainer.until("step")["step"] == count
     with services(client).db.session() as db:

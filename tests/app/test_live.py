@@ -25,7 +25,7 @@ from app.main import create_app
 from app.settings import Settings
 from kermitbot.clients.protocol import task_shown
 from kermitbot.study.models import Assignment, Credit, Press, Run, SessionEvent, Step
-from tests.app.live_helpers import start, wait_for_event
+from tests.app.live_helpers import start, training_steps_taken, wait_for_event
 from tests.app.settings_for_tests import make_settings
 
 from .factories import (
@@ -273,14 +273,6 @@ def last_stored_training_step(client: TestClient) -> int | None:
             select(func.max(Step.index)).join(Run).where(Run.phase == "training")
         )
         return step
-
-
-def training_steps_taken(client: TestClient) -> int:
-    """The live engine's own count of training steps (the log's writer may still be storing
-    the last ones, so the stored count can lag behind it)."""
-    (session,) = services(client).sessions.sessions.values()
-    assert session.run is not None and session.run.phase == "training"
-    return session.run.engine.steps
 
 
 def test_hidden_page_pauses_stepping(client: TestClient) -> None:

@@ -15,10 +15,16 @@ from .factories import log_in
 from .settings_for_tests import make_settings
 
 
-def test_the_replay_has_every_step_press_and_credit_of_the_run(database_url: str) -> None:
+def simulated_training(database_url: str) -> Database:
+    """A database with one simulated participant's training run (failure-state, crowd)."""
     upgrade_schema(database_url)
     db = Database(database_url)
     simulate_experiment(db, "failure-state", 1, "crowd", 6, slug="r", progress=False)
+    return db
+
+
+def test_the_replay_has_every_step_press_and_credit_of_the_run(database_url: str) -> None:
+    db = simulated_training(database_url)
     with db.session() as session:
         run = session.scalars(select(Run).where(Run.phase == "training")).first()
         assert run is not None
@@ -44,9 +50,7 @@ def test_the_replay_has_every_step_press_and_credit_of_the_run(database_url: str
 
 
 def test_the_replay_says_where_the_page_lost_keyboard_focus(database_url: str) -> None:
-    upgrade_schema(database_url)
-    db = Database(database_url)
-    simulate_experiment(db, "failure-state", 1, "crowd", 6, slug="r", progress=False)
+    db = simulated_training(database_url)
     with db.transaction() as session:
         run = session.scalars(select(Run).where(Run.phase == "training")).first()
         assert run is not None
